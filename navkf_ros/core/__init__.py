@@ -1,0 +1,1 @@
+"""Pure algorithm core of navkf_ros: kinematics, simulator, estimators, controller (no rclpy)."""

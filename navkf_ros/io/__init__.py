@@ -1,0 +1,1 @@
+"""I/O helpers shared by nodes and tests (pseudo-terminal endpoints)."""  # noqa: A005

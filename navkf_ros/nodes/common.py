@@ -1,0 +1,304 @@
+"""
+Helpers every node shares: declared parameters, diagnostics, and the main() runner.
+
+Parameters: each node lists :class:`ParamSpec` entries; :func:`declare_parameters`
+declares them with a ParameterDescriptor (description with unit and range, read-only),
+reads the values and validates type, range and choices. A bad value raises
+:class:`ParameterError`, which :func:`run_node` turns into a clear log line and exit
+code 2, so a misconfigured node never starts half-working.
+
+Diagnostics: :class:`DiagnosticsPublisher` publishes diagnostic_msgs/DiagnosticArray on
+``/diagnostics`` at a fixed period from status callbacks (diagnostic_updater is not
+available as a wheel, so this is the small subset the nodes need).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import sys
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.exceptions import (
+    InvalidParameterTypeException, InvalidParameterValueException,
+    ParameterUninitializedException)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+EXIT_OK = 0
+EXIT_BAD_PARAMETER = 2
+EXIT_FATAL = 1
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+class ParameterError(ValueError):
+    """A parameter has a value the node cannot run with."""
+
+
+class FatalNodeError(RuntimeError):
+    """The node cannot go on (raised from a callback; run_node exits non-zero)."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One declared parameter.
+
+    Attributes
+    ----------
+    name:
+        Parameter name.
+    default:
+        Default value; its Python type is the parameter's type (int values given for a
+        float parameter are accepted and converted).
+    description:
+        What it means; the unit is appended in brackets.
+    unit:
+        Unit text such as ``'m'`` or ``'rad/s'`` (empty for none).
+    min_value, max_value:
+        Inclusive bounds for numbers (None for unbounded).
+    choices:
+        Allowed values (None for any).
+    check:
+        Extra validation: returns an error text, or None when the value is fine.
+
+    """
+
+    name: str
+    default: Any
+    description: str
+    unit: str = ''
+    min_value: Optional[float] = None
+    max_value: Optional[float] = None
+    choices: Optional[Sequence[Any]] = None
+    check: Optional[Callable[[Any], Optional[str]]] = None
+    exclusive_min: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        """Build the ROS ParameterDescriptor (read-only, dynamic typing off)."""
+        text = self.description + (f' [{self.unit}]' if self.unit else '')
+        constraints = []
+        if self.min_value is not None or self.max_value is not None:
+            lo = '-inf' if self.min_value is None else repr(self.min_value)
+            hi = 'inf' if self.max_value is None else repr(self.max_value)
+            left = '(' if self.exclusive_min else '['
+            constraints.append(f'range {left}{lo}, {hi}]')
+        if self.choices is not None:
+            constraints.append('one of ' + ', '.join(repr(c) for c in self.choices))
+        desc = ParameterDescriptor(
+            name=self.name, description=text, read_only=True,
+            additional_constraints='; '.join(constraints), dynamic_typing=True)
+        if isinstance(self.default, bool):
+            return desc
+        if isinstance(self.default, int) and self.min_value is not None \
+                and self.max_value is not None:
+            desc.integer_range = [IntegerRange(
+                from_value=int(self.min_value), to_value=int(self.max_value), step=0)]
+        elif isinstance(self.default, float) and self.min_value is not None \
+                and self.max_value is not None:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(self.min_value), to_value=float(self.max_value), step=0.0)]
+        return desc
+
+
+def _coerce(spec: ParamSpec, value: Any) -> Any:
+    expected = type(spec.default)
+    if expected is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if expected is bool:
+        if not isinstance(value, bool):
+            raise ParameterError(
+                f"parameter '{spec.name}' must be a bool, got {value!r}")
+        return value
+    if expected in (int, float) and isinstance(value, bool):
+        raise ParameterError(f"parameter '{spec.name}' must be a number, got {value!r}")
+    if expected in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(f"parameter '{spec.name}' must be a list, got {value!r}")
+        return list(value)
+    if not isinstance(value, expected):
+        raise ParameterError(
+            f"parameter '{spec.name}' must be of type {expected.__name__}, got {value!r}")
+    return value
+
+
+def validate_value(spec: ParamSpec, value: Any) -> Any:
+    """Coerce and check one value against its spec; raise ParameterError if it is bad."""
+    value = _coerce(spec, value)
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ParameterError(f"parameter '{spec.name}' must be finite, got {value!r}")
+    if spec.min_value is not None:
+        if value < spec.min_value or (spec.exclusive_min and value == spec.min_value):
+            op = '>' if spec.exclusive_min else '>='
+            raise ParameterError(
+                f"parameter '{spec.name}' must be {op} {spec.min_value}, got {value!r}")
+    if spec.max_value is not None and value > spec.max_value:
+        raise ParameterError(
+            f"parameter '{spec.name}' must be <= {spec.max_value}, got {value!r}")
+    if spec.choices is not None and value not in spec.choices:
+        allowed = ', '.join(repr(c) for c in spec.choices)
+        raise ParameterError(
+            f"parameter '{spec.name}' must be one of {allowed}, got {value!r}")
+    if spec.check is not None:
+        problem = spec.check(value)
+        if problem:
+            raise ParameterError(f"parameter '{spec.name}': {problem} (got {value!r})")
+    return value
+
+
+def declare_parameters(node: Node, specs: Iterable[ParamSpec]) -> Dict[str, Any]:
+    """
+    Declare, read and validate parameters; return ``{name: value}``.
+
+    Raises
+    ------
+    ParameterError
+        The first bad value, with the parameter's name, the rule and the value.
+
+    """
+    values: Dict[str, Any] = {}
+    for spec in specs:
+        try:
+            param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            raw = param.value
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterUninitializedException) as exc:
+            raise ParameterError(f"parameter '{spec.name}': {exc}") from exc
+        values[spec.name] = validate_value(spec, raw)
+    return values
+
+
+def geometry_specs() -> List[ParamSpec]:
+    """Parameters every node that knows the robot's geometry reads, with one meaning."""
+    return [
+        ParamSpec('wheel_radius', 0.033, 'Nominal wheel radius', 'm',
+                  min_value=0.0, max_value=2.0, exclusive_min=True),
+        ParamSpec('wheel_separation', 0.16,
+                  "Distance between the wheels' contact points", 'm',
+                  min_value=0.0, max_value=5.0, exclusive_min=True),
+    ]
+
+
+def frame_specs() -> List[ParamSpec]:
+    """Frame and joint names shared by the nodes (REP 105)."""
+    non_empty = _non_empty
+    return [
+        ParamSpec('left_wheel_joint', 'left_wheel_joint', 'Name of the left wheel joint',
+                  check=non_empty),
+        ParamSpec('right_wheel_joint', 'right_wheel_joint',
+                  'Name of the right wheel joint', check=non_empty),
+        ParamSpec('odom_frame', 'odom', 'Odometry frame id', check=non_empty),
+        ParamSpec('base_frame', 'base_link', 'Robot base frame id', check=non_empty),
+    ]
+
+
+def _non_empty(value: Any) -> Optional[str]:
+    return 'must not be empty' if not str(value).strip() else None
+
+
+StatusCallback = Callable[[], Tuple[bytes, str, Mapping[str, Any]]]
+
+
+@dataclass
+class _Task:
+    name: str
+    callback: StatusCallback
+
+
+@dataclass
+class DiagnosticsPublisher:
+    """
+    Publish DiagnosticArray on ``/diagnostics`` from status callbacks at a fixed period.
+
+    Each task's callback returns ``(level, message, values)`` where ``level`` is one of
+    :data:`OK`, :data:`WARN`, :data:`ERROR`, :data:`STALE` and ``values`` a mapping whose
+    items become KeyValue pairs. Status names follow diagnostic_updater's
+    ``"<node name>: <task>"``.
+    """
+
+    node: Node
+    hardware_id: str = ''
+    period_s: float = 1.0
+    topic: str = '/diagnostics'
+    _tasks: List[_Task] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        """Create the publisher and the timer."""
+        self._pub = self.node.create_publisher(DiagnosticArray, self.topic, 10)
+        self._timer = self.node.create_timer(self.period_s, self.publish)
+
+    def add(self, name: str, callback: StatusCallback) -> None:
+        """Register a status task."""
+        self._tasks.append(_Task(name, callback))
+
+    def publish(self) -> None:
+        """Collect every task's status and publish one array now."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        for task in self._tasks:
+            status = DiagnosticStatus()
+            status.name = f'{self.node.get_name()}: {task.name}'
+            status.hardware_id = self.hardware_id
+            try:
+                level, message, values = task.callback()
+            except Exception as exc:  # noqa: B902 - a broken callback must not kill the node
+                level, message, values = ERROR, f'diagnostic task failed: {exc!r}', {}
+            status.level = level
+            status.message = message
+            status.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
+            msg.status.append(status)
+        self._pub.publish(msg)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
+    """
+    Run a node until shutdown; the body of every executable's ``main()``.
+
+    The node may define ``close()``: it is called on every way out (Ctrl-C, SIGTERM,
+    an error) before the node is destroyed, which is where drivers stop motors and
+    close ports. A :class:`ParameterError` from the constructor ends the process with
+    exit code 2 and the message on stderr and in the log.
+    """
+    rclpy.init(args=args)
+    node: Optional[Node] = None
+    code = EXIT_OK
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        code = EXIT_BAD_PARAMETER
+        _report_fatal(node, f'bad parameter: {exc}')
+    except FatalNodeError as exc:
+        code = EXIT_FATAL
+        _report_fatal(node, f'fatal: {exc}')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _report_fatal(node: Optional[Node], text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+    if node is not None:
+        node.get_logger().fatal(text)
+    else:
+        rclpy.logging.get_logger('navkf_ros').fatal(text)

@@ -1,0 +1,32 @@
+"""Fixtures shared by the tests: an isolated ROS domain and a probe context."""
+
+import os
+
+import pytest
+
+# Every test process and every child it starts discovers peers on this machine only.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+
+@pytest.fixture
+def domain_id():
+    """Give the test a ROS_DOMAIN_ID of its own."""
+    from harness import unique_domain_id
+    return unique_domain_id()
+
+
+@pytest.fixture
+def ros(domain_id):
+    """Give a private rclpy context on ``domain_id``, spun in the background, closed after."""
+    from harness import RosTestContext
+    ctx = RosTestContext(domain_id)
+    try:
+        yield ctx
+    finally:
+        ctx.close()
+
+
+@pytest.fixture
+def scratch(tmp_path):
+    """Give a short temporary folder for symlinks and logs (removed by pytest)."""
+    return str(tmp_path)

@@ -1,0 +1,88 @@
+"""The shared node helpers: parameter declaration/validation and diagnostics."""
+
+from diagnostic_msgs.msg import DiagnosticArray
+from harness import wait_until
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from navkf_ros.nodes.common import (
+    declare_parameters, DiagnosticsPublisher, ERROR, geometry_specs, OK, ParameterError,
+    ParamSpec, validate_value)
+
+SPECS = [
+    ParamSpec('rate_hz', 100, 'Output rate', 'Hz', choices=[25, 50, 100]),
+    ParamSpec('gain', 1.5, 'A gain', min_value=0.0, max_value=10.0),
+    ParamSpec('port', '/dev/ttyUSB0', 'Device', check=lambda v: None if v else 'empty'),
+    ParamSpec('invert', True, 'Negate'),
+] + geometry_specs()
+
+
+def make_node(ros, overrides):
+    """Create a node on the probe context with parameter overrides."""
+    return Node('param_probe', context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in overrides.items()])
+
+
+@pytest.mark.timeout(30)
+def test_defaults_are_declared_with_descriptors(ros):
+    """Defaults come back typed; each parameter carries its unit and is read-only."""
+    node = make_node(ros, {})
+    try:
+        values = declare_parameters(node, SPECS)
+        assert values['rate_hz'] == 100 and values['gain'] == 1.5 and values['invert'] is True
+        desc = node.describe_parameter('wheel_radius')
+        assert '[m]' in desc.description and desc.read_only
+        assert 'one of 25, 50, 100' in node.describe_parameter('rate_hz').additional_constraints
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize('overrides, fragment', [
+    ({'rate_hz': 30}, "'rate_hz' must be one of 25, 50, 100"),
+    ({'gain': 11.0}, "'gain'"),
+    ({'port': ''}, "'port': empty"),
+    ({'wheel_radius': 0.0}, "'wheel_radius' must be > 0.0"),
+    ({'invert': 'yes'}, "'invert' must be a bool"),
+    ({'gain': 'high'}, "'gain' must be of type float"),
+])
+def test_bad_values_raise_with_the_name_and_value(ros, overrides, fragment):
+    """A bad override raises ParameterError naming the parameter and the rule."""
+    node = make_node(ros, overrides)
+    try:
+        with pytest.raises(ParameterError) as info:
+            declare_parameters(node, SPECS)
+        assert fragment in str(info.value)
+    finally:
+        node.destroy_node()
+
+
+def test_int_given_for_float_is_accepted():
+    """YAML's `1` for a float parameter is taken as 1.0, not a type error."""
+    spec = ParamSpec('gain', 1.5, 'A gain', min_value=0.0, max_value=10.0)
+    assert validate_value(spec, 2) == 2.0 and isinstance(validate_value(spec, 2), float)
+    with pytest.raises(ParameterError):
+        validate_value(spec, float('nan'))
+
+
+@pytest.mark.timeout(30)
+def test_diagnostics_publisher_publishes_each_task(ros):
+    """Statuses are named '<node>: <task>' with levels, messages and key/values."""
+    got = ros.subscribe(DiagnosticArray, '/diagnostics')
+    node = Node('diag_probe', context=ros.context)
+    try:
+        diag = DiagnosticsPublisher(node, hardware_id='hw0', period_s=0.1)
+        diag.add('link', lambda: (OK, 'fine', {'rate': 99.5}))
+        diag.add('broken', lambda: 1 / 0)
+        ros.executor.add_node(node)
+        assert wait_until(lambda: len(got) > 0, 10.0)
+        status = {s.name: s for s in got.last().status}
+        assert status['diag_probe: link'].level == OK
+        assert status['diag_probe: link'].values[0].key == 'rate'
+        assert status['diag_probe: link'].hardware_id == 'hw0'
+        assert status['diag_probe: broken'].level == ERROR
+        assert 'ZeroDivisionError' in status['diag_probe: broken'].message
+    finally:
+        ros.executor.remove_node(node)
+        node.destroy_node()
