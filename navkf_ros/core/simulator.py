@@ -1,0 +1,512 @@
+"""
+Ground-truth simulator of a two-wheel differential-drive robot with odometry errors.
+
+What is modelled, and where the numbers come from:
+
+* Motors: each wheel's speed follows its commanded speed through the PID-held wheel of
+  :class:`MotorModel` (first-order lag plus an acceleration limit).
+* Systematic odometry errors in UMBmark's sense (Borenstein and Feng, 1996, "Measurement
+  and correction of systematic odometry errors in mobile robots"): unequal wheel diameters
+  ``E_d = D_R / D_L`` and a wheelbase that differs from the nominal one,
+  ``E_b = b_actual / b_nominal``, plus a common scale of the mean wheel radius
+  (:class:`OdometryErrorModel`).
+* Random odometry errors: wheel slip, zero-mean Gaussian noise on each wheel's ground
+  travel whose variance grows linearly with the distance that wheel rolls.
+* Encoders count the wheels' true *rotation* (integers, ``floor``); the base moves by the
+  wheels' true *ground travel* (true radius times rotation, plus slip), so slip and radius
+  errors are invisible to the encoders, as on a real robot.
+* A gyro truth channel (true yaw rate and continuous yaw). Gyro errors are not modelled
+  here; they belong to the gyro emulator.
+
+The state is integrated at a fixed internal step (1 ms by default) with the exact arc of
+:func:`navkf_ros.core.kinematics.integrate_arc` and the TRUE geometry. The inner loop uses
+plain Python floats and pre-drawn random numbers because Monte Carlo benchmarks run it for
+millions of steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+import math
+from numbers import Integral
+from typing import Mapping, NamedTuple, Optional, Tuple
+
+from navkf_ros.core.kinematics import angle_to_ticks, Pose2D
+import numpy as np
+
+# Standard normal draws fetched from the generator at once (two per internal step).
+_NOISE_BLOCK = 8192
+
+
+def _require_positive(name: str, value: float, allow_inf: bool = False) -> None:
+    ok_inf = allow_inf and value == math.inf
+    if isinstance(value, bool) or not (ok_inf or math.isfinite(value)) or not value > 0.0:
+        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
+
+
+def _require_non_negative(name: str, value: float) -> None:
+    if isinstance(value, bool) or not math.isfinite(value) or value < 0.0:
+        raise ValueError(f'{name} must be a non-negative finite number, got {value!r}')
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """
+    Nominal robot geometry: what the robot's software believes.
+
+    Attributes
+    ----------
+    wheel_radius_m
+        Nominal wheel radius [m]; default 0.033 (a 66 mm hobby-robot wheel).
+    wheel_separation_m
+        Nominal distance between the wheel contact points [m]; default 0.16.
+    ticks_per_rev
+        Encoder counts per wheel revolution (CPR x quadrature x gear ratio); default 1320
+        (a common 11 CPR motor, x4 quadrature, 30:1 gearbox).
+
+    """
+
+    wheel_radius_m: float = 0.033
+    wheel_separation_m: float = 0.16
+    ticks_per_rev: int = 1320
+
+    def __post_init__(self) -> None:
+        """Validate the geometry; raise ValueError naming the bad value."""
+        _require_positive('wheel_radius_m', self.wheel_radius_m)
+        _require_positive('wheel_separation_m', self.wheel_separation_m)
+        if (isinstance(self.ticks_per_rev, bool) or not isinstance(self.ticks_per_rev, Integral)
+                or self.ticks_per_rev <= 0):
+            raise ValueError(
+                f'ticks_per_rev must be a positive integer, got {self.ticks_per_rev!r}')
+
+
+@dataclass(frozen=True)
+class MotorModel:
+    """
+    A PID-held wheel: first-order lag towards the target plus an acceleration limit.
+
+    Attributes
+    ----------
+    time_constant_s
+        Time constant of the speed loop [s]; default 0.05 (a hobby gear motor under a
+        30 Hz PID settles in a few frames). 0 means no lag (the acceleration limit only).
+    max_accel_rad_s2
+        Largest wheel angular acceleration [rad/s^2]; default 60 (0 to 10 rad/s, about
+        0.33 m/s with a 33 mm wheel, in 1/6 s). ``math.inf`` disables the limit.
+
+    The lag is discretised exactly (``1 - exp(-dt / tau)`` of the error per step), so an
+    unlimited step response reaches 63.2 % of the step after ``tau`` whatever the step.
+
+    """
+
+    time_constant_s: float = 0.05
+    max_accel_rad_s2: float = 60.0
+
+    def __post_init__(self) -> None:
+        """Validate the model; raise ValueError naming the bad value."""
+        _require_non_negative('time_constant_s', self.time_constant_s)
+        _require_positive('max_accel_rad_s2', self.max_accel_rad_s2, allow_inf=True)
+
+    def discrete_coefficients(self, dt_s: float) -> Tuple[float, float]:
+        """
+        Return ``(alpha, max_change_rad_s)`` of one step of length ``dt_s``.
+
+        One step moves the speed by ``alpha * (target - current)``, clamped to
+        ``+-max_change_rad_s``. :meth:`step` and the simulator both use these numbers.
+        """
+        _require_positive('dt_s', dt_s)
+        if self.time_constant_s > 0.0:
+            alpha = -math.expm1(-dt_s / self.time_constant_s)
+        else:
+            alpha = 1.0
+        return alpha, self.max_accel_rad_s2 * dt_s
+
+    def step(self, current_rad_s: float, target_rad_s: float, dt_s: float) -> float:
+        """Advance a wheel speed [rad/s] towards ``target_rad_s`` by ``dt_s`` [s]."""
+        alpha, max_change = self.discrete_coefficients(dt_s)
+        change = alpha * (target_rad_s - current_rad_s)
+        if change > max_change:
+            change = max_change
+        elif change < -max_change:
+            change = -max_change
+        return current_rad_s + change
+
+
+@dataclass(frozen=True)
+class OdometryErrorModel:
+    """
+    UMBmark-style systematic and random odometry errors of the simulated robot.
+
+    Attributes
+    ----------
+    e_d
+        True right/left wheel diameter ratio ``D_R / D_L`` [-]; default 1.003. With the
+        mean diameter ``D`` (see ``radius_scale``), ``D_L = 2 D / (e_d + 1)`` and
+        ``D_R = 2 D e_d / (e_d + 1)``. ``e_d > 1`` (right wheel larger) makes a robot
+        commanded straight curve left, on a circle of radius
+        ``R = (b / 2) (e_d + 1) / (e_d - 1)``. UMBmark reports E_d of a few 0.1 % on
+        uncalibrated robots; 0.3 % gives R = 53 m with b = 0.16 m, about 0.9 m of lateral
+        drift over 10 m of encoder-only dead reckoning.
+    e_b
+        True/nominal wheelbase ratio ``b_actual / b_nominal`` [-]; default 1.01. A turn the
+        software believes to be ``theta`` is really ``theta / e_b``. UMBmark finds the
+        wheelbase uncertain by around 1 % (wide or soft tyres touch the floor across a
+        band, not at a point).
+    radius_scale
+        Mean true wheel radius / nominal radius [-]; default 0.998 (tyres compress under
+        the robot's weight, so the rolling radius is a little below the nominal one). A
+        pure distance scale error: it does not bend the path.
+    slip_variance_m2_per_m
+        Variance of the zero-mean Gaussian slip noise on each wheel's ground travel, per
+        metre that wheel rolls [m^2/m]; default 1e-8. Each internal step adds noise with
+        variance ``slip_variance_m2_per_m * |travel|`` to each wheel independently. The
+        along-track error is tiny (std ``sqrt(k L / 2)``); what matters is the heading
+        random walk it causes, which gives a lateral error of std
+        ``sqrt(2 k L^3 / (3 b^2))``: 1.6 cm after a 10 m straight run with b = 0.16 m.
+
+    """
+
+    e_d: float = 1.003
+    e_b: float = 1.01
+    radius_scale: float = 0.998
+    slip_variance_m2_per_m: float = 1e-8
+
+    def __post_init__(self) -> None:
+        """Validate the model; raise ValueError naming the bad value."""
+        _require_positive('e_d', self.e_d)
+        _require_positive('e_b', self.e_b)
+        _require_positive('radius_scale', self.radius_scale)
+        _require_non_negative('slip_variance_m2_per_m', self.slip_variance_m2_per_m)
+
+    @classmethod
+    def ideal(cls) -> 'OdometryErrorModel':
+        """No systematic and no random odometry error: true geometry = nominal."""
+        return cls(e_d=1.0, e_b=1.0, radius_scale=1.0, slip_variance_m2_per_m=0.0)
+
+    @classmethod
+    def from_mapping(cls, d: Mapping[str, float]) -> 'OdometryErrorModel':
+        """
+        Build from a mapping of field names to values; missing fields keep the defaults.
+
+        Raises
+        ------
+        ValueError
+            On an unknown key or a value that is not a valid number for its field.
+
+        """
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(
+                f'unknown odometry error parameter(s) {unknown}; known: {sorted(names)}')
+        values = {}
+        for key, value in d.items():
+            try:
+                values[key] = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f'{key} must be a number, got {value!r}') from None
+        return cls(**values)
+
+    def true_wheel_radii_m(self, nominal_radius_m: float) -> Tuple[float, float]:
+        """Return the true ``(left, right)`` wheel radii [m] for a nominal radius."""
+        mean = nominal_radius_m * self.radius_scale
+        return 2.0 * mean / (self.e_d + 1.0), 2.0 * mean * self.e_d / (self.e_d + 1.0)
+
+
+class GyroTruth(NamedTuple):
+    """
+    True yaw motion for the gyro emulator (REP 103: counter-clockwise positive).
+
+    ``yaw_rate_rad_s`` is the mean yaw rate over the last internal step (slip included, so
+    it is jittery at the internal rate); a device emulating a rate output over a longer
+    period should use the change of ``yaw_rad`` over that period. ``yaw_rad`` is
+    continuous (not wrapped).
+    """
+
+    yaw_rate_rad_s: float
+    yaw_rad: float
+
+
+class RobotSimulator:
+    """
+    True motion of a differential-drive robot from commanded wheel speeds.
+
+    Parameters
+    ----------
+    geometry
+        Nominal geometry (what the robot's software believes); the true one follows from
+        it and ``errors``.
+    motor
+        Wheel speed loop model, the same for both wheels.
+    errors
+        Odometry error model; :meth:`OdometryErrorModel.ideal` for a perfect robot.
+    seed
+        Seed of the slip noise (``numpy.random.default_rng``); None draws a fresh one.
+        The same seed and the same calls give the same run, however ``advance`` is split.
+    step_s
+        Fixed internal integration step [s]; default 0.001 (1 kHz).
+    initial_pose
+        True pose at time 0.
+
+    Raises
+    ------
+    TypeError, ValueError
+        On arguments of the wrong type or with a bad value (the message names it).
+
+    """
+
+    def __init__(self,
+                 geometry: RobotGeometry = RobotGeometry(),
+                 motor: MotorModel = MotorModel(),
+                 errors: OdometryErrorModel = OdometryErrorModel(),
+                 seed: Optional[int] = 0,
+                 step_s: float = 0.001,
+                 initial_pose: Pose2D = Pose2D(0.0, 0.0, 0.0)) -> None:
+        for name, value, cls in (('geometry', geometry, RobotGeometry),
+                                 ('motor', motor, MotorModel),
+                                 ('errors', errors, OdometryErrorModel)):
+            if not isinstance(value, cls):
+                raise TypeError(f'{name} must be a {cls.__name__}, got {value!r}')
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, Integral)
+                                 or seed < 0):
+            raise ValueError(f'seed must be None or a non-negative integer, got {seed!r}')
+        _require_positive('step_s', step_s)
+        if step_s > 0.1:
+            raise ValueError(f'step_s must be at most 0.1 s, got {step_s!r}')
+        try:
+            pose = Pose2D(*(float(v) for v in initial_pose))
+        except (TypeError, ValueError):
+            raise ValueError(f'initial_pose must be (x, y, yaw), got {initial_pose!r}') from None
+        if not all(math.isfinite(v) for v in pose):
+            raise ValueError(f'initial_pose must be finite, got {initial_pose!r}')
+
+        self._geometry = geometry
+        self._motor = motor
+        self._errors = errors
+        self._step_s = float(step_s)
+        self._rng = np.random.default_rng(seed)
+        self._radius_left_m, self._radius_right_m = errors.true_wheel_radii_m(
+            geometry.wheel_radius_m)
+        self._separation_m = geometry.wheel_separation_m * errors.e_b
+        self._alpha, self._max_change_rad_s = motor.discrete_coefficients(self._step_s)
+
+        self._x, self._y, self._yaw = pose
+        self._steps = 0
+        self._pending_s = 0.0
+        self._target_left = 0.0
+        self._target_right = 0.0
+        self._speed_left = 0.0
+        self._speed_right = 0.0
+        self._angle_left = 0.0
+        self._angle_right = 0.0
+        self._v = 0.0
+        self._w = 0.0
+        self._distance_m = 0.0
+        self._noise: list = []
+        self._noise_index = 0
+
+    # ------------------------------------------------------------------ commands
+
+    def set_wheel_targets(self, left_rad_s: float, right_rad_s: float) -> None:
+        """Command the wheel speeds [rad/s] (positive drives forward); the motors follow."""
+        for name, value in (('left_rad_s', left_rad_s), ('right_rad_s', right_rad_s)):
+            if isinstance(value, bool) or not math.isfinite(value):
+                raise ValueError(f'{name} must be a finite number, got {value!r}')
+        self._target_left = float(left_rad_s)
+        self._target_right = float(right_rad_s)
+
+    def advance(self, duration_s: float) -> None:
+        """
+        Simulate ``duration_s`` [s] more, in whole internal steps.
+
+        The part of ``duration_s`` shorter than a step is kept and added to the next call,
+        so many short calls add up to the same time as one long one.
+        """
+        if isinstance(duration_s, bool) or not math.isfinite(duration_s) or duration_s < 0.0:
+            raise ValueError(
+                f'duration_s must be a non-negative finite number, got {duration_s!r}')
+        pending = self._pending_s + duration_s
+        # The tolerance absorbs rounding, so advance(0.001) x 1000 is exactly 1000 steps.
+        n = int(math.floor(pending / self._step_s + 1e-6))
+        self._pending_s = max(0.0, pending - n * self._step_s)
+        self._run(n)
+
+    def advance_steps(self, n: int) -> None:
+        """Simulate exactly ``n`` internal steps (does not touch the kept remainder)."""
+        if isinstance(n, bool) or not isinstance(n, Integral) or n < 0:
+            raise ValueError(f'n must be a non-negative integer, got {n!r}')
+        self._run(int(n))
+
+    def _refill_noise(self) -> list:
+        self._noise = self._rng.standard_normal(_NOISE_BLOCK).tolist()
+        return self._noise
+
+    def _run(self, n: int) -> None:
+        # Hot loop: locals only, plain floats, no allocation per step. The pose update is
+        # integrate_arc() written out (same formula and threshold; a test checks they agree).
+        if n <= 0:
+            return
+        dt = self._step_s
+        alpha = self._alpha
+        max_change = self._max_change_rad_s
+        radius_left = self._radius_left_m
+        radius_right = self._radius_right_m
+        inv_separation = 1.0 / self._separation_m
+        slip_k = self._errors.slip_variance_m2_per_m
+        target_left = self._target_left
+        target_right = self._target_right
+        speed_left = self._speed_left
+        speed_right = self._speed_right
+        angle_left = self._angle_left
+        angle_right = self._angle_right
+        x = self._x
+        y = self._y
+        yaw = self._yaw
+        distance = self._distance_m
+        noise = self._noise
+        index = self._noise_index
+        n_noise = len(noise)
+        sqrt = math.sqrt
+        sin = math.sin
+        cos = math.cos
+        ds = 0.0
+        dyaw = 0.0
+        for _ in range(n):
+            change = alpha * (target_left - speed_left)
+            if change > max_change:
+                change = max_change
+            elif change < -max_change:
+                change = -max_change
+            rot_left = (speed_left + 0.5 * change) * dt
+            speed_left += change
+            change = alpha * (target_right - speed_right)
+            if change > max_change:
+                change = max_change
+            elif change < -max_change:
+                change = -max_change
+            rot_right = (speed_right + 0.5 * change) * dt
+            speed_right += change
+            angle_left += rot_left
+            angle_right += rot_right
+            travel_left = radius_left * rot_left
+            travel_right = radius_right * rot_right
+            if slip_k > 0.0:
+                if index >= n_noise:
+                    noise = self._refill_noise()
+                    n_noise = len(noise)
+                    index = 0
+                travel_left += sqrt(slip_k * abs(travel_left)) * noise[index]
+                travel_right += sqrt(slip_k * abs(travel_right)) * noise[index + 1]
+                index += 2
+            ds = 0.5 * (travel_left + travel_right)
+            dyaw = (travel_right - travel_left) * inv_separation
+            half = 0.5 * dyaw
+            if -1e-6 < half < 1e-6:
+                chord = ds * (1.0 - half * half / 6.0)
+            else:
+                chord = ds * sin(half) / half
+            mid = yaw + half
+            x += chord * cos(mid)
+            y += chord * sin(mid)
+            yaw += dyaw
+            distance += abs(ds)
+        self._speed_left = speed_left
+        self._speed_right = speed_right
+        self._angle_left = angle_left
+        self._angle_right = angle_right
+        self._x = x
+        self._y = y
+        self._yaw = yaw
+        self._distance_m = distance
+        self._noise_index = index
+        self._v = ds / dt
+        self._w = dyaw / dt
+        self._steps += n
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def time_s(self) -> float:
+        """Return the simulated time [s] (whole internal steps)."""
+        return self._steps * self._step_s
+
+    @property
+    def steps(self) -> int:
+        """Return the number of internal steps simulated so far."""
+        return self._steps
+
+    @property
+    def step_s(self) -> float:
+        """Return the fixed internal step [s]."""
+        return self._step_s
+
+    @property
+    def pose(self) -> Pose2D:
+        """Return the true pose of the base (yaw continuous, not wrapped)."""
+        return Pose2D(self._x, self._y, self._yaw)
+
+    @property
+    def twist(self) -> Tuple[float, float]:
+        """Return the true ``(v_m_s, w_rad_s)`` of the base, mean over the last internal step."""
+        return self._v, self._w
+
+    @property
+    def wheel_targets_rad_s(self) -> Tuple[float, float]:
+        """Return the commanded ``(left, right)`` wheel speeds [rad/s]."""
+        return self._target_left, self._target_right
+
+    @property
+    def wheel_speeds_rad_s(self) -> Tuple[float, float]:
+        """Return the true ``(left, right)`` wheel speeds [rad/s], the motor output."""
+        return self._speed_left, self._speed_right
+
+    @property
+    def wheel_angles_rad(self) -> Tuple[float, float]:
+        """Return the true cumulative ``(left, right)`` wheel rotation [rad]."""
+        return self._angle_left, self._angle_right
+
+    @property
+    def encoder_counts(self) -> Tuple[int, int]:
+        """
+        Return the ``(left, right)`` encoder counts: floor of the true rotation in counts.
+
+        Unbounded Python ints; the board codec wraps them to 32 bit.
+        """
+        tpr = self._geometry.ticks_per_rev
+        return (math.floor(angle_to_ticks(self._angle_left, tpr)),
+                math.floor(angle_to_ticks(self._angle_right, tpr)))
+
+    @property
+    def gyro_truth(self) -> GyroTruth:
+        """Return the true yaw rate (mean over the last internal step) and continuous yaw."""
+        return GyroTruth(self._w, self._yaw)
+
+    @property
+    def distance_m(self) -> float:
+        """Path length travelled by the base [m] (sum of |ds| per step)."""
+        return self._distance_m
+
+    @property
+    def geometry(self) -> RobotGeometry:
+        """Return the nominal geometry."""
+        return self._geometry
+
+    @property
+    def motor(self) -> MotorModel:
+        """Return the motor model."""
+        return self._motor
+
+    @property
+    def errors(self) -> OdometryErrorModel:
+        """Return the odometry error model."""
+        return self._errors
+
+    @property
+    def true_wheel_radii_m(self) -> Tuple[float, float]:
+        """Return the true ``(left, right)`` wheel radii [m]."""
+        return self._radius_left_m, self._radius_right_m
+
+    @property
+    def true_wheel_separation_m(self) -> float:
+        """Return the true wheelbase [m] (nominal times ``e_b``)."""
+        return self._separation_m
