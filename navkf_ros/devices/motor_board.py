@@ -1,0 +1,372 @@
+r"""
+Motor board serial codecs: the protocol interface and the ROSArduinoBridge codec.
+
+Pure code on bytes: no serial I/O, no rclpy. The node talks to a board only through
+:class:`MotorBoardProtocol`, so a second board protocol (RoboClaw packet serial, ODrive
+ASCII, ...) is one more subclass and no change to the node.
+
+The default protocol is the one of the ROSArduinoBridge firmware
+(``/work/shared/specs/motor_board.md``): ASCII commands terminated by ``\r``, one reply
+line per command terminated by ``\r\n``, speed targets in encoder counts per PID frame,
+32-bit signed cumulative encoder counters.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+import re
+from typing import List, Tuple
+
+from navkf_ros.core.kinematics import (
+    ticks_per_frame_to_wheel_speed, ticks_to_angle, wheel_speed_to_ticks_per_frame)
+
+
+class MotorBoardError(Exception):
+    """Base class of every error a motor board codec raises."""
+
+
+class InvalidCommandReply(MotorBoardError):
+    """The board answered ``Invalid Command``: it did not understand what we sent."""
+
+
+class MalformedReply(MotorBoardError):
+    """A reply that is partial, has the wrong number of fields or unparsable fields."""
+
+
+class CommandOutOfRange(MotorBoardError, ValueError):
+    """A command argument the board cannot represent (e.g. beyond the firmware's int)."""
+
+
+def round_half_away(value: float) -> int:
+    """
+    Round to the nearest integer, halves away from zero (C ``lround``).
+
+    Python's :func:`round` rounds halves to even, which would make ``+0.5`` and ``-0.5``
+    counts per frame both 0 but ``1.5`` and ``2.5`` both 2; the symmetric rule keeps
+    forward and backward commands mirror images of each other.
+    """
+    if not math.isfinite(value):
+        raise CommandOutOfRange(f'cannot round a non-finite value {value!r}')
+    return int(math.copysign(math.floor(abs(value) + 0.5), value))
+
+
+class CounterUnwrapper:
+    """
+    Turn a wrapping two's-complement hardware counter into an unbounded integer.
+
+    The board's counters are C ``long`` (32 bit) and wrap from ``2**31 - 1`` to
+    ``-2**31``. Consecutive samples are assumed to differ by less than half the counter
+    range (``2**31`` counts: hours of driving at any realistic speed). The first sample
+    is taken as is, so the output equals the board's value until the first wrap.
+    """
+
+    def __init__(self, bits: int = 32) -> None:
+        if not (isinstance(bits, int) and bits >= 2):
+            raise ValueError(f'bits must be an integer >= 2, got {bits!r}')
+        self._modulus = 1 << bits
+        self._half = 1 << (bits - 1)
+        self._last_raw: int | None = None
+        self._value = 0
+
+    def reset(self) -> None:
+        """Forget the history: the next sample starts the output afresh."""
+        self._last_raw = None
+        self._value = 0
+
+    def update(self, raw: int) -> int:
+        """Feed one raw (wrapped) counter value, return the unwrapped count."""
+        if not -self._half <= raw < self._half:
+            raise ValueError(f'raw counter value {raw} outside the signed counter range')
+        if self._last_raw is None:
+            self._value = raw
+        else:
+            delta = (raw - self._last_raw + self._half) % self._modulus - self._half
+            self._value += delta
+        self._last_raw = raw
+        return self._value
+
+    @property
+    def value(self) -> int:
+        """Return the last unwrapped count (0 before any sample)."""
+        return self._value
+
+
+def wrap_counter(count: int, bits: int = 32) -> int:
+    """Wrap an unbounded count into a signed ``bits``-wide counter, as the board does."""
+    half = 1 << (bits - 1)
+    return (count + half) % (1 << bits) - half
+
+
+class ReplyFramer:
+    r"""
+    Cut a byte stream into reply frames, one per line.
+
+    A frame is everything up to and including ``\n``. Bytes beyond ``max_line`` without
+    a newline are cut off and emitted as a frame of their own (which the parsers reject as
+    malformed), so garbage without line ends can never grow the buffer without bound.
+    """
+
+    def __init__(self, max_line: int = 64) -> None:
+        if max_line < 4:
+            raise ValueError(f'max_line must be >= 4, got {max_line!r}')
+        self._max_line = max_line
+        self._buf = bytearray()
+
+    def feed(self, data: bytes) -> List[bytes]:
+        """Add received bytes, return the complete frames found so far, in order."""
+        self._buf.extend(data)
+        frames: List[bytes] = []
+        while True:
+            end = self._buf.find(b'\n')
+            if end < 0:
+                if len(self._buf) > self._max_line:
+                    frames.append(bytes(self._buf[:self._max_line]))
+                    del self._buf[:self._max_line]
+                    continue
+                return frames
+            if end + 1 > self._max_line:
+                frames.append(bytes(self._buf[:self._max_line]))
+                del self._buf[:self._max_line]
+                continue
+            frames.append(bytes(self._buf[:end + 1]))
+            del self._buf[:end + 1]
+
+    def clear(self) -> int:
+        """Drop a partial frame; return how many bytes were dropped."""
+        n = len(self._buf)
+        self._buf.clear()
+        return n
+
+    @property
+    def pending(self) -> int:
+        """Return the number of buffered bytes of an incomplete frame."""
+        return len(self._buf)
+
+
+class MotorBoardProtocol(abc.ABC):
+    """
+    What the motor bridge needs from a board protocol.
+
+    Commands are built from SI values (wheel speed in rad/s); replies come back as raw
+    board values (encoder counts in the board's own counter width) and are converted to
+    wheel angles with :meth:`counts_to_angle_rad`. Every ``parse_*`` method takes one
+    frame from :meth:`new_framer` and raises :class:`InvalidCommandReply` or
+    :class:`MalformedReply` on anything it does not accept.
+    """
+
+    #: width of the board's encoder counters, for :class:`CounterUnwrapper`
+    counter_bits: int = 32
+
+    @abc.abstractmethod
+    def new_framer(self) -> ReplyFramer:
+        """Return a fresh framer for this protocol's replies."""
+
+    @abc.abstractmethod
+    def encode_ping(self) -> bytes:
+        """Encode a cheap request the board always answers (to check it is there)."""
+
+    @abc.abstractmethod
+    def parse_ping(self, frame: bytes) -> int:
+        """Parse the answer to :meth:`encode_ping`; returns what the board reported."""
+
+    @abc.abstractmethod
+    def encode_read_encoders(self) -> bytes:
+        """Request both cumulative encoder counts."""
+
+    @abc.abstractmethod
+    def parse_encoders(self, frame: bytes) -> Tuple[int, int]:
+        """Parse the encoder reply: (left, right) raw counts."""
+
+    @abc.abstractmethod
+    def encode_wheel_speeds(self, left_rad_s: float, right_rad_s: float) -> bytes:
+        """Closed-loop wheel speed targets [rad/s], left and right."""
+
+    @abc.abstractmethod
+    def quantize_wheel_speeds(
+            self, left_rad_s: float, right_rad_s: float) -> Tuple[float, float]:
+        """Return the speeds [rad/s] the board will actually hold for these targets."""
+
+    @abc.abstractmethod
+    def encode_stop(self) -> bytes:
+        """Stop both motors now."""
+
+    @abc.abstractmethod
+    def encode_reset_encoders(self) -> bytes:
+        """Reset both encoder counters to zero."""
+
+    @abc.abstractmethod
+    def parse_ack(self, frame: bytes) -> None:
+        """Parse the acknowledgement of a command that returns no data."""
+
+    @abc.abstractmethod
+    def counts_to_angle_rad(self, counts: float) -> float:
+        """Convert encoder counts to wheel angle [rad]."""
+
+
+_INT_RE = re.compile(rb'-?[0-9]+\Z')
+# the firmware parses arguments with AVR atoi(), a 16-bit int
+_ARG_MIN = -32768
+_ARG_MAX = 32767
+_COUNTER_MIN = -(1 << 31)
+_COUNTER_MAX = (1 << 31) - 1
+
+
+class ROSArduinoBridgeProtocol(MotorBoardProtocol):
+    """
+    The ROSArduinoBridge firmware's ASCII protocol (``e``, ``m``, ``r``, ``u``, ``b``).
+
+    Parameters
+    ----------
+    ticks_per_rev
+        Encoder counts per wheel revolution (CPR x quadrature x gear ratio); must match
+        the board and the wheels.
+    pid_rate_hz
+        The firmware's ``PID_RATE``: ``m`` arguments are counts per PID frame of
+        ``1 / pid_rate_hz`` seconds.
+
+    """
+
+    INVALID_COMMAND = b'Invalid Command'
+    OK = b'OK'
+
+    def __init__(self, ticks_per_rev: int, pid_rate_hz: float = 30.0) -> None:
+        if isinstance(ticks_per_rev, bool) or not isinstance(ticks_per_rev, int) \
+                or ticks_per_rev <= 0:
+            raise ValueError(f'ticks_per_rev must be a positive integer, got {ticks_per_rev!r}')
+        if not (math.isfinite(pid_rate_hz) and pid_rate_hz > 0.0):
+            raise ValueError(f'pid_rate must be a positive number [Hz], got {pid_rate_hz!r}')
+        self.ticks_per_rev = ticks_per_rev
+        self.pid_rate_hz = float(pid_rate_hz)
+
+    # -- conversions ---------------------------------------------------------------
+
+    def wheel_speed_to_counts_per_frame(self, wheel_speed_rad_s: float) -> int:
+        """``round(w / (2 pi) * ticks_per_rev / pid_rate)``, the ``m`` argument."""
+        if not math.isfinite(wheel_speed_rad_s):
+            raise CommandOutOfRange(f'wheel speed must be finite, got {wheel_speed_rad_s!r}')
+        return round_half_away(wheel_speed_to_ticks_per_frame(
+            wheel_speed_rad_s, self.ticks_per_rev, self.pid_rate_hz))
+
+    def counts_per_frame_to_wheel_speed(self, counts_per_frame: float) -> float:
+        """Convert counts per PID frame to wheel speed [rad/s]."""
+        return ticks_per_frame_to_wheel_speed(
+            counts_per_frame, self.ticks_per_rev, self.pid_rate_hz)
+
+    def max_wheel_speed_rad_s(self) -> float:
+        """Return the largest speed [rad/s] an ``m`` argument can carry (firmware int)."""
+        return self.counts_per_frame_to_wheel_speed(_ARG_MAX)
+
+    def counts_to_angle_rad(self, counts: float) -> float:
+        """Convert encoder counts to wheel angle [rad]: ``counts * 2 pi / ticks_per_rev``."""
+        return ticks_to_angle(counts, self.ticks_per_rev)
+
+    # -- commands ------------------------------------------------------------------
+
+    @staticmethod
+    def format_command(letter: str, *args: object) -> bytes:
+        r"""Build one command line: the letter, arguments separated by single spaces, ``\r``."""
+        if len(letter) != 1 or not letter.isalpha():
+            raise ValueError(f'a command is a single letter, got {letter!r}')
+        text = ' '.join([letter] + [str(a) for a in args])
+        return text.encode('ascii') + b'\r'
+
+    def encode_ping(self) -> bytes:
+        """``b``: the board reports its baud rate."""
+        return self.format_command('b')
+
+    def encode_read_encoders(self) -> bytes:
+        """``e``: both cumulative encoder counts."""
+        return self.format_command('e')
+
+    def encode_reset_encoders(self) -> bytes:
+        """``r``: reset both encoder counts and the PID state."""
+        return self.format_command('r')
+
+    def encode_motor_counts(self, left_counts: int, right_counts: int) -> bytes:
+        """``m L R``: speed targets in counts per PID frame."""
+        for name, value in (('left', left_counts), ('right', right_counts)):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError(f'{name} counts per frame must be an int, got {value!r}')
+            if not _ARG_MIN <= value <= _ARG_MAX:
+                raise CommandOutOfRange(
+                    f'{name} counts per frame {value} outside the firmware range '
+                    f'[{_ARG_MIN}, {_ARG_MAX}]')
+        return self.format_command('m', left_counts, right_counts)
+
+    def encode_wheel_speeds(self, left_rad_s: float, right_rad_s: float) -> bytes:
+        """``m L R`` for wheel speeds [rad/s], rounded to whole counts per frame."""
+        return self.encode_motor_counts(self.wheel_speed_to_counts_per_frame(left_rad_s),
+                                        self.wheel_speed_to_counts_per_frame(right_rad_s))
+
+    def quantize_wheel_speeds(
+            self, left_rad_s: float, right_rad_s: float) -> Tuple[float, float]:
+        """Return the speeds [rad/s] the ``m`` command for these targets asks for."""
+        return (self.counts_per_frame_to_wheel_speed(
+                    self.wheel_speed_to_counts_per_frame(left_rad_s)),
+                self.counts_per_frame_to_wheel_speed(
+                    self.wheel_speed_to_counts_per_frame(right_rad_s)))
+
+    def encode_stop(self) -> bytes:
+        """``m 0 0``: stop and reset the PID."""
+        return self.encode_motor_counts(0, 0)
+
+    def encode_pid_gains(self, kp: int, kd: int, ki: int, ko: int) -> bytes:
+        """``u Kp:Kd:Ki:Ko``: PID gains (integers, as the firmware parses them)."""
+        gains = (kp, kd, ki, ko)
+        for value in gains:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError(f'PID gains must be ints, got {gains!r}')
+            if not _ARG_MIN <= value <= _ARG_MAX:
+                raise CommandOutOfRange(f'PID gain {value} outside the firmware int range')
+        return b'u ' + ':'.join(str(g) for g in gains).encode('ascii') + b'\r'
+
+    # -- replies -------------------------------------------------------------------
+
+    def new_framer(self) -> ReplyFramer:
+        r"""Return a framer for ``\r\n``-terminated reply lines."""
+        return ReplyFramer(max_line=64)
+
+    def _body(self, frame: bytes) -> bytes:
+        """Check the terminator and the ``Invalid Command`` reply, return the line body."""
+        if not frame.endswith(b'\r\n'):
+            raise MalformedReply(f'partial or unterminated reply line {frame!r}')
+        body = frame[:-2]
+        if body == self.INVALID_COMMAND:
+            raise InvalidCommandReply('the board answered "Invalid Command"')
+        if b'\r' in body or b'\n' in body:
+            raise MalformedReply(f'stray line break inside reply {frame!r}')
+        return body
+
+    @staticmethod
+    def _parse_int(field: bytes, frame: bytes) -> int:
+        if not _INT_RE.match(field):
+            raise MalformedReply(f'not an integer field {field!r} in reply {frame!r}')
+        return int(field)
+
+    def parse_encoders(self, frame: bytes) -> Tuple[int, int]:
+        r"""Parse ``<left> <right>\r\n`` into (left, right), signed 32-bit counts."""
+        body = self._body(frame)
+        fields = body.split(b' ')
+        if len(fields) != 2:
+            raise MalformedReply(
+                f'encoder reply needs 2 fields separated by one space, got {frame!r}')
+        left, right = (self._parse_int(f, frame) for f in fields)
+        for value in (left, right):
+            if not _COUNTER_MIN <= value <= _COUNTER_MAX:
+                raise MalformedReply(f'encoder count {value} outside the 32-bit range')
+        return left, right
+
+    def parse_ack(self, frame: bytes) -> None:
+        r"""Parse ``OK\r\n`` (the reply to ``m``, ``r``, ``u``)."""
+        body = self._body(frame)
+        if body != self.OK:
+            raise MalformedReply(f'expected OK, got {frame!r}')
+
+    def parse_ping(self, frame: bytes) -> int:
+        r"""Parse ``<baud>\r\n`` into the baud rate."""
+        body = self._body(frame)
+        value = self._parse_int(body, frame)
+        if value <= 0:
+            raise MalformedReply(f'baud rate must be positive, got {frame!r}')
+        return value
