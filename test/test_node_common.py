@@ -59,7 +59,7 @@ def test_bad_values_raise_with_the_name_and_value(ros, overrides, fragment):
 
 
 def test_int_given_for_float_is_accepted():
-    """YAML's `1` for a float parameter is taken as 1.0, not a type error."""
+    """Take YAML's `1` for a float parameter is taken as 1.0, not a type error."""
     spec = ParamSpec('gain', 1.5, 'A gain', min_value=0.0, max_value=10.0)
     assert validate_value(spec, 2) == 2.0 and isinstance(validate_value(spec, 2), float)
     with pytest.raises(ParameterError):

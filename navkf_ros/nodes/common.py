@@ -68,6 +68,11 @@ class ParamSpec:
         Allowed values (None for any).
     check:
         Extra validation: returns an error text, or None when the value is fine.
+    exclusive_min:
+        ``min_value`` itself is not allowed.
+    read_only:
+        False for the few parameters a node accepts changes of at run time (it then
+        validates them in its own on-set-parameters callback).
 
     """
 
@@ -80,9 +85,10 @@ class ParamSpec:
     choices: Optional[Sequence[Any]] = None
     check: Optional[Callable[[Any], Optional[str]]] = None
     exclusive_min: bool = False
+    read_only: bool = True
 
     def descriptor(self) -> ParameterDescriptor:
-        """Build the ROS ParameterDescriptor (read-only, dynamic typing off)."""
+        """Build the ROS ParameterDescriptor (description, unit, range, read-only)."""
         text = self.description + (f' [{self.unit}]' if self.unit else '')
         constraints = []
         if self.min_value is not None or self.max_value is not None:
@@ -93,7 +99,7 @@ class ParamSpec:
         if self.choices is not None:
             constraints.append('one of ' + ', '.join(repr(c) for c in self.choices))
         desc = ParameterDescriptor(
-            name=self.name, description=text, read_only=True,
+            name=self.name, description=text, read_only=self.read_only,
             additional_constraints='; '.join(constraints), dynamic_typing=True)
         if isinstance(self.default, bool):
             return desc

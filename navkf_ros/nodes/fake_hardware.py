@@ -1,0 +1,311 @@
+"""
+fake_hardware: the robot, simulated, on two pseudo-terminals.
+
+Runs the simulator core in real time and puts the two devices on the wire at the byte
+level: a CruizCore R1001E stream (the gyro emulator) behind the symlink ``gyro_port`` and
+a ROSArduinoBridge motor board (the board emulator) behind ``motor_port``, so that
+``gyro_driver`` and ``motor_bridge`` run unmodified against it. Publishes the true pose
+on ``ground_truth/odom``.
+
+The device loop runs in its own thread at ``loop_rate`` (a real device does not wait for
+ROS callbacks); ROS only sees the ground-truth timer and the parameters. Fault injection
+is by parameters that may be changed at run time (``gyro_corrupt_rate``,
+``motor_corrupt_rate``, ``gyro_silent``, ``motor_silent``, ``gyro_connected``,
+``motor_connected``): a disconnected port is closed and its symlink removed, as a pulled
+USB adapter; reconnecting creates a new pty behind the same symlink.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import threading
+import time
+from typing import Any, Dict, List, Optional
+
+from nav_msgs.msg import Odometry
+from navkf_ros.core.simulator import (
+    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
+from navkf_ros.devices.cruizcore_emulator import CruizCoreEmulator, GyroErrorModel
+from navkf_ros.devices.faults import ByteCorrupter
+from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.io.pty_device import PtyDevice, PtyDeviceError
+from navkf_ros.nodes.common import (
+    declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, OK,
+    ParameterError, ParamSpec, run_node, validate_value, WARN)
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+_DEFAULT_ODOM = OdometryErrorModel()
+_DEFAULT_GYRO = GyroErrorModel()
+_DEFAULT_MOTOR = MotorModel()
+
+
+def _non_empty(value: Any) -> Optional[str]:
+    return 'must not be empty' if not str(value).strip() else None
+
+
+RUNTIME_SPECS = [
+    ParamSpec('gyro_corrupt_rate', 0.0, 'Probability that a gyro byte is corrupted',
+              min_value=0.0, max_value=1.0, read_only=False),
+    ParamSpec('motor_corrupt_rate', 0.0,
+              'Probability that a byte of a motor-board reply is corrupted',
+              min_value=0.0, max_value=1.0, read_only=False),
+    ParamSpec('gyro_silent', False, 'Gyro sends nothing while true', read_only=False),
+    ParamSpec('motor_silent', False, 'Motor board answers nothing while true',
+              read_only=False),
+    ParamSpec('gyro_connected', True,
+              'False closes the gyro pty and removes its link (a pulled cable)',
+              read_only=False),
+    ParamSpec('motor_connected', True,
+              'False closes the motor pty and removes its link (a pulled cable)',
+              read_only=False),
+]
+
+SPECS = geometry_specs() + frame_specs() + [
+    ParamSpec('gyro_port', '/tmp/navkf/gyro', 'Symlink created to the gyro pty',
+              check=_non_empty),
+    ParamSpec('motor_port', '/tmp/navkf/motor', 'Symlink created to the motor-board pty',
+              check=_non_empty),
+    ParamSpec('seed', 1, 'Seed of every random process (same seed, same errors)',
+              min_value=0),
+    ParamSpec('ticks_per_rev', 1320, 'Encoder counts per wheel revolution', 'counts',
+              min_value=1, max_value=10_000_000),
+    ParamSpec('pid_rate', 30.0, "Board firmware's PID rate", 'Hz',
+              min_value=1.0, max_value=1000.0),
+    ParamSpec('motor_baud', 57600, 'Baud the board reports for `b`', 'baud', min_value=1),
+    ParamSpec('motor_reply_latency', 0.002, 'Board reply latency', 's',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('gyro_rate_hz', 100, 'Gyro output rate at power-up', 'Hz',
+              choices=[25, 50, 100]),
+    ParamSpec('loop_rate', 500.0, 'Device loop rate (simulation advanced each pass)', 'Hz',
+              min_value=50.0, max_value=5000.0),
+    ParamSpec('sim_step', 0.001, 'Simulator internal integration step', 's',
+              min_value=1e-5, max_value=0.02),
+    ParamSpec('ground_truth_rate', 50.0, 'ground_truth/odom publication rate', 'Hz',
+              min_value=1.0, max_value=1000.0),
+    # Odometry error model (navkf_ros.core.simulator.OdometryErrorModel).
+    ParamSpec('e_d', _DEFAULT_ODOM.e_d, 'True right/left wheel diameter ratio (UMBmark E_d)',
+              min_value=0.5, max_value=2.0),
+    ParamSpec('e_b', _DEFAULT_ODOM.e_b, 'True/nominal wheelbase ratio (UMBmark E_b)',
+              min_value=0.5, max_value=2.0),
+    ParamSpec('radius_scale', _DEFAULT_ODOM.radius_scale,
+              'Mean true wheel radius / nominal', min_value=0.5, max_value=2.0),
+    ParamSpec('slip_variance', _DEFAULT_ODOM.slip_variance_m2_per_m,
+              "Variance of each wheel's ground travel noise per metre travelled", 'm^2/m',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('motor_time_constant', _DEFAULT_MOTOR.time_constant_s,
+              'Wheel speed loop first-order time constant', 's', min_value=0.0,
+              max_value=5.0),
+    ParamSpec('motor_max_accel', _DEFAULT_MOTOR.max_accel_rad_s2,
+              'Wheel acceleration limit of the motors', 'rad/s^2', min_value=0.0,
+              max_value=1e6, exclusive_min=True),
+    # Gyro error model (navkf_ros.devices.cruizcore_emulator.GyroErrorModel).
+    ParamSpec('gyro_bias', _DEFAULT_GYRO.bias_rad_s, 'Gyro turn-on bias', 'rad/s',
+              min_value=-1.0, max_value=1.0),
+    ParamSpec('gyro_bias_drift', _DEFAULT_GYRO.bias_drift_rad_s_per_sqrt_s,
+              'Gyro bias random walk', 'rad/s/sqrt(s)', min_value=0.0, max_value=1.0),
+    ParamSpec('gyro_noise', _DEFAULT_GYRO.rate_noise_std_rad_s,
+              'Gyro white rate noise (std per sample)', 'rad/s', min_value=0.0,
+              max_value=1.0),
+    ParamSpec('gyro_scale_error', _DEFAULT_GYRO.scale_factor_error,
+              'Gyro scale-factor error (0.005 = +0.5 %)', min_value=-0.5, max_value=0.5),
+] + RUNTIME_SPECS
+
+
+class _Port:
+    """One emulated device behind a pty: its link, its emulator and its faults."""
+
+    def __init__(self, name: str, link_path: str, corrupter: ByteCorrupter) -> None:
+        self.name = name
+        self.device = PtyDevice(link_path)
+        self.corrupter = corrupter
+        self.bytes_out = 0
+        self.bytes_in = 0
+        self.losses = 0
+
+    def set_connected(self, connected: bool) -> None:
+        if connected and not self.device.is_open:
+            self.device.reappear()
+        elif not connected and self.device.is_open:
+            self.device.vanish()
+            self.losses += 1
+
+    def send(self, data: bytes) -> None:
+        if data and self.device.is_open:
+            self.bytes_out += self.device.write(self.corrupter.apply(data))
+
+    def receive(self) -> bytes:
+        data = self.device.read()
+        self.bytes_in += len(data)
+        return data
+
+
+class FakeHardware(Node):
+    """The simulated robot: simulator core + gyro and motor-board emulators on ptys."""
+
+    def __init__(self) -> None:
+        super().__init__('fake_hardware')
+        self.p = declare_parameters(self, SPECS)
+        p = self.p
+        self._lock = threading.Lock()
+        try:
+            geometry = RobotGeometry(p['wheel_radius'], p['wheel_separation'],
+                                     p['ticks_per_rev'])
+            errors = OdometryErrorModel(p['e_d'], p['e_b'], p['radius_scale'],
+                                        p['slip_variance'])
+            motor = MotorModel(p['motor_time_constant'], p['motor_max_accel'])
+            gyro_errors = GyroErrorModel(p['gyro_bias'], p['gyro_bias_drift'],
+                                         p['gyro_noise'], p['gyro_scale_error'])
+            self.sim = RobotSimulator(geometry, motor, errors, seed=p['seed'],
+                                      step_s=p['sim_step'])
+            self.gyro = CruizCoreEmulator(gyro_errors, rate_hz=p['gyro_rate_hz'],
+                                          seed=p['seed'])
+            self.board = MotorBoardEmulator(
+                self.sim, p['ticks_per_rev'], pid_rate_hz=p['pid_rate'],
+                reply_latency_s=p['motor_reply_latency'], baud=p['motor_baud'],
+                seed=p['seed'])
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        try:
+            self.gyro_port = _Port('gyro', p['gyro_port'],
+                                   ByteCorrupter(p['gyro_corrupt_rate'], p['seed'] + 101))
+            self.motor_port = _Port('motor', p['motor_port'],
+                                    ByteCorrupter(p['motor_corrupt_rate'], p['seed'] + 202))
+        except (OSError, PtyDeviceError) as exc:
+            self.close()
+            raise ParameterError(f'cannot create the device links: {exc}') from exc
+        self._apply_runtime({s.name: p[s.name] for s in RUNTIME_SPECS})
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._gt_pub = self.create_publisher(Odometry, 'ground_truth/odom', 10)
+        self.create_timer(1.0 / p['ground_truth_rate'], self._publish_ground_truth)
+        self._diag = DiagnosticsPublisher(self, hardware_id='fake_hardware')
+        self._diag.add('devices', self._diag_status)
+        self._running = True
+        self._loop_error: Optional[str] = None
+        self._thread = threading.Thread(target=self._device_loop, name='devices', daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"gyro on {p['gyro_port']} -> {self.gyro_port.device.slave_name}, "
+            f"motor board on {p['motor_port']} -> {self.motor_port.device.slave_name}, "
+            f"seed {p['seed']}")
+
+    # -- faults ---------------------------------------------------------------------
+    def _apply_runtime(self, values: Dict[str, Any]) -> None:
+        with self._lock:
+            if 'gyro_corrupt_rate' in values:
+                self.gyro_port.corrupter.rate = values['gyro_corrupt_rate']
+            if 'motor_corrupt_rate' in values:
+                self.motor_port.corrupter.rate = values['motor_corrupt_rate']
+            if 'gyro_silent' in values:
+                self.gyro.silent = values['gyro_silent']
+            if 'motor_silent' in values:
+                self.board.no_reply = values['motor_silent']
+            if 'gyro_connected' in values:
+                self.gyro_port.set_connected(values['gyro_connected'])
+            if 'motor_connected' in values:
+                self.motor_port.set_connected(values['motor_connected'])
+
+    def _on_set_parameters(self, params: List[Any]) -> SetParametersResult:
+        runtime = {s.name: s for s in RUNTIME_SPECS}
+        values = {}
+        for param in params:
+            spec = runtime.get(param.name)
+            if spec is None:
+                return SetParametersResult(
+                    successful=False, reason=f'{param.name} cannot change at run time')
+            try:
+                values[param.name] = validate_value(spec, param.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        self._apply_runtime(values)
+        for name, value in values.items():
+            self.get_logger().warning(f'fault injection: {name} = {value}')
+        return SetParametersResult(successful=True)
+
+    # -- the device loop ------------------------------------------------------------
+    def _device_loop(self) -> None:
+        period = 1.0 / self.p['loop_rate']
+        t0 = time.monotonic()
+        try:
+            while self._running:
+                fds = [port.device.fileno() for port in (self.gyro_port, self.motor_port)
+                       if port.device.is_open]
+                with self._lock:
+                    t = time.monotonic() - t0
+                    self._service(t)
+                try:
+                    select.select(fds, [], [], period)
+                except (OSError, ValueError):
+                    time.sleep(period)  # a port vanished between the lists
+        except Exception as exc:  # noqa: B902 - report any simulator fault, then stop
+            self._loop_error = repr(exc)
+            self.get_logger().error(f'device loop stopped: {exc!r}')
+
+    def _service(self, t: float) -> None:
+        sim = self.sim
+        yaw_before, t_before = sim.gyro_truth.yaw_rad, sim.time_s
+        if t > t_before:
+            sim.advance(t - t_before)
+        # The mean rate over this pass (the yaw change), not the last 1 ms step's rate,
+        # which carries the slip jitter of a single step.
+        dt = sim.time_s - t_before
+        yaw_rate = (sim.gyro_truth.yaw_rad - yaw_before) / dt if dt > 0.0 else 0.0
+        command = self.motor_port.receive()
+        if command:
+            self.board.feed(command, t)
+        self.motor_port.send(self.board.tick(t))
+        host = self.gyro_port.receive()
+        if host:
+            self.gyro.feed(host, t)
+        self.gyro_port.send(self.gyro.step(t, yaw_rate))
+
+    # -- ROS side -------------------------------------------------------------------
+    def _publish_ground_truth(self) -> None:
+        with self._lock:
+            pose = self.sim.pose
+            v, w = self.sim.twist
+        msg = Odometry()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.p['odom_frame']
+        msg.child_frame_id = self.p['base_frame']
+        msg.pose.pose.position.x = pose.x
+        msg.pose.pose.position.y = pose.y
+        msg.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
+        msg.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
+        msg.twist.twist.linear.x = v
+        msg.twist.twist.angular.z = w
+        self._gt_pub.publish(msg)
+
+    def _diag_status(self):
+        with self._lock:
+            values = {
+                'sim_time_s': self.sim.time_s,
+                'gyro_packets_sent': self.gyro.packets_sent,
+                'gyro_bytes_corrupted': self.gyro_port.corrupter.corrupted,
+                'gyro_connected': self.gyro_port.device.is_open,
+                'motor_commands_received': self.board.commands_received,
+                'motor_bytes_corrupted': self.motor_port.corrupter.corrupted,
+                'motor_connected': self.motor_port.device.is_open,
+                'motor_auto_stops': self.board.auto_stops,
+            }
+        if self._loop_error:
+            return WARN, f'device loop stopped: {self._loop_error}', values
+        return OK, 'simulating', values
+
+    def close(self) -> None:
+        """Stop the device loop and remove both links."""
+        self._running = False
+        thread = getattr(self, '_thread', None)
+        if thread is not None:
+            thread.join(timeout=2.0)
+        for name in ('gyro_port', 'motor_port'):
+            port = getattr(self, name, None)
+            if port is not None:
+                port.device.close()
+
+
+def main(args=None) -> int:
+    """Run the fake_hardware node."""
+    return run_node(FakeHardware, args)

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Bring up the whole system on the fake hardware: the simulated robot on two
+# pseudo-terminals, both drivers, the estimator and the controller, as separate
+# processes talking over DDS. No launch files, no ros2 CLI needed.
+#
+#   bash scripts/bringup_fake.sh [--params FILE] [--log-dir DIR] [--timeout S] [--no-controller]
+#
+#   --params FILE    params file for every node (default: params/fake_hardware.yaml)
+#   --log-dir DIR    where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
+#   --timeout S      how long each node may take to come up (default 30)
+#   --no-controller  do not start quadratic_controller
+#
+# Needs the package built and sourced (source .ws/activate.sh, or install/setup.bash).
+# Then send a goal from another shell: send_goal 2.0 1.0 45 --wait
+set -u
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+# shellcheck source=scripts/bringup_lib.sh
+. "$here/bringup_lib.sh"
+
+params="$here/../params/fake_hardware.yaml"
+timeout=30
+controller=1
+while [ "$#" -gt 0 ]; do
+    case "$1" in
+        -h|--help) navkf_usage "$0"; exit 0 ;;
+        --params) params="${2:?--params needs a file}"; shift 2 ;;
+        --log-dir) NAVKF_LOG_DIR="${2:?--log-dir needs a folder}"; shift 2 ;;
+        --timeout) timeout="${2:?--timeout needs seconds}"; shift 2 ;;
+        --no-controller) controller=0; shift ;;
+        *) echo "bringup_fake.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+    esac
+done
+[ -f "$params" ] || { echo "bringup_fake.sh: params file '$params' not found" >&2; exit 2; }
+params="$(cd "$(dirname "$params")" && pwd)/$(basename "$params")"
+
+navkf_setup
+navkf_log "params: $params"
+navkf_start fake_hardware fake_hardware "$params"
+navkf_wait_up fake_hardware "$timeout" ground_truth/odom
+navkf_start gyro_driver gyro_driver "$params"
+navkf_wait_up gyro_driver "$timeout" imu/data
+navkf_start motor_bridge motor_bridge "$params"
+navkf_wait_up motor_bridge "$timeout" joint_states
+navkf_start ekf_node ekf_node "$params"
+navkf_wait_up ekf_node "$timeout" odom
+if [ "$controller" -eq 1 ]; then
+    navkf_start quadratic_controller quadratic_controller "$params"
+    navkf_wait_up quadratic_controller "$timeout" wheel_commands
+fi
+navkf_watch

@@ -1,0 +1,164 @@
+#!/usr/bin/env bash
+# Shared body of the bring-up scripts (sourced by bringup_fake.sh and bringup_robot.sh).
+#
+# Starts the nodes one after another, each with the params file, waits until each one's
+# topics have a publisher, writes each node's output to <log dir>/<node>.log, and then
+# watches them: Ctrl-C / SIGTERM stops everything (exit 0); a node that dies stops the
+# rest and the script exits 1 naming it. A second copy on the same ROS_DOMAIN_ID is
+# refused (lock file in ${TMPDIR:-/tmp}).
+
+navkf_pids=()
+navkf_names=()
+navkf_stopping=0
+
+navkf_log() { printf 'navkf bring-up: %s\n' "$*"; }
+navkf_die() { printf 'navkf bring-up: ERROR: %s\n' "$*" >&2; navkf_stop_all; exit 1; }
+
+# Set NAVKF_CMD to the command of a node: `ros2 run` where the CLI exists, else the
+# installed executable found through AMENT_PREFIX_PATH.
+navkf_command() {
+    local exe="$1" prefix
+    if command -v ros2 >/dev/null 2>&1; then
+        NAVKF_CMD=(ros2 run navkf_ros "$exe")
+        return 0
+    fi
+    local -a prefixes
+    IFS=':' read -r -a prefixes <<<"${AMENT_PREFIX_PATH:-}"
+    for prefix in "${prefixes[@]}"; do
+        if [ -x "$prefix/lib/navkf_ros/$exe" ]; then
+            NAVKF_CMD=("$prefix/lib/navkf_ros/$exe")
+            return 0
+        fi
+    done
+    return 1
+}
+
+# Print a script's leading comment block (its --help).
+navkf_usage() {
+    awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$1"
+}
+
+navkf_lock() {
+    local lock="${TMPDIR:-/tmp}/navkf_bringup_domain${ROS_DOMAIN_ID:-0}.lock"
+    if [ -f "$lock" ]; then
+        local other
+        other="$(cat "$lock" 2>/dev/null || true)"
+        if [ -n "$other" ] && kill -0 "$other" 2>/dev/null; then
+            printf 'navkf bring-up: ERROR: another bring-up (pid %s) runs on ROS_DOMAIN_ID=%s; stop it first (lock %s)\n' \
+                "$other" "${ROS_DOMAIN_ID:-0}" "$lock" >&2
+            exit 1
+        fi
+    fi
+    printf '%s\n' "$$" > "$lock"
+    NAVKF_LOCK="$lock"
+}
+
+navkf_unlock() {
+    if [ -n "${NAVKF_LOCK:-}" ] && [ "$(cat "$NAVKF_LOCK" 2>/dev/null)" = "$$" ]; then
+        rm -f "$NAVKF_LOCK"
+    fi
+}
+
+# navkf_start NAME EXECUTABLE PARAMS_FILE [extra ros args...]
+navkf_start() {
+    local name="$1" exe="$2" params="$3"
+    shift 3
+    navkf_command "$exe" || navkf_die "executable '$exe' not found (source the workspace's install/setup.bash)"
+    local log="$NAVKF_LOG_DIR/$name.log"
+    "${NAVKF_CMD[@]}" --ros-args --params-file "$params" "$@" >"$log" 2>&1 </dev/null &
+    navkf_pids+=("$!")
+    navkf_names+=("$name")
+    navkf_log "started $name (pid $!), log: $log"
+}
+
+# navkf_wait_up NAME TIMEOUT TOPIC...: wait for the node's topics, fail if it died.
+navkf_wait_up() {
+    local name="$1" timeout="$2"
+    shift 2
+    local idx=$((${#navkf_pids[@]} - 1))
+    local pid="${navkf_pids[$idx]}"
+    python3 -m navkf_ros.tools.wait_topics --timeout "$timeout" "$@" \
+        >>"$NAVKF_LOG_DIR/bringup_wait.log" 2>&1 &
+    local waiter=$!
+    while kill -0 "$waiter" 2>/dev/null; do
+        if ! kill -0 "$pid" 2>/dev/null; then
+            kill "$waiter" 2>/dev/null || true
+            wait "$pid" 2>/dev/null
+            local code=$?
+            navkf_tail "$name"
+            navkf_die "node $name died at start (exit code $code); see $NAVKF_LOG_DIR/$name.log"
+        fi
+        sleep 0.2
+    done
+    if ! wait "$waiter"; then
+        navkf_tail "$name"
+        navkf_die "node $name did not come up within ${timeout}s (no publisher on $*)"
+    fi
+    navkf_log "$name is up ($*)"
+}
+
+navkf_tail() {
+    local log="$NAVKF_LOG_DIR/$1.log"
+    [ -f "$log" ] && tail -n 5 "$log" | sed "s/^/  [$1] /" >&2
+    return 0
+}
+
+navkf_stop_all() {
+    [ "$navkf_stopping" -eq 1 ] && return 0
+    navkf_stopping=1
+    local i
+    # Reverse order: the controller first, the hardware last.
+    for ((i = ${#navkf_pids[@]} - 1; i >= 0; i--)); do
+        kill -INT "${navkf_pids[$i]}" 2>/dev/null || true
+    done
+    local waited=0
+    while [ "$waited" -lt 50 ]; do
+        local alive=0
+        for i in "${!navkf_pids[@]}"; do
+            kill -0 "${navkf_pids[$i]}" 2>/dev/null && alive=1
+        done
+        [ "$alive" -eq 0 ] && break
+        sleep 0.1
+        waited=$((waited + 1))
+    done
+    for i in "${!navkf_pids[@]}"; do
+        if kill -0 "${navkf_pids[$i]}" 2>/dev/null; then
+            navkf_log "${navkf_names[$i]} did not stop in 5 s: killing it"
+            kill -KILL "${navkf_pids[$i]}" 2>/dev/null || true
+        fi
+    done
+    wait 2>/dev/null || true
+    navkf_unlock
+}
+
+navkf_on_signal() {
+    navkf_log "stopping all nodes"
+    navkf_stop_all
+    exit 0
+}
+
+# Watch the running nodes until one dies (exit 1 naming it) or a signal stops us.
+navkf_watch() {
+    navkf_log "all nodes up; Ctrl-C stops them (logs in $NAVKF_LOG_DIR)"
+    while true; do
+        local i
+        for i in "${!navkf_pids[@]}"; do
+            if ! kill -0 "${navkf_pids[$i]}" 2>/dev/null; then
+                wait "${navkf_pids[$i]}" 2>/dev/null
+                local code=$?
+                navkf_tail "${navkf_names[$i]}"
+                navkf_die "node ${navkf_names[$i]} died (exit code $code); stopping the others"
+            fi
+        done
+        sleep 0.5
+    done
+}
+
+navkf_setup() {
+    NAVKF_LOG_DIR="${NAVKF_LOG_DIR:-${TMPDIR:-/tmp}/navkf_logs/$(date +%Y%m%d-%H%M%S)-$$}"
+    mkdir -p "$NAVKF_LOG_DIR"
+    navkf_lock
+    trap navkf_on_signal INT TERM
+    trap navkf_unlock EXIT
+    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+}

@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Bring up the real robot: motor_bridge and gyro_driver on the serial ports, the
+# estimator and the controller, as separate processes. No launch files needed; uses
+# `ros2 run` where the ros2 CLI exists, else the installed executables.
+#
+#   bash scripts/bringup_robot.sh [--params FILE] [--gyro-port DEV] [--motor-port DEV]
+#                                 [--log-dir DIR] [--timeout S] [--no-controller]
+#
+#   --params FILE      params file for every node (default: params/robot.yaml)
+#   --gyro-port DEV    overrides gyro_driver's `port` from the params file
+#   --motor-port DEV   overrides motor_bridge's `port` from the params file
+#   --log-dir DIR      where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
+#   --timeout S        how long each node may take to come up (default 30)
+#   --no-controller    do not start quadratic_controller
+#
+# Then click "2D Goal Pose" in RViz (fixed frame odom), or: send_goal 1.0 0.0 0 --wait
+set -u
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+# shellcheck source=scripts/bringup_lib.sh
+. "$here/bringup_lib.sh"
+
+params="$here/../params/robot.yaml"
+timeout=30
+controller=1
+gyro_port=''
+motor_port=''
+while [ "$#" -gt 0 ]; do
+    case "$1" in
+        -h|--help) navkf_usage "$0"; exit 0 ;;
+        --params) params="${2:?--params needs a file}"; shift 2 ;;
+        --gyro-port) gyro_port="${2:?--gyro-port needs a device}"; shift 2 ;;
+        --motor-port) motor_port="${2:?--motor-port needs a device}"; shift 2 ;;
+        --log-dir) NAVKF_LOG_DIR="${2:?--log-dir needs a folder}"; shift 2 ;;
+        --timeout) timeout="${2:?--timeout needs seconds}"; shift 2 ;;
+        --no-controller) controller=0; shift ;;
+        *) echo "bringup_robot.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
+    esac
+done
+[ -f "$params" ] || { echo "bringup_robot.sh: params file '$params' not found" >&2; exit 2; }
+params="$(cd "$(dirname "$params")" && pwd)/$(basename "$params")"
+
+gyro_args=()
+motor_args=()
+[ -n "$gyro_port" ] && gyro_args=(-p "port:=$gyro_port")
+[ -n "$motor_port" ] && motor_args=(-p "port:=$motor_port")
+
+navkf_setup
+navkf_log "params: $params"
+navkf_start gyro_driver gyro_driver "$params" "${gyro_args[@]}"
+navkf_wait_up gyro_driver "$timeout" imu/data
+navkf_start motor_bridge motor_bridge "$params" "${motor_args[@]}"
+navkf_wait_up motor_bridge "$timeout" joint_states
+navkf_start ekf_node ekf_node "$params"
+navkf_wait_up ekf_node "$timeout" odom
+if [ "$controller" -eq 1 ]; then
+    navkf_start quadratic_controller quadratic_controller "$params"
+    navkf_wait_up quadratic_controller "$timeout" wheel_commands
+fi
+navkf_watch
