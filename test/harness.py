@@ -165,7 +165,8 @@ class NodeProcess:
 
     def output(self) -> str:
         """Everything the process printed so far."""
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         with open(self.log_path, 'r', errors='replace') as fh:
             return fh.read()
 
