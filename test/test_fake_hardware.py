@@ -5,13 +5,12 @@ import time
 
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry
+from navkf_ros.devices.cruizcore import CruizCoreParser
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import serial
-
-from navkf_ros.devices.cruizcore import CruizCoreParser
 
 
 def start(domain_id, scratch, **params):
