@@ -13,29 +13,17 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
+from navkf_ros.tools.launcher import executable_command
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-
-# Executable name -> module with main(), for running from a source tree (no colcon
-# install on the path). With an install, the installed console scripts are used.
-EXECUTABLE_MODULES = {
-    'gyro_driver': 'navkf_ros.nodes.gyro_driver',
-    'motor_bridge': 'navkf_ros.nodes.motor_bridge',
-    'ekf_node': 'navkf_ros.nodes.ekf_node',
-    'quadratic_controller': 'navkf_ros.nodes.quadratic_controller',
-    'fake_hardware': 'navkf_ros.nodes.fake_hardware',
-    'send_goal': 'navkf_ros.tools.send_goal',
-    'navkf_bench': 'navkf_ros.bench.cli',
-}
 
 _domain_counter = itertools.count()
 
@@ -60,26 +48,6 @@ def ros_env(domain_id: int, extra: Optional[Dict[str, str]] = None) -> Dict[str,
     if extra:
         env.update(extra)
     return env
-
-
-def executable_command(name: str) -> List[str]:
-    """
-    Return the command line that starts executable ``name``.
-
-    Prefers the colcon-installed console script (what ``ros2 run`` would start); falls
-    back to ``python -c`` on the module when the package is not installed.
-    """
-    try:
-        from ament_index_python.packages import get_package_prefix
-        prefix = get_package_prefix('navkf_ros')
-        path = os.path.join(prefix, 'lib', 'navkf_ros', name)
-        if os.access(path, os.X_OK):
-            return [path]
-    except (ImportError, LookupError, ValueError):
-        pass
-    module = EXECUTABLE_MODULES[name]
-    return [sys.executable, '-c',
-            f'import sys; from {module} import main; sys.exit(main())']
 
 
 def ros_args(params: Optional[Dict[str, Any]] = None,
