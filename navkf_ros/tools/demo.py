@@ -1,0 +1,180 @@
+"""
+The demo's client: send one goal to the running system, wait, and report the errors.
+
+    python3 -m navkf_ros.tools.demo [--goal X Y YAW_DEG] [--plot FILE.png] [--timeout S]
+
+Expects the fake-hardware system to be up (``scripts/demo.sh`` starts it). It records
+``ground_truth/odom``, ``odom`` and every estimator's comparison topic ``odom/<mode>``,
+publishes the goal on ``goal_pose``, waits for the controller's SUCCEEDED, then prints a
+markdown table: the controller's final error (ground truth against the goal) and each
+estimator's final error (its estimate against ground truth). Exit code 0 only when the
+robot arrived.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from typing import Dict, List, Optional, Tuple
+
+from action_msgs.msg import GoalStatus
+from nav_msgs.msg import Odometry
+from navkf_ros.core.kinematics import wrap_angle
+from navkf_ros.tools.send_goal import goal_message
+import rclpy
+from rclpy.node import Node
+
+ESTIMATORS = ('encoder', 'gyro', 'gyrodometry', 'kf', 'ekf')
+
+Sample = Tuple[float, float, float]  # x [m], y [m], yaw [rad]
+
+
+def yaw_of(msg: Odometry) -> float:
+    """Return the yaw of an Odometry message's orientation [rad]."""
+    q = msg.pose.pose.orientation
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def sample_of(msg: Odometry) -> Sample:
+    """Return (x, y, yaw) of an Odometry message."""
+    return msg.pose.pose.position.x, msg.pose.pose.position.y, yaw_of(msg)
+
+
+def error_row(name: str, estimate: Sample, reference: Sample) -> str:
+    """Format one table row: position error [cm] and heading error [deg]."""
+    d_pos = math.hypot(estimate[0] - reference[0], estimate[1] - reference[1])
+    d_yaw = wrap_angle(estimate[2] - reference[2])
+    return f'| {name} | {100.0 * d_pos:.2f} | {math.degrees(abs(d_yaw)):.2f} |'
+
+
+class DemoClient(Node):
+    """Records the trajectories and the goal status."""
+
+    def __init__(self, status_topic: str) -> None:
+        super().__init__('navkf_demo')
+        self.tracks: Dict[str, List[Sample]] = {'truth': []}
+        self.create_subscription(Odometry, 'ground_truth/odom',
+                                 lambda m: self.tracks['truth'].append(sample_of(m)), 50)
+        self.create_subscription(Odometry, 'odom', self._recorder('odom'), 50)
+        for mode in ESTIMATORS:
+            self.create_subscription(Odometry, f'odom/{mode}', self._recorder(mode), 50)
+        self.statuses: List[GoalStatus] = []
+        self.create_subscription(GoalStatus, status_topic, self.statuses.append, 10)
+        self.goal_pub = self.create_publisher(type(goal_message(0, 0, 0, 'odom')),
+                                              'goal_pose', 10)
+
+    def _recorder(self, name: str):
+        track: List[Sample] = []
+        self.tracks[name] = track
+        return lambda m: track.append(sample_of(m))
+
+    def terminal_status(self) -> Optional[int]:
+        """Return SUCCEEDED/ABORTED/CANCELED once the controller reported it."""
+        for status in self.statuses:
+            if status.status in (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED,
+                                 GoalStatus.STATUS_CANCELED):
+                return status.status
+        return None
+
+
+def plot(tracks: Dict[str, List[Sample]], goal: Sample, path: str) -> None:
+    """Draw the true and estimated trajectories to a PNG file."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(7, 7))
+    for name, track in tracks.items():
+        if not track:
+            continue
+        xs, ys = [s[0] for s in track], [s[1] for s in track]
+        if name == 'truth':
+            style = {'color': 'k', 'linewidth': 2.5, 'label': 'ground truth'}
+        else:
+            style = {'linewidth': 1.2, 'label': name}
+        ax.plot(xs, ys, **style)
+    ax.plot([goal[0]], [goal[1]], 'r*', markersize=14, label='goal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title('navkf_ros demo: true and estimated trajectories')
+    ax.axis('equal')
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best')
+    fig.savefig(path, dpi=110, bbox_inches='tight')
+    plt.close(fig)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Entry point of the demo client."""
+    parser = argparse.ArgumentParser(prog='navkf_demo', description=__doc__.strip(),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--goal', nargs=3, type=float, default=[10.0, 10.0, 45.0],
+                        metavar=('X', 'Y', 'YAW_DEG'),
+                        help="goal pose (default: the paper's second goal 10 10 45)")
+    parser.add_argument('--plot', default='', help='write the trajectories to this PNG')
+    parser.add_argument('--timeout', type=float, default=300.0, help='seconds (default 300)')
+    parser.add_argument('--status-topic', default='quadratic_controller/goal_status')
+    args = parser.parse_args(argv)
+    goal = (args.goal[0], args.goal[1], math.radians(args.goal[2]))
+
+    rclpy.init(args=['navkf_demo'])
+    node = DemoClient(args.status_topic)
+    try:
+        deadline = time.monotonic() + 20.0
+        while node.goal_pub.get_subscription_count() == 0 or not node.tracks['truth']:
+            if time.monotonic() > deadline:
+                print('demo: the system is not up (no controller or no ground truth)',
+                      file=sys.stderr)
+                return 1
+            rclpy.spin_once(node, timeout_sec=0.05)
+        msg = goal_message(args.goal[0], args.goal[1], args.goal[2], 'odom')
+        msg.header.stamp = node.get_clock().now().to_msg()
+        node.goal_pub.publish(msg)
+        print(f'demo: goal ({args.goal[0]:g} m, {args.goal[1]:g} m, {args.goal[2]:g} deg) '
+              'sent; waiting for arrival', flush=True)
+        started = time.monotonic()
+        next_report = started + 10.0
+        while node.terminal_status() is None:
+            if time.monotonic() - started > args.timeout:
+                print(f'demo: no arrival after {args.timeout:.0f} s', file=sys.stderr)
+                return 1
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if time.monotonic() > next_report and node.tracks['truth']:
+                x, y, _ = node.tracks['truth'][-1]
+                print(f'demo: t={time.monotonic() - started:5.1f} s  true position '
+                      f'({x:6.2f}, {y:6.2f}) m', flush=True)
+                next_report += 10.0
+        # Let the last messages after the stop arrive.
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        status = node.terminal_status()
+        elapsed = time.monotonic() - started
+        truth = node.tracks['truth'][-1]
+        print()
+        print(f'Goal ({args.goal[0]:g} m, {args.goal[1]:g} m, {args.goal[2]:g} deg), '
+              f'{"SUCCEEDED" if status == GoalStatus.STATUS_SUCCEEDED else "NOT reached"} '
+              f'after {elapsed:.1f} s')
+        print()
+        print('| final error | position [cm] | heading [deg] |')
+        print('|---|---|---|')
+        print(error_row('controller (ground truth vs goal)', truth, goal))
+        for name in ESTIMATORS + ('odom',):
+            track = node.tracks.get(name) or []
+            if track:
+                label = 'odom (the ekf_node output)' if name == 'odom' else name
+                print(error_row(f'estimator {label} vs ground truth', track[-1], truth))
+        if args.plot:
+            plot({k: v for k, v in node.tracks.items() if k != 'odom'}, goal, args.plot)
+            print(f'\ndemo: trajectories written to {args.plot}')
+        return 0 if status == GoalStatus.STATUS_SUCCEEDED else 1
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
