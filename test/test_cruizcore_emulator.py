@@ -169,8 +169,9 @@ def test_corrupted_bytes_are_counted_by_the_parser():
     sent = emu.packets_sent
     assert sent == 1001
     assert parser.checksum_failures > 0
-    # About 8 % of packets carry a corrupted byte; the rest must all come through.
-    assert 0.85 * sent <= len(readings) < sent
+    # About 8 % of packets carry a corrupted byte (1 - 0.99 ** 8); the rest come through.
+    assert 0.04 * sent < emu.packets_hit < 0.12 * sent
+    assert len(readings) == sent - emu.packets_hit
 
 
 def test_dropped_bytes_and_silence():

@@ -25,7 +25,7 @@ from typing import Any, List, Mapping, Optional, Tuple
 
 from navkf_ros.devices.cruizcore import (
     ANGLE_LSB_DEG, CommandError, CommandScanner, decode_reading, encode_packet, GyroReading,
-    parse_mia, quantise_rate, RESET_BODY, SUPPORTED_RATES_HZ)
+    PACKET_SIZE, parse_mia, quantise_rate, RESET_BODY, SUPPORTED_RATES_HZ)
 
 __all__ = ['CruizCoreEmulator', 'GyroErrorModel', 'GyroReading', 'GyroSensorModel']
 
@@ -264,7 +264,9 @@ class CruizCoreEmulator:
         self.baud: Optional[int] = None
         self.fmt: Optional[str] = None
         self.last_reading: Optional[GyroReading] = None
+        #: Packets put on the line, and how many of them a fault (corrupt/drop) touched.
         self.packets_sent = 0
+        self.packets_hit = 0
 
     @staticmethod
     def _check_rate(rate_hz: int) -> None:
@@ -341,12 +343,17 @@ class CruizCoreEmulator:
         rnd = self._fault_rng.random
         randint = self._fault_rng.randint
         out = bytearray()
-        for b in data:
-            if self._drop_rate and rnd() < self._drop_rate:
-                continue
-            if self._corrupt_rate and rnd() < self._corrupt_rate:
-                b ^= randint(1, 255)
-            out.append(b)
+        for start in range(0, len(data), PACKET_SIZE):
+            hit = False
+            for b in data[start:start + PACKET_SIZE]:
+                if self._drop_rate and rnd() < self._drop_rate:
+                    hit = True
+                    continue
+                if self._corrupt_rate and rnd() < self._corrupt_rate:
+                    b ^= randint(1, 255)
+                    hit = True
+                out.append(b)
+            self.packets_hit += hit
         return bytes(out)
 
     def feed(self, data: bytes, t_s: float) -> None:

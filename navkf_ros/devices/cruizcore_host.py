@@ -1,0 +1,139 @@
+"""
+Host side of the CruizCore link, without I/O: bytes in, published-convention samples out.
+
+:class:`CruizCoreHost` is what the ``gyro_driver`` node does between reading the port and
+building messages: parse, apply the sign convention and scale, unwrap the device's
+angle into a continuous yaw, and stamp each sample with its arrival time. It is pure,
+so it is tested with the emulator's bytes and no ROS. :class:`Backoff` is the retry
+schedule the node uses when the port is missing or silent.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import List, NamedTuple, Optional
+
+from navkf_ros.core.kinematics import AngleUnwrapper
+from navkf_ros.devices.cruizcore import ANGLE_LSB_DEG, CruizCoreParser, GyroReading
+
+_NS = 1_000_000_000
+# When several packets arrive in one read, stamps never collide: at least this apart.
+_MIN_STAMP_STEP_NS = 1_000
+# A clock step back by more than this (e.g. a simulated clock restarting) re-bases stamps.
+_CLOCK_JUMP_BACK_NS = _NS
+
+
+class HostSample(NamedTuple):
+    """
+    One sample as the driver publishes it.
+
+    ``rate_rad_s`` and ``yaw_rad`` are in the published convention (counter-clockwise
+    positive when ``invert`` is true), scaled; ``yaw_rad`` is continuous across the
+    device's wrap. ``reading`` is the raw device sample (device convention).
+    """
+
+    stamp_ns: int
+    rate_rad_s: float
+    yaw_rad: float
+    reading: GyroReading
+
+
+class CruizCoreHost:
+    """
+    Parse the device stream and turn it into published-convention samples.
+
+    Parameters
+    ----------
+    rate_hz
+        The device's output rate; used to spread the stamps of packets that arrive in
+        one read (the last one gets the arrival time, each earlier one a period less).
+    invert
+        Negate the device's clockwise-positive values (REP 103 wants counter-clockwise).
+    scale
+        Factor applied to rate and yaw (a scale-factor correction; 1.0 for none).
+    angle_wrap_deg
+        The device angle wraps over ``[-angle_wrap_deg, angle_wrap_deg)``, i.e. with a
+        period of ``2 * angle_wrap_deg`` (180 for a +/-180 deg unit).
+
+    """
+
+    def __init__(self, rate_hz: float = 100.0, invert: bool = True, scale: float = 1.0,
+                 angle_wrap_deg: float = 180.0) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            raise ValueError(f'rate_hz must be positive, got {rate_hz!r}')
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise ValueError(f'scale must be positive, got {scale!r}')
+        if not (math.isfinite(angle_wrap_deg) and angle_wrap_deg >= 100 * ANGLE_LSB_DEG):
+            raise ValueError(f'angle_wrap_deg must be >= 1, got {angle_wrap_deg!r}')
+        self.parser = CruizCoreParser()
+        self._period_ns = int(round(_NS / rate_hz))
+        self._gain = (-1.0 if invert else 1.0) * scale
+        self._unwrapper = AngleUnwrapper(math.radians(2.0 * angle_wrap_deg))
+        self._last_stamp_ns: Optional[int] = None
+        self.last_arrival_ns: Optional[int] = None
+
+    @property
+    def period_ns(self) -> int:
+        """Return the nominal sample period [ns]."""
+        return self._period_ns
+
+    def reset_yaw(self) -> None:
+        """Restart the unwrapped yaw from the next device angle (after a device reset)."""
+        self._unwrapper.reset()
+
+    def reset_link(self) -> None:
+        """Drop a partial packet (after the port was reopened); yaw continuity is kept."""
+        self.parser.reset()
+
+    def process(self, data: bytes, arrival_ns: int) -> List[HostSample]:
+        """Feed bytes read at ``arrival_ns`` [ns]; return the samples they completed."""
+        readings = self.parser.feed(data)
+        if not readings:
+            return []
+        self.last_arrival_ns = arrival_ns
+        last = self._last_stamp_ns
+        if last is not None and arrival_ns < last - _CLOCK_JUMP_BACK_NS:
+            last = None
+        n = len(readings)
+        gain = self._gain
+        update = self._unwrapper.update
+        out: List[HostSample] = []
+        for i, r in enumerate(readings):
+            stamp = arrival_ns - (n - 1 - i) * self._period_ns
+            if last is not None and stamp < last + _MIN_STAMP_STEP_NS:
+                stamp = last + _MIN_STAMP_STEP_NS
+            last = stamp
+            out.append(HostSample(stamp, gain * r.rate_rad_s, gain * update(r.angle_rad), r))
+        self._last_stamp_ns = last
+        return out
+
+
+class Backoff:
+    """
+    Retry delays that double from ``initial_s`` up to ``max_s``; :meth:`reset` on success.
+
+    ``max_s`` bounds how long a recovered device waits to be noticed.
+    """
+
+    def __init__(self, initial_s: float = 0.1, max_s: float = 1.0, factor: float = 2.0) -> None:
+        if not (0.0 < initial_s <= max_s and factor >= 1.0):
+            raise ValueError(
+                f'need 0 < initial_s <= max_s and factor >= 1, got {initial_s}, {max_s}, '
+                f'{factor}')
+        self._initial_s = initial_s
+        self._max_s = max_s
+        self._factor = factor
+        self._next_s = initial_s
+        self.failures = 0
+
+    def next_delay(self) -> float:
+        """Count a failure and return how long to wait before the next attempt [s]."""
+        delay = self._next_s
+        self._next_s = min(self._max_s, self._next_s * self._factor)
+        self.failures += 1
+        return delay
+
+    def reset(self) -> None:
+        """Start again from ``initial_s`` (after a success)."""
+        self._next_s = self._initial_s
+        self.failures = 0

@@ -1,0 +1,338 @@
+"""
+``gyro_driver``: the CruizCore R1001E serial driver.
+
+Reads the device's 8-byte packet stream with pyserial from a timer (non-blocking: the
+port has ``timeout=0`` and each tick reads only what is waiting), and publishes
+
+* ``imu/data_raw`` (sensor_msgs/Imu): ``angular_velocity.z`` with its variance;
+  orientation and linear acceleration marked unknown (covariance[0] = -1);
+* ``imu/data``: the same plus the device's integrated yaw as orientation, unwrapped so
+  that it is continuous across the device's angle wrap;
+* ``/diagnostics`` at 1 Hz: packet rate, checksum failures, bytes skipped, resyncs,
+  reconnects, age of the last packet.
+
+Service ``~/reset`` (std_srvs/Trigger) sends ``$MIB,RESET*87``. When the port cannot be
+opened, vanishes or goes silent, the node says so once, retries with a backoff capped at
+1 s and resumes by itself. The protocol and its sign are documented in
+``navkf_ros/devices/cruizcore.py`` and the README.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Dict, List, Optional, Tuple
+
+from navkf_ros.devices.cruizcore import (
+    build_config, build_reset, SUPPORTED_BAUDS, SUPPORTED_RATES_HZ, TERMINATORS)
+from navkf_ros.devices.cruizcore_host import Backoff, CruizCoreHost, HostSample
+from navkf_ros.nodes.common import (
+    declare_parameters, DiagnosticsPublisher, ERROR, OK, ParamSpec, run_node, WARN)
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.time import Time
+from sensor_msgs.msg import Imu
+import serial
+from std_srvs.srv import Trigger
+
+#: Variance put on the axes a yaw-only gyro does not measure (x/y rate, roll/pitch).
+UNMEASURED_VARIANCE = 1e6
+#: No packet for this long is an ERROR in the diagnostics.
+NO_PACKET_ERROR_S = 0.5
+#: A packet rate below this fraction of ``rate_hz`` is a WARN.
+LOW_RATE_FRACTION = 0.8
+#: After ``~/reset`` the device pauses its output; silence then is expected, not an error.
+RESET_GRACE_S = 1.5
+#: Retry schedule when the port is missing or silent (the cap bounds recovery time).
+BACKOFF_INITIAL_S = 0.1
+BACKOFF_MAX_S = 1.0
+#: At most this many bytes are read per tick (a full pty/USB buffer is ~4 KiB).
+MAX_READ_BYTES = 16384
+
+
+def _non_empty(value: Any) -> Optional[str]:
+    return 'must not be empty (the serial device, e.g. /dev/ttyUSB0)' \
+        if not str(value).strip() else None
+
+
+PARAMS = [
+    ParamSpec('port', '/dev/ttyUSB0', 'Serial device of the gyro (a USB-serial adapter)',
+              check=_non_empty),
+    ParamSpec('baud', 115200, 'Serial baud rate, 8N1', 'baud', choices=list(SUPPORTED_BAUDS)),
+    ParamSpec('rate_hz', 100, "Device's output rate (and the rate sent by configure_device)",
+              'Hz', choices=list(SUPPORTED_RATES_HZ)),
+    ParamSpec('frame_id', 'imu_link', 'frame_id of the published Imu messages',
+              check=_non_empty),
+    ParamSpec('invert', True,
+              "Negate the device's clockwise-positive rate and angle (true gives REP 103 "
+              'counter-clockwise-positive yaw)'),
+    ParamSpec('scale', 1.0, 'Scale-factor correction applied to rate and yaw',
+              min_value=0.5, max_value=2.0),
+    ParamSpec('angle_wrap_deg', 180.0,
+              'The device angle wraps over [-angle_wrap_deg, angle_wrap_deg); the yaw is '
+              'unwrapped with period 2*angle_wrap_deg', 'deg', min_value=1.0,
+              max_value=327.68),
+    ParamSpec('yaw_rate_variance', math.radians(0.05) ** 2,
+              'Variance of angular_velocity.z (angular_velocity_covariance[8])', '(rad/s)^2',
+              min_value=0.0, exclusive_min=True, max_value=1.0),
+    ParamSpec('yaw_variance', math.radians(1.0) ** 2,
+              'Variance of the yaw in imu/data (orientation_covariance[8])', 'rad^2',
+              min_value=0.0, exclusive_min=True, max_value=10.0),
+    ParamSpec('configure_device', False,
+              'Send $MIA,I,B,<baud>,R,<rate_hz>,D,Y,N (integer format, stream on, not saved '
+              'to flash) each time the port is opened'),
+    ParamSpec('reset_on_start', False,
+              'Send $MIB,RESET when the port is first opened (the unit must be still)'),
+    ParamSpec('command_terminator', 'cr', "Bytes after a command's *hh checksum",
+              choices=sorted(TERMINATORS)),
+    ParamSpec('read_rate', 200.0, 'How often the port is read', 'Hz', min_value=10.0,
+              max_value=1000.0),
+    ParamSpec('reopen_timeout', 1.0,
+              'Reopen the port when no byte arrived for this long (catches a device that '
+              'was replaced behind the same path)', 's', min_value=0.1, max_value=60.0),
+]
+
+
+class GyroDriver(Node):
+    """The CruizCore gyro driver node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('gyro_driver')
+        p = declare_parameters(self, PARAMS)
+        self._p = p
+        self._check_rate_vs_baud(p['rate_hz'], p['baud'])
+        self._port_name: str = p['port']
+        self._terminator = TERMINATORS[p['command_terminator']]
+        self._host = CruizCoreHost(p['rate_hz'], p['invert'], p['scale'], p['angle_wrap_deg'])
+        self._raw_template = self._make_template(orientation=False)
+        self._data_template = self._make_template(orientation=True)
+
+        qos = QoSProfile(depth=50)
+        self._pub_raw = self.create_publisher(Imu, 'imu/data_raw', qos)
+        self._pub_data = self.create_publisher(Imu, 'imu/data', qos)
+        self._srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
+
+        self._serial: Optional[serial.Serial] = None
+        self._backoff = Backoff(BACKOFF_INITIAL_S, BACKOFF_MAX_S)
+        self._next_open_s = 0.0
+        self._opened_once = False
+        self._had_data = False
+        self._reconnects = 0
+        self._problem: Optional[str] = None  # logged once until the link is healthy again
+        self._last_byte_s = 0.0
+        self._last_packet_s: Optional[float] = None
+        self._reset_until_s = -math.inf
+        self._resets_sent = 0
+        self._diag_last: Tuple[float, int] = (time.monotonic(), 0)
+
+        self._diag = DiagnosticsPublisher(self, hardware_id=f'CruizCore R1001E on {p["port"]}')
+        self._diag.add('gyro', self._diagnostics)
+        self._timer = self.create_timer(1.0 / p['read_rate'], self._tick)
+        self.get_logger().info(
+            f"gyro_driver: {p['port']} at {p['baud']} baud, {p['rate_hz']} Hz, "
+            f"invert={p['invert']}, frame '{p['frame_id']}'")
+        self._tick()
+
+    # -- parameters and messages -----------------------------------------------------
+    def _check_rate_vs_baud(self, rate_hz: int, baud: int) -> None:
+        # The vendor's rule (medium confidence): > 25 Hz needs >= 9600, > 50 Hz >= 19200.
+        need = 19200 if rate_hz > 50 else (9600 if rate_hz > 25 else 0)
+        if baud < need:
+            self.get_logger().warn(
+                f'rate_hz {rate_hz} at {baud} baud: the device family documents >= {need} '
+                'baud for this rate; expect a lower packet rate')
+
+    def _make_template(self, orientation: bool) -> Imu:
+        msg = Imu()
+        msg.header.frame_id = self._p['frame_id']
+        big = UNMEASURED_VARIANCE
+        msg.angular_velocity_covariance = [big, 0.0, 0.0, 0.0, big, 0.0,
+                                           0.0, 0.0, self._p['yaw_rate_variance']]
+        msg.linear_acceleration_covariance = [-1.0] + [0.0] * 8
+        if orientation:
+            msg.orientation_covariance = [big, 0.0, 0.0, 0.0, big, 0.0,
+                                          0.0, 0.0, self._p['yaw_variance']]
+        else:
+            msg.orientation_covariance = [-1.0] + [0.0] * 8
+        return msg
+
+    def _publish(self, sample: HostSample) -> None:
+        stamp = Time(nanoseconds=sample.stamp_ns).to_msg()
+        raw = Imu()
+        raw.header.stamp = stamp
+        raw.header.frame_id = self._raw_template.header.frame_id
+        raw.angular_velocity.z = sample.rate_rad_s
+        raw.angular_velocity_covariance = self._raw_template.angular_velocity_covariance
+        raw.orientation_covariance = self._raw_template.orientation_covariance
+        raw.linear_acceleration_covariance = self._raw_template.linear_acceleration_covariance
+        self._pub_raw.publish(raw)
+
+        data = Imu()
+        data.header = raw.header
+        data.angular_velocity.z = sample.rate_rad_s
+        half = 0.5 * sample.yaw_rad
+        data.orientation.z = math.sin(half)
+        data.orientation.w = math.cos(half)
+        data.angular_velocity_covariance = self._data_template.angular_velocity_covariance
+        data.orientation_covariance = self._data_template.orientation_covariance
+        data.linear_acceleration_covariance = \
+            self._data_template.linear_acceleration_covariance
+        self._pub_data.publish(data)
+
+    # -- the link ------------------------------------------------------------------------
+    def _report(self, text: str) -> None:
+        """Log a link problem once; repeats of the same episode go to debug."""
+        if self._problem is None:
+            self.get_logger().warn(f'{text}; retrying every <= {BACKOFF_MAX_S:g} s')
+        else:
+            self.get_logger().debug(text)
+        self._problem = text
+
+    def _try_open(self, now_s: float) -> None:
+        if now_s < self._next_open_s:
+            return
+        try:
+            ser = serial.Serial(
+                port=self._port_name, baudrate=self._p['baud'], bytesize=serial.EIGHTBITS,
+                parity=serial.PARITY_NONE, stopbits=serial.STOPBITS_ONE, timeout=0,
+                write_timeout=0, xonxoff=False, rtscts=False, dsrdtr=False, exclusive=True)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self._report(f'cannot open {self._port_name}: {exc}')
+            self._next_open_s = now_s + self._backoff.next_delay()
+            return
+        self._serial = ser
+        self._host.reset_link()
+        self._last_byte_s = now_s
+        if self._problem is None:
+            self.get_logger().info(f'opened {self._port_name}')
+        else:
+            self.get_logger().debug(f'opened {self._port_name}')
+        if self._p['configure_device']:
+            self._write(build_config('I', self._p['baud'], self._p['rate_hz'], 'D', True, False,
+                                     self._terminator), 'configuration')
+        if self._p['reset_on_start'] and not self._opened_once:
+            self._send_reset()
+        self._opened_once = True
+
+    def _close(self) -> None:
+        if self._serial is not None:
+            try:
+                self._serial.close()
+            except (serial.SerialException, OSError):
+                pass
+            self._serial = None
+
+    def _lost(self, text: str, now_s: float) -> None:
+        self._close()
+        self._report(text)
+        self._next_open_s = now_s + self._backoff.next_delay()
+
+    def _write(self, data: bytes, what: str) -> bool:
+        if self._serial is None:
+            return False
+        try:
+            written = self._serial.write(data)
+        except (serial.SerialException, OSError) as exc:
+            self.get_logger().warn(f'writing the {what} command failed: {exc}')
+            return False
+        if written != len(data):
+            self.get_logger().warn(f'{what} command: only {written} of {len(data)} bytes sent')
+            return False
+        return True
+
+    def _send_reset(self) -> bool:
+        ok = self._write(build_reset(self._terminator), 'reset')
+        if ok:
+            self._resets_sent += 1
+            self._host.reset_yaw()
+            self._reset_until_s = time.monotonic() + RESET_GRACE_S
+            self.get_logger().info('sent $MIB,RESET*87; the yaw restarts from zero')
+        return ok
+
+    def _tick(self) -> None:
+        now_s = time.monotonic()
+        if self._serial is None:
+            self._try_open(now_s)
+            if self._serial is None:
+                return
+        try:
+            waiting = self._serial.in_waiting
+            # read() with timeout=0 never blocks; asking for >= 1 byte also surfaces a
+            # hang-up (EIO) when nothing is waiting.
+            data = self._serial.read(min(max(waiting, 1), MAX_READ_BYTES))
+        except (serial.SerialException, OSError) as exc:
+            self._lost(f'{self._port_name} failed: {exc}', now_s)
+            return
+        if not data:
+            silent_s = now_s - self._last_byte_s
+            if silent_s > self._p['reopen_timeout'] and now_s >= self._reset_until_s:
+                self._lost(f'no data from {self._port_name} for {silent_s:.1f} s', now_s)
+            return
+        self._last_byte_s = now_s
+        samples = self._host.process(data, self.get_clock().now().nanoseconds)
+        if not samples:
+            return
+        self._last_packet_s = now_s
+        if self._problem is not None:
+            if self._had_data:
+                self._reconnects += 1
+            self.get_logger().info(
+                f'receiving from {self._port_name} again (reconnects: {self._reconnects})')
+            self._problem = None
+            self._backoff.reset()
+        self._had_data = True
+        for sample in samples:
+            self._publish(sample)
+
+    # -- service and diagnostics ---------------------------------------------------------
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        if self._serial is None:
+            response.success = False
+            response.message = f'{self._port_name} is not open'
+        elif self._send_reset():
+            response.success = True
+            response.message = 'sent $MIB,RESET*87 (the unit must be still while it resets)'
+        else:
+            response.success = False
+            response.message = 'writing the reset command failed'
+        return response
+
+    def _diagnostics(self) -> Tuple[int, str, Dict[str, Any]]:
+        now = time.monotonic()
+        counters = self._host.parser.counters()
+        t_prev, packets_prev = self._diag_last
+        dt = now - t_prev
+        rate = (counters['packets'] - packets_prev) / dt if dt > 0 else 0.0
+        self._diag_last = (now, counters['packets'])
+        age = None if self._last_packet_s is None else now - self._last_packet_s
+        expected = float(self._p['rate_hz'])
+        values: Dict[str, Any] = {
+            'port': self._port_name, 'port_open': self._serial is not None,
+            'packet_rate_hz': rate, 'expected_rate_hz': expected,
+            'packets': counters['packets'], 'checksum_failures': counters['checksum_failures'],
+            'bytes_skipped': counters['bytes_skipped'], 'resyncs': counters['resyncs'],
+            'reconnects': self._reconnects, 'resets_sent': self._resets_sent,
+            'last_packet_age_s': math.inf if age is None else age,
+        }
+        resetting = now < self._reset_until_s
+        if self._serial is None:
+            level, message = ERROR, self._problem or f'{self._port_name} not open'
+        elif age is None or age > NO_PACKET_ERROR_S:
+            level = WARN if resetting else ERROR
+            message = ('device resetting' if resetting else
+                       'no packet yet' if age is None else f'no packet for {age:.1f} s')
+        elif rate < LOW_RATE_FRACTION * expected:
+            level, message = WARN, f'packet rate {rate:.1f} Hz < 80 % of {expected:g} Hz'
+        else:
+            level, message = OK, f'{rate:.1f} packets/s'
+        return level, message, values
+
+    def close(self) -> None:
+        """Close the port (called by run_node on every way out)."""
+        self._close()
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the gyro_driver node."""
+    return run_node(GyroDriver, args)

@@ -1,0 +1,301 @@
+"""
+gyro_driver over a real pseudo-terminal and real DDS, the emulator on the device side.
+
+The emulator runs in a thread of the test process (stepped every ~2 ms on the monotonic
+clock), writes the master end of a pty and reads what the driver sends; the driver runs
+as its own process and opens the slave end through a symlink, as it would a ttyUSB.
+"""
+
+import math
+import re
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from harness import NodeProcess, ros_args, run_to_exit, wait_until
+from navkf_ros.devices.cruizcore import build_config
+from navkf_ros.devices.cruizcore_emulator import CruizCoreEmulator, GyroErrorModel
+from navkf_ros.io.pty_device import PtyDevice
+import pytest
+from sensor_msgs.msg import Imu
+from std_srvs.srv import Trigger
+
+DEG = math.pi / 180.0
+
+
+class EmulatedGyro:
+    """A CruizCore emulator serving a pty in a background thread."""
+
+    def __init__(self, link_path, emulator):
+        self.device = PtyDevice(link_path)
+        self.emulator = emulator
+        self.rate_rad_s = 0.0  # true yaw rate (REP 103), may be changed at any time
+        self.lock = threading.Lock()
+        self._t0 = time.monotonic()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def now(self):
+        """Return the emulator's time [s]."""
+        return time.monotonic() - self._t0
+
+    def _loop(self):
+        while not self._stop.is_set():
+            with self.lock:
+                t = self.now()
+                if self.device.is_open:
+                    host = self.device.read()
+                    if host:
+                        self.emulator.feed(host, t)
+                data = self.emulator.step(t, self.rate_rad_s)
+                if self.device.is_open:
+                    self.device.write(data)
+            time.sleep(0.002)
+
+    def close(self):
+        """Stop the thread and remove the pty."""
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self.device.close()
+
+
+@pytest.fixture
+def gyro_link(scratch):
+    """Return the symlink path the driver opens."""
+    return f'{scratch}/gyro'
+
+
+def _start(link, domain_id, **params):
+    base = {'port': link}
+    base.update(params)
+    return NodeProcess('gyro_driver', ros_args(base), domain_id=domain_id)
+
+
+def _yaw(msg):
+    return 2.0 * math.atan2(msg.orientation.z, msg.orientation.w)
+
+
+def _stamp_s(msg):
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _gyro_status(collector):
+    last = collector.last()
+    if last is None:
+        return None
+    for status in last.status:
+        if status.name.endswith(': gyro'):
+            return status
+    return None
+
+
+def _has_level(array, level):
+    return any(s.name.endswith(': gyro') and s.level == level for s in array.status)
+
+
+def _values(status):
+    return {kv.key: kv.value for kv in status.values}
+
+
+@pytest.mark.timeout(60)
+def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
+    """
+    An ideal gyro turning counter-clockwise at 90 deg/s, then standing still and reset.
+
+    Checks both messages' values, units, sign and frame; yaw continuity across the
+    device's +/-180 deg wrap; that configure_device and reset_on_start reached the
+    device; that ~/reset reaches it and the yaw restarts from zero.
+    """
+    gyro = EmulatedGyro(gyro_link, CruizCoreEmulator(GyroErrorModel.ideal(), reset_pause_s=0.3))
+    raw = ros.subscribe(Imu, 'imu/data_raw')
+    data = ros.subscribe(Imu, 'imu/data')
+    node = None
+    try:
+        gyro.rate_rad_s = 90.0 * DEG
+        node = _start(gyro_link, ros.domain_id, configure_device=True, reset_on_start=True,
+                      yaw_rate_variance=2.5e-7, yaw_variance=1e-3)
+        assert data.wait_for_count(1, 20.0), node.output()
+        with gyro.lock:
+            bodies = [body for _, body in gyro.emulator.commands]
+        assert bodies[:2] == ['MIA,I,B,115200,R,100,D,Y,N', 'MIB,RESET'], bodies
+        # 3 s at 90 deg/s: the device angle wraps at 180 deg; the yaw must not.
+        data.clear()
+        raw.clear()
+        assert data.wait_for_count(300, 10.0)
+        msgs = data.messages[:300]  # 3 s: less than a full turn, so 2*atan2 stays unique
+        yaws = [_yaw(m) for m in msgs]
+        steps = [b - a for a, b in zip(yaws, yaws[1:])]
+        assert max(yaws) - min(yaws) > 200 * DEG  # the run crossed the device wrap
+        assert any(-180 * DEG < y < 180 * DEG for y in yaws) and max(yaws) > 190 * DEG, \
+            'expected the yaw to run continuously past 180 deg'
+        assert all(0.0 < s < 2.0 * DEG for s in steps), max(steps, key=abs)
+        stamps = [_stamp_s(m) for m in msgs]
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        now_s = ros.node.get_clock().now().nanoseconds * 1e-9
+        assert abs(stamps[-1] - now_s) < 1.0  # stamped with the arrival time
+
+        m = msgs[-1]
+        assert m.header.frame_id == 'imu_link'
+        assert m.angular_velocity.z == pytest.approx(math.pi / 2, abs=1e-12)  # rad/s, CCW +
+        assert m.orientation_covariance[8] == pytest.approx(1e-3)
+        assert m.orientation_covariance[0] > 0.0
+        assert m.linear_acceleration_covariance[0] == -1.0
+        assert m.angular_velocity_covariance[8] == pytest.approx(2.5e-7)
+        assert m.orientation.x == 0.0 and m.orientation.y == 0.0
+
+        r = raw.last()
+        assert r.header.frame_id == 'imu_link'
+        assert r.angular_velocity.z == pytest.approx(math.pi / 2, abs=1e-12)
+        assert r.orientation_covariance[0] == -1.0
+        assert r.linear_acceleration_covariance[0] == -1.0
+        assert r.angular_velocity_covariance[8] == pytest.approx(2.5e-7)
+
+        # Stand still, then reset: the device sees the command, the yaw restarts at 0.
+        gyro.rate_rad_s = 0.0
+        time.sleep(0.1)
+        assert abs(_yaw(data.last())) > 10 * DEG
+        response = ros.call(Trigger, '/gyro_driver/reset', timeout=10.0)
+        assert response.success, response.message
+        assert wait_until(lambda: gyro.emulator.resets == 2, 5.0)
+        assert data.wait_for(lambda msg: abs(_yaw(msg)) < 1e-9, 5.0) is not None
+        data.clear()
+        assert data.wait_for_count(20, 5.0)
+        assert all(abs(_yaw(msg)) < 1e-9 for msg in data.messages)
+    finally:
+        if node is not None:
+            node.stop()
+        gyro.close()
+
+
+@pytest.mark.timeout(60)
+def test_one_percent_corrupted_bytes(ros, gyro_link):
+    """
+    1 % of the bytes corrupted: every packet the corruption missed still gets through.
+
+    With 1 % of bytes hit, 1 - 0.99**8 = 7.7 % of the packets carry a bad byte and
+    cannot be recovered by any parser; the requirement is read as ">= 97 % of the
+    packets the corruption did not touch" (it also implies >= 89 % of all packets).
+    Failures must be counted in the diagnostics.
+    """
+    emulator = CruizCoreEmulator(GyroErrorModel(), corrupt_rate=0.01, seed=4)
+    gyro = EmulatedGyro(gyro_link, emulator)
+    raw = ros.subscribe(Imu, 'imu/data_raw')
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    node = None
+    try:
+        gyro.rate_rad_s = 20.0 * DEG
+        node = _start(gyro_link, ros.domain_id)
+        assert raw.wait_for_count(20, 20.0), node.output()
+        time.sleep(0.2)
+        with gyro.lock:
+            sent0, hit0 = emulator.packets_sent, emulator.packets_hit
+        n0 = len(raw)
+        time.sleep(3.0)
+        with gyro.lock:
+            sent1, hit1 = emulator.packets_sent, emulator.packets_hit
+        n1 = len(raw)
+        # Count at the same lag on both ends: messages in flight at the marks cancel out.
+        sent, intact, received = sent1 - sent0, (sent1 - sent0) - (hit1 - hit0), n1 - n0
+        assert sent >= 250
+        assert received >= 0.97 * intact, (sent, intact, received)
+        assert received <= sent
+        assert received >= 0.89 * sent
+        status = diag.wait_for(
+            lambda a: any(s.name.endswith(': gyro') and int(_values(s)['checksum_failures'])
+                          > 0 for s in a.status), 5.0)
+        assert status is not None
+        values = _values(_gyro_status(diag))
+        assert int(values['checksum_failures']) > 0
+        assert int(values['bytes_skipped']) > 0
+        assert int(values['resyncs']) > 0
+        for msg in raw.messages:  # nothing corrupt was published
+            assert msg.angular_velocity.z == pytest.approx(20.0 * DEG, abs=1.0 * DEG)
+    finally:
+        if node is not None:
+            node.stop()
+        gyro.close()
+
+
+@pytest.mark.timeout(60)
+def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
+    """
+    Lose the port, get it back, then lose the data: the driver recovers each time.
+
+    The pty disappears and a new one appears behind the same symlink; later the
+    device stops sending for a while. Both times the driver logs the problem once,
+    reports it in the diagnostics and resumes publishing within 2 s by itself.
+    """
+    gyro = EmulatedGyro(gyro_link, CruizCoreEmulator(GyroErrorModel.ideal()))
+    raw = ros.subscribe(Imu, 'imu/data_raw')
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    node = None
+    try:
+        node = _start(gyro_link, ros.domain_id)
+        assert raw.wait_for_count(10, 20.0), node.output()
+        status = diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.OK), 5.0)
+        assert status is not None, node.output()
+
+        with gyro.lock:
+            gyro.device.vanish()
+        time.sleep(0.3)
+        raw.clear()
+        time.sleep(1.5)  # several retry periods without a port
+        assert len(raw) == 0
+        diag.clear()
+        assert diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.ERROR), 3.0) is not None
+        with gyro.lock:
+            gyro.device.reappear()
+        t_back = time.monotonic()
+        assert raw.wait_for_count(1, 5.0)
+        assert time.monotonic() - t_back < 2.0
+        assert wait_until(lambda: int(_values(_gyro_status(diag)).get('reconnects', 0)) >= 1,
+                          5.0)
+
+        # Silence: the port stays, the bytes stop.
+        with gyro.lock:
+            gyro.emulator.silent = True
+        time.sleep(0.1)
+        diag.clear()
+        assert diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.ERROR), 3.0) is not None
+        time.sleep(1.0)
+        raw.clear()
+        with gyro.lock:
+            gyro.emulator.silent = False
+        t_back = time.monotonic()
+        assert raw.wait_for_count(1, 5.0)
+        assert time.monotonic() - t_back < 2.0
+
+        # Half the expected rate (the device switched to 50 Hz): a WARN, still publishing.
+        with gyro.lock:
+            gyro.emulator.feed(build_config(rate_hz=50), gyro.now())
+        assert gyro.emulator.rate_hz == 50
+        diag.clear()
+        status = diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.WARN), 4.0)
+        assert status is not None
+        assert float(_values(_gyro_status(diag))['packet_rate_hz']) < 80.0
+
+        out = node.output()
+        warnings = [line for line in out.splitlines() if '[WARN]' in line]
+        # One warning per episode (lost port, silence), not one per retry.
+        assert len([w for w in warnings if 'retrying' in w]) == 2, out
+        assert len(re.findall(r'receiving from .* again', out)) == 2, out
+    finally:
+        if node is not None:
+            node.stop()
+        gyro.close()
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize('params, fragment', [
+    ({'port': ''}, "'port'"),
+    ({'baud': 12345}, "'baud' must be one of"),
+    ({'rate_hz': 30}, "'rate_hz' must be one of 25, 50, 100"),
+])
+def test_bad_parameter_exits_non_zero_with_the_message(domain_id, params, fragment):
+    """A bad parameter ends the driver at start with exit code 2 and a clear message."""
+    args = {'port': '/nonexistent/gyro'}
+    args.update(params)
+    proc = run_to_exit('gyro_driver', ros_args(args), domain_id=domain_id, timeout=30.0)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert fragment in proc.stderr
