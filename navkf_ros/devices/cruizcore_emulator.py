@@ -71,8 +71,8 @@ class GyroErrorModel:
             if not math.isfinite(value):
                 raise ValueError(f'{f.name} must be finite, got {value!r}')
         if self.bias_drift_rad_s_per_sqrt_s < 0.0:
-            raise ValueError(
-                f'bias_drift_rad_s_per_sqrt_s must be >= 0, got {self.bias_drift_rad_s_per_sqrt_s}')
+            raise ValueError('bias_drift_rad_s_per_sqrt_s must be >= 0, got '
+                             f'{self.bias_drift_rad_s_per_sqrt_s}')
         if self.rate_noise_std_rad_s < 0.0:
             raise ValueError(
                 f'rate_noise_std_rad_s must be >= 0, got {self.rate_noise_std_rad_s}')
