@@ -14,6 +14,22 @@
 # --- motor_bridge ---
 
 # --- gyro_driver ---
+gyro_driver:
+  ros__parameters:
+    port: /tmp/navkf/gyro        # fake_hardware's gyro_port symlink
+    baud: 115200                 # [baud] (a pty ignores it)
+    rate_hz: 100                 # [Hz] must equal fake_hardware's gyro_rate_hz
+    frame_id: imu_link
+    invert: true                 # the emulator is clockwise-positive, like the device
+    scale: 1.0
+    angle_wrap_deg: 180.0        # [deg] the emulator wraps over [-180, 180)
+    yaw_rate_variance: 7.615e-07 # [(rad/s)^2] (0.05 deg/s)^2, the emulator's default noise
+    yaw_variance: 3.046e-04      # [rad^2] (1 deg)^2
+    configure_device: true       # exercise $MIA at start (the emulator answers it)
+    reset_on_start: false
+    command_terminator: cr
+    read_rate: 200.0             # [Hz]
+    reopen_timeout: 1.0          # [s]
 
 # --- ekf_node ---
 

@@ -14,6 +14,22 @@
 # --- motor_bridge ---
 
 # --- gyro_driver ---
+gyro_driver:
+  ros__parameters:
+    port: /dev/ttyUSB0           # the gyro's USB-serial adapter (a udev symlink is better)
+    baud: 115200                 # [baud] 8N1; one of 115200 57600 38400 28800 19200 9600 4800
+    rate_hz: 100                 # [Hz] the device's output rate: 25, 50 or 100
+    frame_id: imu_link
+    invert: true                 # negate the device's clockwise-positive values (REP 103)
+    scale: 1.0                   # scale-factor correction applied to rate and yaw
+    angle_wrap_deg: 180.0        # [deg] the device angle wraps over [-180, 180)
+    yaw_rate_variance: 7.615e-07 # [(rad/s)^2] (0.05 deg/s)^2, angular_velocity_covariance[8]
+    yaw_variance: 3.046e-04      # [rad^2] (1 deg)^2, orientation_covariance[8] of imu/data
+    configure_device: false      # true: send $MIA,I,B,<baud>,R,<rate_hz>,D,Y,N on open
+    reset_on_start: false        # true: send $MIB,RESET on first open (robot must be still)
+    command_terminator: cr       # what follows a command's *hh: cr, crlf or none
+    read_rate: 200.0             # [Hz] how often the port is read
+    reopen_timeout: 1.0          # [s] reopen the port after this long without a byte
 
 # --- ekf_node ---
 

@@ -35,6 +35,7 @@ from navkf_ros.nodes.common import (
     ParameterError, ParamSpec, run_node, validate_value, WARN)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from std_msgs.msg import Header
 
 _DEFAULT_ODOM = OdometryErrorModel()
 _DEFAULT_GYRO = GyroErrorModel()
@@ -84,6 +85,9 @@ SPECS = geometry_specs() + frame_specs() + [
               min_value=1e-5, max_value=0.02),
     ParamSpec('ground_truth_rate', 50.0, 'ground_truth/odom publication rate', 'Hz',
               min_value=1.0, max_value=1000.0),
+    ParamSpec('publish_packet_times', False,
+              'Publish the wall time of every gyro packet written on ~/gyro_packet_times '
+              '(std_msgs/Header; for navkf_bench latency)'),
     # Odometry error model (navkf_ros.core.simulator.OdometryErrorModel).
     ParamSpec('e_d', _DEFAULT_ODOM.e_d, 'True right/left wheel diameter ratio (UMBmark E_d)',
               min_value=0.5, max_value=2.0),
@@ -179,6 +183,10 @@ class FakeHardware(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._gt_pub = self.create_publisher(Odometry, 'ground_truth/odom', 10)
+        self._packet_pub = None
+        if p['publish_packet_times']:
+            self._packet_pub = self.create_publisher(Header, '~/gyro_packet_times', 100)
+        self._packets_written = 0
         self.create_timer(1.0 / p['ground_truth_rate'], self._publish_ground_truth)
         self._diag = DiagnosticsPublisher(self, hardware_id='fake_hardware')
         self._diag.add('devices', self._diag_status)
@@ -259,7 +267,15 @@ class FakeHardware(Node):
         host = self.gyro_port.receive()
         if host:
             self.gyro.feed(host, t)
-        self.gyro_port.send(self.gyro.step(t, yaw_rate))
+        packets = self.gyro.step(t, yaw_rate)
+        self.gyro_port.send(packets)
+        if self._packet_pub is not None and packets and self.gyro_port.device.is_open:
+            wall_ns = time.time_ns()
+            for _ in range(len(packets) // 8):
+                self._packets_written += 1
+                stamp = Header(frame_id=str(self._packets_written))
+                stamp.stamp.sec, stamp.stamp.nanosec = divmod(wall_ns, 1_000_000_000)
+                self._packet_pub.publish(stamp)
 
     # -- ROS side -------------------------------------------------------------------
     def _publish_ground_truth(self) -> None:

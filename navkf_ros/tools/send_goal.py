@@ -91,10 +91,15 @@ def _spin_until(node: Node, predicate, timeout_s: float) -> bool:
     return predicate()
 
 
-def _outcome(node: _GoalSender, sent_ns: int) -> Optional[int]:
-    """Return the terminal status of our goal, or None while it is still open."""
+def goal_outcome(statuses: List[GoalStatus], sent_ns: int) -> Optional[int]:
+    """
+    Return the terminal status of the goal sent at ``sent_ns``, or None while it is open.
+
+    The controller's first EXECUTING status stamped after the goal was sent names the
+    goal's id; the outcome is the first terminal status with that id.
+    """
     ours = None
-    for status in node.statuses:
+    for status in list(statuses):
         stamp = status.goal_info.stamp
         stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         if status.status == GoalStatus.STATUS_EXECUTING and stamp_ns >= sent_ns - 10**9:
@@ -135,11 +140,12 @@ def main(argv: Optional[List[str]] = None) -> int:
         if not args.wait:
             _spin_until(node, lambda: False, 0.3)  # let the message leave
             return EXIT_SUCCEEDED
-        done = _spin_until(node, lambda: _outcome(node, sent_ns) is not None, args.timeout)
+        done = _spin_until(
+            node, lambda: goal_outcome(node.statuses, sent_ns) is not None, args.timeout)
         if not done:
             print(f'send_goal: no outcome after {args.timeout:.0f} s', file=sys.stderr)
             return EXIT_TIMEOUT
-        status = _outcome(node, sent_ns)
+        status = goal_outcome(node.statuses, sent_ns)
         print(f'send_goal: {_STATUS_NAMES.get(status, status)}', flush=True)
         return {GoalStatus.STATUS_SUCCEEDED: EXIT_SUCCEEDED,
                 GoalStatus.STATUS_ABORTED: EXIT_ABORTED}.get(status, EXIT_CANCELED)

@@ -1,0 +1,231 @@
+"""
+System tests: the five executables as processes over DDS, the drivers on ptys.
+
+Each test brings up the fake-hardware system on its own ROS domain with its own device
+links, sends a goal on ``goal_pose`` and checks the robot against ``ground_truth/odom``.
+Every process and link is removed at the end, pass or fail.
+"""
+
+import math
+import os
+import signal
+import subprocess
+import time
+
+from action_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from harness import NodeProcess, ros_env, run_to_exit, wait_until
+from nav_msgs.msg import Odometry
+from navkf_ros.tools.demo import sample_of
+from navkf_ros.tools.launcher import default_params_file, SystemLauncher, write_params
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BRINGUP = os.path.join(REPO, 'scripts', 'bringup_fake.sh')
+GOAL = (1.5, 0.8, 30.0)
+
+
+def system_params(scratch, **fake_hardware):
+    """Write a params file whose device links live in ``scratch``."""
+    gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
+    hw = {'gyro_port': gyro, 'motor_port': motor}
+    hw.update(fake_hardware)
+    return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+        'fake_hardware': hw,
+        'gyro_driver': {'port': gyro},
+        'motor_bridge': {'port': motor},
+    })
+
+
+def final_error(truth_msg, goal=GOAL):
+    """Position [m] and heading [deg] error of the true pose against the goal."""
+    x, y, yaw = sample_of(truth_msg)
+    d_yaw = (yaw - math.radians(goal[2]) + math.pi) % (2 * math.pi) - math.pi
+    return math.hypot(x - goal[0], y - goal[1]), abs(math.degrees(d_yaw))
+
+
+def succeeded(statuses):
+    """Tell whether a SUCCEEDED status was received."""
+    return any(s.status == GoalStatus.STATUS_SUCCEEDED for s in statuses.messages)
+
+
+def send_goal(domain_id, goal=GOAL, wait=True, timeout=90):
+    """Run the send_goal tool; return its CompletedProcess."""
+    args = [str(v) for v in goal] + (['--wait', '--timeout', str(timeout)] if wait else [])
+    return run_to_exit('send_goal', args, domain_id=domain_id, timeout=timeout + 30)
+
+
+@pytest.fixture
+def system(ros, domain_id, scratch):
+    """Start the five nodes from Python (so a test can kill one); stop all afterwards."""
+    launcher_box = {}
+
+    def start(**fake_hardware):
+        params = system_params(scratch, **fake_hardware)
+        launcher = SystemLauncher(params, os.path.join(scratch, 'logs'),
+                                  env=ros_env(domain_id))
+        launcher_box['l'] = launcher
+        launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0,
+                           timeout_s=40.0)
+        return launcher
+    try:
+        yield start
+    finally:
+        if 'l' in launcher_box:
+            launcher_box['l'].stop_all()
+
+
+@pytest.mark.timeout(180)
+def test_bringup_script_goal_reached_by_ground_truth(ros, domain_id, scratch):
+    """The bring-up script starts everything; send_goal --wait returns on SUCCEEDED."""
+    truth = ros.subscribe(Odometry, 'ground_truth/odom')
+    statuses = ros.subscribe(GoalStatus, 'quadratic_controller/goal_status')
+    params = system_params(scratch)
+    bringup = subprocess.Popen(
+        ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=ros_env(domain_id), start_new_session=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            line = bringup.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if 'all nodes up' in line:
+                break
+        assert any('all nodes up' in line for line in lines), ''.join(lines)
+        result = send_goal(domain_id)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert 'SUCCEEDED' in result.stdout
+        assert wait_until(lambda: succeeded(statuses), 5.0)
+        time.sleep(0.5)
+        pos_err, yaw_err = final_error(truth.last())
+        assert pos_err < 0.05 and yaw_err < 2.0, (pos_err, yaw_err)
+        bringup.send_signal(signal.SIGINT)
+        assert bringup.wait(timeout=30) == 0
+        assert not os.path.lexists(os.path.join(scratch, 'gyro'))
+    finally:
+        if bringup.poll() is None:
+            os.killpg(bringup.pid, signal.SIGKILL)
+            bringup.wait(timeout=10)
+        _kill_group_leftovers(bringup.pid)
+
+
+def _kill_group_leftovers(pgid):
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+@pytest.mark.timeout(180)
+def test_goal_reached_with_one_percent_corrupted_bytes(ros, domain_id, system):
+    """1 % of the bytes on both ports corrupted: still SUCCEEDED, within 5 cm and 2 deg."""
+    truth = ros.subscribe(Odometry, 'ground_truth/odom')
+    statuses = ros.subscribe(GoalStatus, 'quadratic_controller/goal_status')
+    launcher = system(gyro_corrupt_rate=0.01, motor_corrupt_rate=0.01)
+    result = send_goal(domain_id)
+    assert result.returncode == 0, result.stdout + result.stderr + launcher.tail('ekf_node')
+    assert wait_until(lambda: succeeded(statuses), 5.0)
+    time.sleep(0.5)
+    pos_err, yaw_err = final_error(truth.last())
+    assert pos_err < 0.05 and yaw_err < 2.0, (pos_err, yaw_err)
+    assert all(code is None for code in launcher.exit_codes().values())
+
+
+def _ekf_levels(diagnostics):
+    levels = []
+    for array in diagnostics.messages:
+        for status in array.status:
+            if status.name.startswith('ekf_node'):
+                levels.append(status.level)
+    return levels
+
+
+@pytest.mark.timeout(180)
+def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, system):
+    """Without the gyro the ekf warns and runs on encoders; the goal is still reached."""
+    truth = ros.subscribe(Odometry, 'ground_truth/odom')
+    diagnostics = ros.subscribe(DiagnosticArray, '/diagnostics')
+    launcher = system()
+    goal = (2.0, -0.5, -20.0)
+    sender = NodeProcess('send_goal', [str(v) for v in goal] + ['--wait', '--timeout', '90'],
+                         domain_id=domain_id)
+    try:
+        assert truth.wait_for(lambda m: math.hypot(*sample_of(m)[:2]) > 0.3, 30.0)
+        launcher.kill('gyro_driver', signal.SIGKILL)
+        diagnostics.clear()
+        assert wait_until(lambda: DiagnosticStatus.WARN in _ekf_levels(diagnostics), 10.0), \
+            launcher.tail('ekf_node')
+        assert sender.wait(timeout=120) == 0, sender.output() + launcher.tail('ekf_node')
+    finally:
+        sender.stop()
+    time.sleep(0.5)
+    pos_err, yaw_err = final_error(truth.last(), goal)
+    assert pos_err < 0.05 and yaw_err < 2.0, (pos_err, yaw_err)
+    codes = launcher.exit_codes()
+    assert codes.pop('gyro_driver') is not None
+    assert all(code is None for code in codes.values()), codes
+
+
+@pytest.mark.timeout(180)
+def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system):
+    """A dead bridge sends nothing; the firmware's 2 s auto-stop halts the wheels."""
+    truth = ros.subscribe(Odometry, 'ground_truth/odom')
+    launcher = system()
+    result = send_goal(domain_id, goal=(5.0, 0.0, 0.0), wait=False, timeout=10)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert truth.wait_for(lambda m: m.twist.twist.linear.x > 0.1, 30.0) is not None
+    launcher.kill('motor_bridge', signal.SIGKILL)
+    killed = time.monotonic()
+    truth.clear()
+    stopped = truth.wait_for(lambda m: abs(m.twist.twist.linear.x) < 1e-3, 10.0)
+    assert stopped is not None, 'the wheels never stopped'
+    stop_delay = truth.arrival_times[truth.messages.index(stopped)] - killed
+    # Auto-stop after 2.0 s without `m`, plus the motors' deceleration.
+    assert stop_delay < 2.0 + 0.6, stop_delay
+    time.sleep(1.0)
+    codes = launcher.exit_codes()
+    assert codes.pop('motor_bridge') is not None
+    assert all(code is None for code in codes.values()), codes
+
+
+@pytest.mark.timeout(120)
+def test_bringup_script_exits_non_zero_naming_the_node_that_died(domain_id, scratch):
+    """A node that dies at start (an empty gyro port) stops the bring-up, named."""
+    params = write_params(system_params(scratch), os.path.join(scratch, 'bad.yaml'),
+                          {'gyro_driver': {'port': ''}})
+    result = subprocess.run(
+        ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')],
+        capture_output=True, text=True, env=ros_env(domain_id), timeout=100,
+        start_new_session=True)
+    assert result.returncode != 0
+    assert 'gyro_driver died at start' in result.stderr, result.stdout + result.stderr
+    # The fake hardware it had started is stopped again and its links are gone.
+    assert wait_until(lambda: not os.path.lexists(os.path.join(scratch, 'gyro')), 10.0)
+
+
+@pytest.mark.timeout(120)
+def test_bringup_script_refuses_a_second_copy(domain_id, scratch):
+    """Two bring-ups on one ROS domain would fight over the robot: the second refuses."""
+    params = system_params(scratch)
+    first = subprocess.Popen(
+        ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'l1'),
+         '--no-controller'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=ros_env(domain_id), start_new_session=True)
+    try:
+        assert wait_until(lambda: os.path.islink(os.path.join(scratch, 'gyro')), 30.0)
+        second = subprocess.run(
+            ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'l2')],
+            capture_output=True, text=True, env=ros_env(domain_id), timeout=30)
+        assert second.returncode == 1
+        assert 'another bring-up' in second.stderr
+    finally:
+        first.send_signal(signal.SIGINT)
+        try:
+            first.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            pass
+        _kill_group_leftovers(first.pid)
