@@ -20,6 +20,7 @@ opened, vanishes or goes silent, the node says so once, retries with a backoff c
 from __future__ import annotations
 
 import math
+import sys
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -336,3 +337,7 @@ class GyroDriver(Node):
 def main(args: Optional[List[str]] = None) -> int:
     """Run the gyro_driver node."""
     return run_node(GyroDriver, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
