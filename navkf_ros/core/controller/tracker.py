@@ -1,0 +1,428 @@
+"""
+The path tracker: reference path, look-ahead target, steering law, profile, goal checker.
+
+:class:`PathTracker` is the whole controller, used unchanged by the ``quadratic_controller``
+node and by the ``navkf_bench tracking`` benchmark:
+
+1. the reference path comes from :func:`~navkf_ros.core.controller.path.plan_to_goal`
+   (a goal pose) or is given (a waypoint plan);
+2. each period the robot is projected onto the path (arc length ``s``, moving forward
+   only) and the target is taken ``S = S_max / (1 + rho |A_prev|)`` further along the
+   path (clamped to ``[lookahead_min, S_max]``; the target too moves forward only; past
+   the end the path continues along its final tangent, so the law keeps the robot on
+   the final line instead of aiming at a point it is about to reach);
+3. the law (quadratic curve or pure pursuit) gives a speed and a curvature, or a turn in
+   place when the target is more than ``rotate_enter_bearing`` to the side (left again
+   below ``rotate_exit_bearing``, a hysteresis);
+4. :class:`~navkf_ros.core.controller.velocity_profile.VelocityProfile` applies speed and
+   acceleration limits and the approach slow-down on the arc length left;
+5. :class:`~navkf_ros.core.controller.goal_checker.GoalChecker` latches the position; then
+   the robot turns in place to the goal heading, brakes to a standstill, and the goal
+   has SUCCEEDED.
+
+A robot that ends up at the end of the path without having reached the goal position
+(pushed off, or stopped beside it) gets a new path from where it is, up to
+``max_replans`` times; a goal not reached within ``time_budget_factor`` times its minimum
+time plus ``time_budget_margin_s`` is ABORTED.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import enum
+import math
+from typing import Callable, Dict, NamedTuple, Optional, Sequence, Tuple
+
+from navkf_ros.core.controller.goal_checker import GoalChecker
+from navkf_ros.core.controller.path import (
+    path_from_waypoints, plan_to_goal, Projection, ReferencePath, REVERSE)
+from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
+from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
+from navkf_ros.core.controller.steering import steer
+from navkf_ros.core.controller.velocity_profile import (
+    minimum_time_s, MotionLimits, VelocityProfile)
+from navkf_ros.core.kinematics import angle_diff, Pose2D
+
+LAWS: Dict[str, Callable[[float, float], Tuple[float, float]]] = {
+    'quadratic_curve': quadratic_curve_curvature,
+    'pure_pursuit': pure_pursuit_curvature,
+}
+
+
+class TrackerStatus(enum.Enum):
+    """Goal status, the subset of action_msgs/GoalStatus the controller uses."""
+
+    IDLE = 'idle'
+    EXECUTING = 'executing'
+    SUCCEEDED = 'succeeded'
+    ABORTED = 'aborted'
+    CANCELED = 'canceled'
+
+
+class Phase(enum.Enum):
+    """What the tracker is doing for the current goal."""
+
+    ROTATE_TO_PATH = 'rotate_to_path'
+    TRACK = 'track'
+    ROTATE_TO_HEADING = 'rotate_to_heading'
+    SETTLE = 'settle'
+    DONE = 'done'
+
+
+def _positive(name: str, value: float) -> None:
+    if isinstance(value, bool) or not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """
+    Everything the tracker is configured with (the node's parameters, in core units).
+
+    Attributes
+    ----------
+    limits
+        Speed and acceleration limits.
+    law
+        ``'quadratic_curve'`` or ``'pure_pursuit'``.
+    lookahead_max_m
+        ``S_max`` [m].
+    lookahead_gain_m
+        ``rho`` of ``S = S_max / (1 + rho |A|)`` [m] (``A`` is in 1/m).
+    lookahead_min_m
+        Lower bound of ``S`` [m].
+    xy_goal_tolerance_m, yaw_goal_tolerance_rad
+        Goal tolerances [m], [rad].
+    allow_reverse
+        Goal paths may be driven backwards when that needs less turning.
+    approach_gain_1_s, rotate_gain_1_s
+        Linear-approach gains of the profile near the goal [1/s].
+    rotate_enter_bearing_rad, rotate_exit_bearing_rad
+        Turn in place when the target's bearing exceeds the first; drive again below the
+        second [rad].
+    search_window_m
+        How far beyond the last projection the next one is searched [m].
+    max_replans
+        New paths from the current pose when the end is reached off the goal.
+    time_budget_factor, time_budget_margin_s
+        A goal is aborted after ``factor * minimum_time + margin`` [s].
+    nominal_dt_s, max_dt_s
+        Period assumed for the first step of a goal, and the largest step used [s].
+
+    """
+
+    limits: MotionLimits = field(default_factory=MotionLimits)
+    law: str = 'quadratic_curve'
+    lookahead_max_m: float = 0.5
+    lookahead_gain_m: float = 0.5
+    lookahead_min_m: float = 0.1
+    xy_goal_tolerance_m: float = 0.005
+    yaw_goal_tolerance_rad: float = 0.005
+    allow_reverse: bool = False
+    approach_gain_1_s: float = 3.0
+    rotate_gain_1_s: float = 3.0
+    rotate_enter_bearing_rad: float = math.radians(60.0)
+    rotate_exit_bearing_rad: float = math.radians(15.0)
+    search_window_m: float = 1.0
+    max_replans: int = 3
+    time_budget_factor: float = 3.0
+    time_budget_margin_s: float = 10.0
+    nominal_dt_s: float = 0.05
+    max_dt_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        """Validate; raise ValueError naming the bad value."""
+        if self.law not in LAWS:
+            raise ValueError(f'law must be one of {sorted(LAWS)}, got {self.law!r}')
+        for name in ('lookahead_max_m', 'lookahead_min_m', 'xy_goal_tolerance_m',
+                     'yaw_goal_tolerance_rad', 'approach_gain_1_s', 'rotate_gain_1_s',
+                     'search_window_m', 'time_budget_factor', 'nominal_dt_s', 'max_dt_s'):
+            _positive(name, getattr(self, name))
+        if not (math.isfinite(self.lookahead_gain_m) and self.lookahead_gain_m >= 0.0):
+            raise ValueError(f'lookahead_gain_m must be >= 0, got {self.lookahead_gain_m!r}')
+        if self.lookahead_min_m > self.lookahead_max_m:
+            raise ValueError(f'lookahead_min_m ({self.lookahead_min_m!r}) must not exceed '
+                             f'lookahead_max_m ({self.lookahead_max_m!r})')
+        if not (0.0 < self.rotate_exit_bearing_rad <= self.rotate_enter_bearing_rad
+                < 0.5 * math.pi):
+            raise ValueError('bearings must satisfy 0 < exit <= enter < pi/2, got '
+                             f'exit={self.rotate_exit_bearing_rad!r}, '
+                             f'enter={self.rotate_enter_bearing_rad!r}')
+        if self.max_replans < 0 or self.time_budget_margin_s < 0.0:
+            raise ValueError('max_replans and time_budget_margin_s must be >= 0')
+
+
+class TrackerDebug(NamedTuple):
+    """What the last :meth:`PathTracker.compute` saw and decided (for logs and plots)."""
+
+    phase: Phase
+    s_m: float
+    cross_track_m: float
+    remaining_m: float
+    lookahead_m: float
+    target_xy: Tuple[float, float]
+    bearing_rad: float
+
+
+class PathTracker:
+    """
+    The controller: ``set_goal`` / ``set_plan``, then ``compute(pose, twist, t)`` each period.
+
+    ``compute`` returns ``(v [m/s], w [rad/s])``; ``(0, 0)`` unless a goal is executing.
+    The caller converts to wheel speeds (:func:`navkf_ros.core.kinematics.inverse_kinematics`).
+    """
+
+    def __init__(self, config: Optional[TrackerConfig] = None) -> None:
+        self.config = config if config is not None else TrackerConfig()
+        cfg = self.config
+        self._curvature = LAWS[cfg.law]
+        self._profile = VelocityProfile(cfg.limits, cfg.approach_gain_1_s, cfg.rotate_gain_1_s)
+        self._checker = GoalChecker(cfg.xy_goal_tolerance_m, cfg.yaw_goal_tolerance_rad)
+        self._status = TrackerStatus.IDLE
+        self._reason = ''
+        self._path: Optional[ReferencePath] = None
+        self._phase = Phase.DONE
+        self._debug: Optional[TrackerDebug] = None
+        self._t_min = 0.0
+        self._t_start = 0.0
+        self._t_prev: Optional[float] = None
+        self._init_motion = True
+        self._s = 0.0
+        self._proj = Projection(0.0, 0.0)
+        self._s_target = 0.0
+        self._a_prev = 0.0
+        self._replans = 0
+
+    # --- goals -------------------------------------------------------------------------
+
+    def set_goal(self, goal: Pose2D, pose: Pose2D, t_s: float) -> ReferencePath:
+        """Start (or replace the current goal with) a goal pose; return the reference path."""
+        path = plan_to_goal(pose, goal, allow_reverse=self.config.allow_reverse,
+                            min_distance_m=self.config.xy_goal_tolerance_m)
+        self._start(path, pose, t_s)
+        return path
+
+    def set_plan(self, waypoints_xy: Sequence[Sequence[float]], pose: Pose2D, t_s: float,
+                 goal_yaw_rad: Optional[float] = None) -> ReferencePath:
+        """Start (or replace the current goal with) a waypoint path, driven forwards."""
+        path = path_from_waypoints(waypoints_xy, goal_yaw_rad)
+        self._start(path, pose, t_s)
+        return path
+
+    def cancel(self) -> bool:
+        """Cancel the executing goal; False when there is none."""
+        if self._status is not TrackerStatus.EXECUTING:
+            return False
+        self._finish(TrackerStatus.CANCELED, 'canceled')
+        return True
+
+    def abort(self, reason: str) -> bool:
+        """Abort the executing goal (the node's decision); False when there is none."""
+        if self._status is not TrackerStatus.EXECUTING:
+            return False
+        self._finish(TrackerStatus.ABORTED, reason)
+        return True
+
+    def reset_motion(self) -> None:
+        """Restart the rate limiter from rest (the wheels were stopped from outside)."""
+        self._profile.reset(0.0, 0.0)
+
+    # --- state -------------------------------------------------------------------------
+
+    @property
+    def status(self) -> TrackerStatus:
+        """Status of the current (or last) goal."""
+        return self._status
+
+    @property
+    def status_text(self) -> str:
+        """Why the goal ended (or what it is doing)."""
+        return self._reason if self._status is not TrackerStatus.EXECUTING \
+            else self._phase.value
+
+    @property
+    def phase(self) -> Phase:
+        """Return the current phase."""
+        return self._phase
+
+    @property
+    def path(self) -> Optional[ReferencePath]:
+        """Return the current reference path, or None before the first goal."""
+        return self._path
+
+    @property
+    def goal(self) -> Optional[Pose2D]:
+        """Return the current goal pose (None before the first goal)."""
+        return self._path.goal if self._path is not None else None
+
+    @property
+    def minimum_time_s(self) -> float:
+        """Minimum time the limits allow for the current path, from where it started [s]."""
+        return self._t_min
+
+    @property
+    def debug(self) -> Optional[TrackerDebug]:
+        """Return what the last compute saw (None before the first)."""
+        return self._debug
+
+    @property
+    def replans(self) -> int:
+        """How many times the current goal was re-planned."""
+        return self._replans
+
+    # --- the control step --------------------------------------------------------------
+
+    def compute(self, pose: Pose2D, twist: Tuple[float, float], t_s: float
+                ) -> Tuple[float, float]:
+        """
+        One control step: the command for the robot at ``pose`` moving with ``twist``.
+
+        ``twist`` is ``(v [m/s], w [rad/s])``; it seeds the rate limiter on the first
+        step of a goal that did not replace a running one.
+
+        Raises
+        ------
+        ValueError
+            ``pose`` or ``twist`` is not finite.
+
+        """
+        if not all(math.isfinite(v) for v in (*pose, *twist, t_s)):
+            raise ValueError(f'pose, twist and time must be finite, got {pose}, {twist}, {t_s}')
+        if self._status is not TrackerStatus.EXECUTING or self._path is None:
+            return 0.0, 0.0
+        cfg = self.config
+        dt = cfg.nominal_dt_s if self._t_prev is None else \
+            min(cfg.max_dt_s, max(0.0, t_s - self._t_prev))
+        self._t_prev = t_s
+        if self._init_motion:
+            self._profile.reset(*twist)
+            self._init_motion = False
+        if t_s - self._t_start > cfg.time_budget_factor * self._t_min + cfg.time_budget_margin_s:
+            self._finish(TrackerStatus.ABORTED,
+                         f'goal not reached in {t_s - self._t_start:.1f} s '
+                         f'(minimum {self._t_min:.1f} s)')
+            return 0.0, 0.0
+
+        cmd = (0.0, 0.0)
+        goal = self._path.goal
+        if self._phase in (Phase.ROTATE_TO_PATH, Phase.TRACK):
+            if self._path.is_point or self._at_goal_position(pose):
+                self._phase = Phase.ROTATE_TO_HEADING
+            else:
+                cmd = self._track(pose, dt)
+                if self._status is not TrackerStatus.EXECUTING:
+                    return 0.0, 0.0
+        if self._phase is Phase.ROTATE_TO_HEADING:
+            err = self._checker.heading_error_rad(pose, goal)
+            self._debug = TrackerDebug(self._phase, self._s, 0.0, 0.0, 0.0,
+                                       (goal.x, goal.y), err)
+            if abs(err) <= cfg.yaw_goal_tolerance_rad:
+                self._phase = Phase.SETTLE
+            else:
+                cmd = self._profile.rotate(err, dt)
+        if self._phase is Phase.SETTLE:
+            cmd = self._profile.stop(dt)
+            if cmd == (0.0, 0.0):
+                self._finish(TrackerStatus.SUCCEEDED, 'goal reached')
+        return cmd
+
+    def _at_goal_position(self, pose: Pose2D) -> bool:
+        # Project first: the latch only counts on the final stretch of the path, so a
+        # path that passes its own goal early (a closed loop) is still driven.
+        cfg = self.config
+        path = self._path
+        assert path is not None
+        window = max(cfg.search_window_m, 2.0 * cfg.lookahead_max_m)
+        self._proj = path.project(pose.x, pose.y, self._s - 0.05, self._s + window)
+        self._s = max(self._s, self._proj.s_m)
+        if path.length_m - self._s > cfg.lookahead_max_m + cfg.xy_goal_tolerance_m:
+            return False
+        return self._checker.check_position(pose, path.goal)
+
+    def _track(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
+        cfg = self.config
+        path = self._path
+        assert path is not None
+        proj = self._proj
+        remaining = path.length_m - self._s
+        lookahead = min(cfg.lookahead_max_m, max(
+            cfg.lookahead_min_m,
+            cfg.lookahead_max_m / (1.0 + cfg.lookahead_gain_m * abs(self._a_prev))))
+        self._s_target = max(self._s_target, self._s + lookahead)
+        tx, ty = path.point_at(self._s_target)
+        travel_yaw = pose.yaw + (math.pi if path.direction == REVERSE else 0.0)
+        dx, dy = tx - pose.x, ty - pose.y
+        c, s = math.cos(travel_yaw), math.sin(travel_yaw)
+        e_x, e_y = c * dx + s * dy, -s * dx + c * dy
+        if remaining <= 0.25 * cfg.xy_goal_tolerance_m:
+            # At the end of the path but not at the goal: a new path from here.
+            return self._replan(pose, dt)
+        max_bearing = cfg.rotate_exit_bearing_rad if self._phase is Phase.ROTATE_TO_PATH \
+            else cfg.rotate_enter_bearing_rad
+        law = steer(e_x, e_y, cfg.limits.max_linear_speed_m_s, self._curvature, False,
+                    max_bearing)
+        self._debug = TrackerDebug(self._phase, self._s, proj.cross_track_m, remaining,
+                                   lookahead, (tx, ty), law.bearing_rad)
+        if law.rotate_in_place:
+            self._phase = Phase.ROTATE_TO_PATH
+            return self._profile.rotate(law.bearing_rad, dt)
+        self._phase = Phase.TRACK
+        self._a_prev = law.curve_coefficient
+        sign = -1.0 if path.direction == REVERSE else 1.0
+        return self._profile.track(sign * law.v_m_s, sign * law.curvature_1_m, remaining, dt)
+
+    def _replan(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
+        assert self._path is not None
+        self._replans += 1
+        if self._replans > self.config.max_replans:
+            self._finish(TrackerStatus.ABORTED,
+                         f'goal position not reached after {self.config.max_replans} '
+                         're-plans')
+            return 0.0, 0.0
+        goal = self._path.goal
+        self._set_path(plan_to_goal(pose, goal, allow_reverse=self.config.allow_reverse,
+                                    min_distance_m=self.config.xy_goal_tolerance_m))
+        return self._profile.stop(dt)
+
+    # --- internals ---------------------------------------------------------------------
+
+    def _start(self, path: ReferencePath, pose: Pose2D, t_s: float) -> None:
+        if not all(math.isfinite(v) for v in (*pose, t_s)):
+            raise ValueError(f'pose and time must be finite, got {pose}, {t_s}')
+        self._init_motion = self._status is not TrackerStatus.EXECUTING
+        self._set_path(path)
+        self._replans = 0
+        self._t_start = t_s
+        self._t_prev = None
+        self._t_min = path_minimum_time_s(path, pose, self.config.limits)
+        self._status = TrackerStatus.EXECUTING
+        self._reason = ''
+
+    def _set_path(self, path: ReferencePath) -> None:
+        self._path = path
+        self._checker.reset()
+        self._s = 0.0
+        self._s_target = 0.0
+        self._a_prev = 0.0
+        self._phase = Phase.ROTATE_TO_HEADING if path.is_point else Phase.TRACK
+
+    def _finish(self, status: TrackerStatus, reason: str) -> None:
+        self._status = status
+        self._reason = reason
+        self._phase = Phase.DONE
+        self._profile.reset(0.0, 0.0)
+
+
+def path_minimum_time_s(path: ReferencePath, start: Pose2D, limits: MotionLimits) -> float:
+    """
+    Minimum time the limits allow to follow ``path`` exactly from ``start``, rest to rest.
+
+    See :func:`~navkf_ros.core.controller.velocity_profile.minimum_time_s`: the turn in
+    place onto the path's first direction, the path's length, the turn to the goal
+    heading at the end.
+    """
+    if path.is_point:
+        return minimum_time_s(0.0, 0.0, angle_diff(path.goal.yaw, start.yaw), limits)
+    start_turn = angle_diff(path.travel_heading_rad(path.start_tangent_rad), start.yaw)
+    end_turn = angle_diff(path.goal.yaw, path.travel_heading_rad(path.end_tangent_rad))
+    return minimum_time_s(path.length_m, start_turn, end_turn, limits)

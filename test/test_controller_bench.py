@@ -1,0 +1,28 @@
+"""``navkf_bench tracking`` runs end to end on a tiny workload and prints its table."""
+
+import os
+
+from navkf_ros.bench import cli
+import pytest
+
+
+@pytest.mark.timeout(120)
+def test_tracking_bench_tiny_workload(capsys, tmp_path):
+    """Two scaled-down scenarios, both laws: a markdown table, targets and a PNG."""
+    png = os.path.join(str(tmp_path), 'paths.png')
+    rc = cli.main(['tracking', '--scale', '0.1', '--scenarios', 'paper_2', 'offset',
+                   '--poses', 'truth', '--plot', png])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert '| scenario | law | pose | status |' in out
+    rows = [line for line in out.splitlines() if line.startswith('| paper_2 ')
+            or line.startswith('| offset ')]
+    assert len(rows) == 4 and all('| succeeded |' in r for r in rows)
+    assert 'offset/truth: quadratic curve cross-track RMS <= pure pursuit' in out
+    assert os.path.getsize(png) > 1000
+
+
+def test_tracking_bench_rejects_a_bad_scale(capsys):
+    """A non-positive scale is an error exit, not a hang."""
+    assert cli.main(['tracking', '--scale', '0', '--poses', 'truth']) == 2
+    assert '--scale' in capsys.readouterr().out
