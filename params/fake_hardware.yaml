@@ -12,6 +12,20 @@
     base_frame: base_link
 
 # --- motor_bridge ---
+motor_bridge:
+  ros__parameters:
+    port: /tmp/navkf/motor       # fake_hardware's motor_port symlink
+    baud: 57600                  # [baud] what the emulated board reports
+    # must equal fake_hardware's ticks_per_rev and pid_rate (the emulated board's)
+    ticks_per_rev: 1320          # [counts/rev]
+    pid_rate: 30.0               # [Hz]
+    max_wheel_speed: 15.0        # [rad/s]
+    max_wheel_accel: 30.0        # [rad/s^2]
+    command_timeout: 0.5         # [s]
+    poll_rate: 30.0              # [Hz]
+    startup_delay: 0.5           # [s] the emulated board does not reset on open
+    reply_timeout: 0.1           # [s]
+    cmd_vel_stamped: false
 
 # --- gyro_driver ---
 gyro_driver:

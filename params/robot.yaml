@@ -12,6 +12,21 @@
     base_frame: base_link
 
 # --- motor_bridge ---
+motor_bridge:
+  ros__parameters:
+    port: /dev/ttyACM0           # the Arduino's USB serial device (a udev symlink is better)
+    baud: 57600                  # [baud] the firmware's BAUDRATE
+    # ticks_per_rev and pid_rate MUST match the robot and the firmware: m arguments are
+    # counts per PID frame, round(w / 2pi * ticks_per_rev / pid_rate).
+    ticks_per_rev: 1320          # [counts/rev] encoder CPR x 4 (quadrature) x gear ratio
+    pid_rate: 30.0               # [Hz] the firmware's PID_RATE
+    max_wheel_speed: 15.0        # [rad/s] clamp (0.5 m/s with a 33 mm wheel)
+    max_wheel_accel: 30.0        # [rad/s^2] ramp of the commanded wheel speed
+    command_timeout: 0.5         # [s] no command for this long -> m 0 0
+    poll_rate: 30.0              # [Hz] control step: one m and one e per step
+    startup_delay: 2.0           # [s] the Arduino resets when the port opens
+    reply_timeout: 0.1           # [s] longest wait for one reply
+    cmd_vel_stamped: false       # cmd_vel as TwistStamped instead of Twist
 
 # --- gyro_driver ---
 gyro_driver:

@@ -1,0 +1,376 @@
+"""motor_bridge as a process, on a real pseudo-terminal with the board emulator, real DDS."""
+
+import math
+import os
+import select
+import signal
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
+from harness import (
+    NodeProcess, ros_args, RosTestContext, run_to_exit, unique_domain_id, wait_until)
+from navkf_ros.core.simulator import (
+    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
+from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.io.pty_device import PtyDevice
+from navkf_ros.tools.launcher import write_params
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+# deliberately not the defaults, so that a bridge ignoring its parameters is caught
+TPR = 2000
+PID_HZ = 25.0
+RADIUS = 0.04
+SEPARATION = 0.2
+PARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'params')
+
+
+class BoardOnPty:
+    """The emulated board on the master side of a pty, pumped by a thread in real time."""
+
+    def __init__(self, link_path, reply_latency_s=0.001):
+        self.plant = RobotSimulator(RobotGeometry(RADIUS, SEPARATION, TPR), MotorModel(),
+                                    OdometryErrorModel.ideal(), seed=0)
+        self.board = MotorBoardEmulator(self.plant, TPR, PID_HZ, baud=57600,
+                                        reply_latency_s=reply_latency_s, boot_s=0.0)
+        self.pty = PtyDevice(link_path)
+        self.lock = threading.Lock()
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _loop(self):
+        last = time.monotonic()
+        while self._running:
+            try:
+                if self.pty.is_open:
+                    select.select([self.pty.fileno()], [], [], 0.001)
+                else:
+                    time.sleep(0.001)
+            except (OSError, ValueError):
+                time.sleep(0.001)
+            now = time.monotonic()
+            with self.lock:
+                self.plant.advance(now - last)
+                data = self.pty.read() if self.pty.is_open else b''
+                if data:
+                    self.board.feed(data, now)
+                out = self.board.tick(now)
+                if out and self.pty.is_open:
+                    self.pty.write(out)
+            last = now
+
+    def motor_commands(self):
+        """Every valid m the board received, as (t, left, right)."""
+        with self.lock:
+            return self.board.motor_commands
+
+    def last_m(self):
+        """Return the latest (left, right) m arguments, or None."""
+        cmds = self.motor_commands()
+        return cmds[-1][1:] if cmds else None
+
+    def close(self):
+        """Stop the pump and remove the pty."""
+        self._running = False
+        self._thread.join(timeout=2.0)
+        self.pty.close()
+
+
+def m_args(wheel_rad_s):
+    """Return the m argument the spec prescribes for a wheel speed."""
+    x = wheel_rad_s / (2 * math.pi) * TPR / PID_HZ
+    return int(math.copysign(math.floor(abs(x) + 0.5), x))
+
+
+def bridge_params(port, **extra):
+    """Parameters matching the emulated board, fast start for tests."""
+    params = {'port': port, 'ticks_per_rev': TPR, 'pid_rate': PID_HZ, 'poll_rate': 25.0,
+              'startup_delay': 0.2, 'reply_timeout': 0.05, 'command_timeout': 0.5,
+              'max_wheel_speed': 12.0, 'max_wheel_accel': 1000.0,
+              'wheel_radius': RADIUS, 'wheel_separation': SEPARATION,
+              'left_wheel_joint': 'wheel_l', 'right_wheel_joint': 'wheel_r'}
+    params.update(extra)
+    return params
+
+
+class Rig:
+    """A board on a pty, the bridge process, and a probe context with topics."""
+
+    def __init__(self, tmp_dir, params_file=None, **params):
+        self.domain = unique_domain_id()
+        self.port = f'{tmp_dir}/motor'
+        self.dev = BoardOnPty(self.port)
+        self.ros = None
+        self.node = None
+        try:
+            self.ros = RosTestContext(self.domain)
+            self.states = self.ros.subscribe(JointState, 'joint_states')
+            self.diags = self.ros.subscribe(DiagnosticArray, '/diagnostics')
+            self.wheels = self.ros.publisher(Float64MultiArray, 'wheel_commands')
+            stamped = params.get('cmd_vel_stamped', False)
+            self.twist = self.ros.publisher(TwistStamped if stamped else Twist, 'cmd_vel')
+            if params_file:
+                # the file's values, except what must match the emulated board
+                # (a node's own section in a file beats -p, so merge into a copy)
+                params = dict({'port': self.port, 'ticks_per_rev': TPR, 'pid_rate': PID_HZ},
+                              **params)
+                merged = write_params(params_file, f'{tmp_dir}/params.yaml', {
+                    'motor_bridge': params,
+                    '/**': {'wheel_radius': RADIUS, 'wheel_separation': SEPARATION}})
+                args = ros_args(params_file=merged)
+            else:
+                args = ros_args(bridge_params(self.port, **params))
+            self.node = NodeProcess('motor_bridge', args, domain_id=self.domain)
+            assert self.states.wait_for_count(3, 20.0), self.log()
+            assert self.ros.wait_for_subscribers(self.wheels, 1, 10.0), self.log()
+        except BaseException:
+            self.close()
+            raise
+
+    def log(self):
+        """Return the bridge's output, for assertion messages."""
+        return self.node.output() if self.node else ''
+
+    def drive(self, left, right, duration_s, period_s=0.05):
+        """Publish wheel commands for a while, as a controller does."""
+        msg = Float64MultiArray(data=[float(left), float(right)])
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            self.wheels.publish(msg)
+            time.sleep(period_s)
+
+    def diag_value(self, key):
+        """Return the latest value of a diagnostic key of the bridge (None before any)."""
+        for msg in reversed(self.diags.messages):
+            for status in msg.status:
+                if status.name.startswith('motor_bridge'):
+                    for kv in status.values:
+                        if kv.key == key:
+                            return kv.value
+        return None
+
+    def close(self):
+        """Stop everything, whatever state it is in."""
+        try:
+            if self.node is not None:
+                self.node.stop()
+        finally:
+            try:
+                if self.ros is not None:
+                    self.ros.close()
+            finally:
+                self.dev.close()
+
+
+@pytest.fixture(scope='module')
+def rig(tmp_path_factory):
+    """One bridge shared by the behaviour tests (each starts from stopped wheels)."""
+    r = Rig(str(tmp_path_factory.mktemp('motor')))
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+def stopped(rig):
+    """Wait until the bridge commands zero (after the command timeout) and the wheels rest."""
+    return wait_until(lambda: rig.dev.last_m() == (0, 0), 3.0) and wait_until(
+        lambda: max(abs(w) for w in rig.dev.plant.wheel_speeds_rad_s) < 1e-3, 3.0)
+
+
+@pytest.mark.timeout(60)
+def test_wheel_command_gives_spec_m_arguments(rig):
+    """[left, right] rad/s -> m round(w / 2pi * ticks_per_rev / pid_rate), every step."""
+    assert stopped(rig)
+    n0 = len(rig.dev.motor_commands())
+    rig.drive(3.0, -1.5, 0.6)
+    expected = (m_args(3.0), m_args(-1.5))
+    assert expected == (38, -19)
+    cmds = rig.dev.motor_commands()[n0:]
+    assert rig.dev.last_m() == expected, rig.log()
+    # m goes out at every control step (25 Hz) while commands flow
+    moving = [c for c in cmds if c[1:] == expected]
+    assert len(moving) >= 8
+    gaps = [b[0] - a[0] for a, b in zip(moving, moving[1:])]
+    assert max(gaps) < 0.2
+
+
+@pytest.mark.timeout(60)
+def test_joint_states_match_the_board(rig):
+    """Positions are the board's counts in rad, velocities the wheels' speeds."""
+    assert stopped(rig)
+    rig.states.clear()
+    rig.drive(4.0, 2.0, 1.2)
+    msgs = rig.states.messages
+    assert len(msgs) >= 15
+    assert all(list(m.name) == ['wheel_l', 'wheel_r'] for m in msgs)
+    quantised = (m_args(4.0) * PID_HZ * 2 * math.pi / TPR,
+                 m_args(2.0) * PID_HZ * 2 * math.pi / TPR)
+    late = msgs[len(msgs) // 2:]
+    for i in (0, 1):
+        speeds = sorted(m.velocity[i] for m in late)
+        assert speeds[len(speeds) // 2] == pytest.approx(quantised[i], rel=0.05)
+    # at rest, the last position is exactly the board's count
+    assert stopped(rig)
+    time.sleep(0.2)
+    last = rig.states.last()
+    with rig.dev.lock:
+        counts = rig.dev.board.encoder_counts
+    for i in (0, 1):
+        assert last.position[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
+        assert last.velocity[i] == pytest.approx(0.0, abs=1e-9)
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]
+    assert stamps == sorted(stamps) and stamps[-1] > stamps[0]
+
+
+@pytest.mark.timeout(60)
+def test_cmd_vel_gives_wheel_speeds(rig):
+    """Twist -> inverse kinematics with wheel_radius and wheel_separation."""
+    assert stopped(rig)
+    msg = Twist()
+    msg.linear.x = 0.1
+    msg.angular.z = 0.5
+    end = time.monotonic() + 0.6
+    while time.monotonic() < end:
+        rig.twist.publish(msg)
+        time.sleep(0.05)
+    left = (0.1 - 0.5 * SEPARATION / 2) / RADIUS
+    right = (0.1 + 0.5 * SEPARATION / 2) / RADIUS
+    assert rig.dev.last_m() == (m_args(left), m_args(right)), rig.log()
+
+
+@pytest.mark.timeout(60)
+def test_command_timeout_stops_the_wheels(rig):
+    """No command for command_timeout -> m 0 0, while m keeps flowing (no auto-stop)."""
+    assert stopped(rig)
+    rig.drive(3.0, 3.0, 0.4)
+    t_last_cmd = time.monotonic()
+    assert rig.dev.last_m() == (m_args(3.0),) * 2
+    assert wait_until(lambda: rig.dev.last_m() == (0, 0), 2.0)
+    stop_t = next(t for t, left, right in rig.dev.motor_commands()
+                  if t > t_last_cmd and (left, right) == (0, 0))
+    assert 0.4 < stop_t - t_last_cmd < 1.0
+    with rig.dev.lock:
+        assert rig.dev.board.auto_stops == 0
+    assert stopped(rig)
+
+
+@pytest.mark.timeout(60)
+def test_nan_and_wrong_size_commands_stop(rig):
+    """A NaN or wrongly sized command stops the wheels at once and is counted."""
+    assert stopped(rig)
+    for bad in ([math.nan, 1.0], [1.0, 2.0, 3.0], [math.inf, 0.0]):
+        rig.drive(3.0, 3.0, 0.3)
+        assert rig.dev.last_m() == (m_args(3.0),) * 2
+        n0 = len(rig.dev.motor_commands())
+        rig.wheels.publish(Float64MultiArray(data=bad))
+        # the very next m after the bad command is the stop
+        assert wait_until(lambda: len(rig.dev.motor_commands()) > n0, 1.0)
+        assert rig.dev.motor_commands()[n0][1:] == (0, 0), bad
+        assert stopped(rig)
+    assert wait_until(lambda: rig.diag_value('rejected_commands') == '3', 3.0)
+    assert 'rejected wheel command' in rig.log()
+
+
+@pytest.mark.timeout(60)
+def test_garbage_reply_counted_and_survived(rig):
+    """A garbage reply is counted in diagnostics; joint states keep coming."""
+    with rig.dev.lock:
+        rig.dev.board.inject_garbage(1)
+    assert wait_until(lambda: rig.diag_value('malformed_replies') not in (None, '0'), 4.0)
+    n = len(rig.states)
+    assert rig.states.wait_for_count(n + 10, 3.0)
+    assert rig.node.poll() is None
+
+
+@pytest.mark.timeout(60)
+def test_diagnostics_report(rig):
+    """Round-trip time, counters and commanded vs measured speed are on /diagnostics."""
+    assert wait_until(lambda: rig.diag_value('round_trip_mean_ms') is not None, 3.0)
+    for key in ('timeouts', 'errors', 'reconnects', 'commanded_left_rad_s',
+                'measured_left_rad_s', 'requests', 'replies'):
+        assert rig.diag_value(key) is not None, key
+    assert 0.0 < float(rig.diag_value('round_trip_mean_ms')) < 100.0
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize('sig, params_file', [(signal.SIGTERM, 'robot.yaml'),
+                                              (signal.SIGINT, 'fake_hardware.yaml')])
+def test_shutdown_sends_stop(tmp_path, sig, params_file):
+    """SIGTERM and SIGINT both end the node after it wrote m 0 0 (params files load)."""
+    rig = Rig(str(tmp_path), params_file=os.path.join(PARAMS_DIR, params_file))
+    try:
+        rig.drive(3.0, 3.0, 0.3)
+        assert rig.dev.last_m() == (m_args(3.0),) * 2
+        t_sig = time.monotonic()
+        rig.node.send_signal(sig)
+        assert rig.node.wait(10.0) == 0, rig.log()
+        assert wait_until(lambda: rig.dev.last_m() == (0, 0), 1.0), rig.log()
+        assert rig.dev.motor_commands()[-1][0] > t_sig
+        assert 'stopping the motors' in rig.log()
+    finally:
+        rig.close()
+
+
+@pytest.mark.timeout(60)
+def test_port_loss_and_silent_board_are_survived(tmp_path):
+    """The port vanishing, then the board going silent: stop publishing, resume after."""
+    rig = Rig(str(tmp_path), cmd_vel_stamped=True)
+    try:
+        # TwistStamped on cmd_vel when cmd_vel_stamped
+        msg = TwistStamped()
+        msg.twist.linear.x = 0.1
+        for _ in range(6):
+            rig.twist.publish(msg)
+            time.sleep(0.05)
+        assert rig.dev.last_m() == (m_args(0.1 / RADIUS),) * 2, rig.log()
+        assert stopped(rig)
+        before = rig.states.last().position
+
+        with rig.dev.lock:
+            rig.dev.pty.vanish()
+        time.sleep(0.3)
+        n = len(rig.states)
+        time.sleep(0.7)
+        assert len(rig.states) <= n + 1          # no stale states while the port is gone
+        assert wait_until(lambda: rig.diag_value('state') == 'disconnected', 3.0)
+        with rig.dev.lock:
+            # the Arduino resets when it is plugged in again: counts start from zero
+            rig.dev.board.power_cycle(time.monotonic())
+            rig.dev.pty.reappear()
+        n = len(rig.states)
+        assert rig.states.wait_for_count(n + 5, 8.0), rig.log()
+        assert wait_until(lambda: rig.diag_value('reconnects') == '1', 3.0)
+        after = rig.states.last().position
+        # angles continue where they were, not from the reset board's zero
+        assert list(after) == pytest.approx(list(before), abs=1e-9)
+
+        with rig.dev.lock:
+            rig.dev.board.no_reply = True
+        time.sleep(0.5)
+        n = len(rig.states)
+        time.sleep(0.5)
+        assert len(rig.states) == n
+        with rig.dev.lock:
+            rig.dev.board.no_reply = False
+        assert rig.states.wait_for_count(n + 5, 8.0), rig.log()
+        assert wait_until(lambda: rig.diag_value('reconnects') == '2', 3.0)
+        assert rig.node.poll() is None
+        assert 'board stopped answering' in rig.log()
+    finally:
+        rig.close()
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize('param, value', [
+    ('ticks_per_rev', 0), ('poll_rate', -5.0), ('port', ''), ('max_wheel_speed', 1e9)])
+def test_bad_parameter_exits_with_message(param, value):
+    """A bad parameter ends the node at start with its name and a non-zero exit."""
+    proc = run_to_exit('motor_bridge', ros_args({param: value}), domain_id=unique_domain_id(),
+                       timeout=20.0)
+    assert proc.returncode == 2
+    assert param in proc.stdout + proc.stderr
