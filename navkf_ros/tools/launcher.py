@@ -55,7 +55,7 @@ def default_params_file(name: str = 'fake_hardware.yaml') -> str:
         path = os.path.join(get_package_share_directory('navkf_ros'), 'params', name)
         if os.path.isfile(path):
             return path
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, ValueError, OSError):
         pass
     here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     path = os.path.join(here, 'params', name)
@@ -71,7 +71,7 @@ def executable_command(name: str) -> List[str]:
         path = os.path.join(get_package_prefix('navkf_ros'), 'lib', 'navkf_ros', name)
         if os.access(path, os.X_OK):
             return [path]
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, ValueError, OSError):
         pass
     return [sys.executable, '-c', f'import sys; from {_MODULES[name]} import main; '
             'sys.exit(main())']
