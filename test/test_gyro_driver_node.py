@@ -119,16 +119,16 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         with gyro.lock:
             bodies = [body for _, body in gyro.emulator.commands]
         assert bodies[:2] == ['MIA,I,B,115200,R,100,D,Y,N', 'MIB,RESET'], bodies
-        # 3 s at 90 deg/s: the device angle wraps at 180 deg; the yaw must not.
+        # 3 s at 90 deg/s from the reset: the device angle wraps at 180 deg; the yaw must not.
+        assert wait_until(lambda: not gyro.emulator.paused, 5.0)
+        time.sleep(0.05)
         data.clear()
         raw.clear()
         assert data.wait_for_count(300, 10.0)
         msgs = data.messages[:300]  # 3 s: less than a full turn, so 2*atan2 stays unique
         yaws = [_yaw(m) for m in msgs]
         steps = [b - a for a, b in zip(yaws, yaws[1:])]
-        assert max(yaws) - min(yaws) > 200 * DEG  # the run crossed the device wrap
-        assert any(-180 * DEG < y < 180 * DEG for y in yaws) and max(yaws) > 190 * DEG, \
-            'expected the yaw to run continuously past 180 deg'
+        assert yaws[0] < 90 * DEG and yaws[-1] > 190 * DEG, (yaws[0], yaws[-1])
         assert all(0.0 < s < 2.0 * DEG for s in steps), max(steps, key=abs)
         stamps = [_stamp_s(m) for m in msgs]
         assert all(b > a for a, b in zip(stamps, stamps[1:]))
@@ -187,15 +187,21 @@ def test_one_percent_corrupted_bytes(ros, gyro_link):
         gyro.rate_rad_s = 20.0 * DEG
         node = _start(gyro_link, ros.domain_id)
         assert raw.wait_for_count(20, 20.0), node.output()
-        time.sleep(0.2)
-        with gyro.lock:
-            sent0, hit0 = emulator.packets_sent, emulator.packets_hit
-        n0 = len(raw)
+
+        def mark():
+            # A short silence (shorter than reopen_timeout) lets in-flight messages land,
+            # so both counts refer to the same packets.
+            with gyro.lock:
+                emulator.silent = True
+            time.sleep(0.5)
+            with gyro.lock:
+                counts = emulator.packets_sent, emulator.packets_hit, len(raw)
+                emulator.silent = False
+            return counts
+
+        sent0, hit0, n0 = mark()
         time.sleep(3.0)
-        with gyro.lock:
-            sent1, hit1 = emulator.packets_sent, emulator.packets_hit
-        n1 = len(raw)
-        # Count at the same lag on both ends: messages in flight at the marks cancel out.
+        sent1, hit1, n1 = mark()
         sent, intact, received = sent1 - sent0, (sent1 - sent0) - (hit1 - hit0), n1 - n0
         assert sent >= 250
         assert received >= 0.97 * intact, (sent, intact, received)

@@ -26,6 +26,7 @@ from rclpy.exceptions import (
     InvalidParameterTypeException, InvalidParameterValueException,
     ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 EXIT_OK = 0
@@ -292,6 +293,11 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
         _report_fatal(node, f'fatal: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # A signal that shuts the context down while the executor builds its wait set
+        # surfaces as RCLError, not ExternalShutdownException: still a clean shutdown.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             close = getattr(node, 'close', None)

@@ -201,6 +201,11 @@ class GyroDriver(Node):
             self._report(f'cannot open {self._port_name}: {exc}')
             self._next_open_s = now_s + self._backoff.next_delay()
             return
+        try:
+            # Bytes queued before we opened are stale: stamping them now would lie.
+            ser.reset_input_buffer()
+        except (serial.SerialException, OSError):
+            pass
         self._serial = ser
         self._host.reset_link()
         self._last_byte_s = now_s
