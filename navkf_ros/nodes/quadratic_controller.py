@@ -1,0 +1,431 @@
+"""
+quadratic_controller: path tracking to goal poses sent on a topic.
+
+A thin node around :class:`navkf_ros.core.controller.PathTracker` (the quadratic-curve law
+of the paper's 3.1, with a velocity profile, goal tolerances and a final rotate-to-heading).
+
+* ``goal_pose`` (geometry_msgs/PoseStamped, as RViz's "2D Goal Pose"): frame
+  ``odom_frame`` or empty; another frame is transformed with tf2 when tf2_ros is
+  importable (planar: the transform's yaw and translation), else rejected with a warning.
+  NaN/inf values or a quaternion that cannot be normalised are rejected with a warning
+  (the current goal, if any, goes on). A new goal replaces the old one (the old one is
+  reported CANCELED).
+* ``plan`` (nav_msgs/Path): a waypoint path, driven forwards; the last pose's orientation
+  is the goal heading (a zero quaternion there: arrive along the last segment).
+* ``odom`` (nav_msgs/Odometry): the pose the controller tracks with.
+* publishes ``wheel_commands`` (std_msgs/Float64MultiArray [left, right] rad/s) at
+  ``control_rate`` while a goal is active, ``cmd_vel`` (geometry_msgs/Twist) alongside when
+  ``publish_cmd_vel``; zeros when the odometry is older than ``odom_timeout``, and for a
+  few periods after a goal ended (reached, cancelled, aborted); nothing while idle, so
+  teleoperation through ``cmd_vel`` is not fought.
+* ``~/reference_path`` (nav_msgs/Path, latched), ``~/goal_status`` (action_msgs/GoalStatus,
+  latched; each goal has a UUID in goal_info), ``/diagnostics``.
+* service ``~/cancel`` (std_srvs/Trigger).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, List, Optional, Tuple
+import uuid
+
+from action_msgs.msg import GoalInfo, GoalStatus
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry, Path
+from navkf_ros.core.controller import (
+    MotionLimits, PathTracker, TrackerConfig, TrackerStatus)
+from navkf_ros.core.controller.path import PathError
+from navkf_ros.core.controller.tracker import LAWS
+from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
+from navkf_ros.nodes.common import (
+    declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, OK,
+    ParameterError, ParamSpec, run_node, WARN)
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from unique_identifier_msgs.msg import UUID
+
+# Zero commands sent after a goal ends, so that a lost message does not leave the wheels
+# turning until the motor bridge's own command timeout.
+STOP_REPEATS = 5
+REFERENCE_PATH_SPACING_M = 0.05
+
+SPECS = geometry_specs() + [s for s in frame_specs() if s.name in ('odom_frame', 'base_frame')]
+SPECS += [
+    ParamSpec('max_linear_speed', 0.3, 'Speed limit', 'm/s', min_value=0.0, max_value=5.0,
+              exclusive_min=True),
+    ParamSpec('max_angular_speed', 1.5, 'Yaw rate limit', 'rad/s', min_value=0.0,
+              max_value=20.0, exclusive_min=True),
+    ParamSpec('max_linear_accel', 0.5, 'Acceleration and deceleration limit', 'm/s^2',
+              min_value=0.0, max_value=20.0, exclusive_min=True),
+    ParamSpec('max_angular_accel', 2.0, 'Yaw acceleration limit', 'rad/s^2',
+              min_value=0.0, max_value=100.0, exclusive_min=True),
+    ParamSpec('lookahead_max', 0.5, 'Look-ahead distance S_max along the path', 'm',
+              min_value=0.0, max_value=10.0, exclusive_min=True),
+    ParamSpec('lookahead_gain', 0.5,
+              'rho of S = S_max / (1 + rho |A|): shrinks the look-ahead on sharp curves', 'm',
+              min_value=0.0, max_value=100.0),
+    ParamSpec('xy_goal_tolerance', 0.005, 'Distance to the goal that counts as reached', 'm',
+              min_value=0.0, max_value=10.0, exclusive_min=True),
+    ParamSpec('yaw_goal_tolerance', 0.005, 'Heading error that counts as reached', 'rad',
+              min_value=0.0, max_value=math.pi, exclusive_min=True),
+    ParamSpec('control_rate', 20.0, 'Rate of wheel_commands while a goal is active', 'Hz',
+              min_value=1.0, max_value=200.0),
+    ParamSpec('odom_timeout', 0.5, 'Odometry older than this stops the wheels', 's',
+              min_value=0.0, max_value=10.0, exclusive_min=True),
+    ParamSpec('allow_reverse', False,
+              'Drive goal paths backwards when that needs less turning'),
+    ParamSpec('publish_cmd_vel', False, 'Also publish the command as cmd_vel (Twist)'),
+    ParamSpec('law', 'quadratic_curve', 'Steering law (pure_pursuit: the baseline)',
+              choices=sorted(LAWS)),
+]
+
+_STATUS_CODES = {
+    TrackerStatus.EXECUTING: GoalStatus.STATUS_EXECUTING,
+    TrackerStatus.SUCCEEDED: GoalStatus.STATUS_SUCCEEDED,
+    TrackerStatus.ABORTED: GoalStatus.STATUS_ABORTED,
+    TrackerStatus.CANCELED: GoalStatus.STATUS_CANCELED,
+}
+
+
+class GoalRejected(ValueError):
+    """A goal message the controller will not execute (the reason is the message)."""
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """
+    Yaw of a quaternion, normalising it first.
+
+    Raises
+    ------
+    GoalRejected
+        A component is not finite, or the quaternion is (nearly) zero.
+
+    """
+    if not all(math.isfinite(v) for v in (x, y, z, w)):
+        raise GoalRejected('orientation is not finite')
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if norm < 1e-6:
+        raise GoalRejected('orientation quaternion cannot be normalised (zero length)')
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _pose_from_msg(pose: Any) -> Pose2D:
+    p = pose.position
+    if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
+        raise GoalRejected('position is not finite')
+    o = pose.orientation
+    return Pose2D(p.x, p.y, yaw_from_quaternion(o.x, o.y, o.z, o.w))
+
+
+def _planar(pose: Pose2D, tx: float, ty: float, yaw: float) -> Pose2D:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return Pose2D(tx + c * pose.x - s * pose.y, ty + s * pose.x + c * pose.y, pose.yaw + yaw)
+
+
+class _Goal:
+    """The goal being executed (or waiting for odometry), with its id."""
+
+    def __init__(self, stamp: Any, pose: Optional[Pose2D] = None,
+                 waypoints: Optional[List[Tuple[float, float]]] = None,
+                 goal_yaw: Optional[float] = None) -> None:
+        self.info = GoalInfo()
+        self.info.goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+        self.info.stamp = stamp
+        self.pose = pose
+        self.waypoints = waypoints
+        self.goal_yaw = goal_yaw
+        self.started = False
+
+    @property
+    def id_text(self) -> str:
+        return str(uuid.UUID(bytes=bytes(self.info.goal_id.uuid)))
+
+
+class QuadraticController(Node):
+    """The quadratic_controller node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('quadratic_controller')
+        self.p = declare_parameters(self, SPECS)
+        p = self.p
+        try:
+            limits = MotionLimits(p['max_linear_speed'], p['max_angular_speed'],
+                                  p['max_linear_accel'], p['max_angular_accel'])
+            config = TrackerConfig(
+                limits=limits, law=p['law'], lookahead_max_m=p['lookahead_max'],
+                lookahead_gain_m=p['lookahead_gain'],
+                lookahead_min_m=min(0.1, p['lookahead_max']),
+                xy_goal_tolerance_m=p['xy_goal_tolerance'],
+                yaw_goal_tolerance_rad=p['yaw_goal_tolerance'],
+                allow_reverse=p['allow_reverse'], nominal_dt_s=1.0 / p['control_rate'])
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        self._tracker = PathTracker(config)
+        self._odom_frame = p['odom_frame']
+        self._goal: Optional[_Goal] = None
+        self._odom: Optional[Tuple[Pose2D, Tuple[float, float]]] = None
+        self._odom_rx_ns: Optional[int] = None
+        self._odom_timeout_ns = int(p['odom_timeout'] * 1e9)
+        self._stale = False
+        self._stop_repeats = 0
+        self._published_path = None
+        self._warned_odom_frame = False
+
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._wheel_pub = self.create_publisher(Float64MultiArray, 'wheel_commands', 10)
+        self._cmd_vel_pub = self.create_publisher(Twist, 'cmd_vel', 10) \
+            if p['publish_cmd_vel'] else None
+        self._path_pub = self.create_publisher(Path, '~/reference_path', latched)
+        self._status_pub = self.create_publisher(GoalStatus, '~/goal_status', latched)
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
+        self.create_subscription(Path, 'plan', self._on_plan, 10)
+        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self.create_service(Trigger, '~/cancel', self._on_cancel)
+        self.create_timer(1.0 / p['control_rate'], self._control)
+        self._diag = DiagnosticsPublisher(self, hardware_id='quadratic_controller')
+        self._diag.add('controller', self._diag_status)
+
+        self._tf_buffer = None
+        try:
+            import tf2_ros
+        except ImportError:
+            self.get_logger().info(
+                f"tf2_ros is not importable: goals must be in '{self._odom_frame}' "
+                '(or have an empty frame_id); others are rejected')
+        else:
+            self._tf_buffer = tf2_ros.Buffer()
+            self._tf_listener = tf2_ros.TransformListener(self._tf_buffer, self)
+        self.get_logger().info(
+            f"{p['law']} controller at {p['control_rate']:g} Hz: v <= "
+            f"{p['max_linear_speed']:g} m/s, w <= {p['max_angular_speed']:g} rad/s, "
+            f"tolerances {p['xy_goal_tolerance']:g} m / {p['yaw_goal_tolerance']:g} rad")
+
+    # --- inputs ------------------------------------------------------------------------
+
+    def _to_odom(self, frame_id: str, pose: Pose2D) -> Pose2D:
+        if frame_id in ('', self._odom_frame):
+            return pose
+        if self._tf_buffer is None:
+            raise GoalRejected(
+                f"frame '{frame_id}' is not '{self._odom_frame}' and tf2_ros is not "
+                'available to transform it')
+        try:
+            tf = self._tf_buffer.lookup_transform(self._odom_frame, frame_id, Time())
+        except Exception as exc:  # noqa: B902 - tf2's lookup errors share no base class
+            raise GoalRejected(
+                f"no transform from '{frame_id}' to '{self._odom_frame}': {exc}") from exc
+        t, q = tf.transform.translation, tf.transform.rotation
+        return _planar(pose, t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            pose = self._to_odom(msg.header.frame_id, _pose_from_msg(msg.pose))
+        except GoalRejected as exc:
+            self.get_logger().warning(f'goal_pose rejected: {exc}')
+            return
+        self._accept(_Goal(self.get_clock().now().to_msg(), pose=pose))
+        self.get_logger().info(
+            f'goal {self._goal.id_text}: ({pose.x:.3f}, {pose.y:.3f}, '
+            f'{math.degrees(pose.yaw):.1f} deg) in {self._odom_frame}')
+
+    def _on_plan(self, msg: Path) -> None:
+        try:
+            if not msg.poses:
+                raise GoalRejected('the path is empty')
+            frame = msg.header.frame_id
+            points = []
+            for stamped in msg.poses:
+                pos = stamped.pose.position
+                if not all(math.isfinite(v) for v in (pos.x, pos.y)):
+                    raise GoalRejected('a waypoint is not finite')
+                p = self._to_odom(frame, Pose2D(pos.x, pos.y, 0.0))
+                points.append((p.x, p.y))
+            o = msg.poses[-1].pose.orientation
+            goal_yaw = None
+            if math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) > 1e-6:
+                goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, yaw_from_quaternion(
+                    o.x, o.y, o.z, o.w))).yaw
+        except GoalRejected as exc:
+            self.get_logger().warning(f'plan rejected: {exc}')
+            return
+        if len(points) == 1:
+            self._accept(_Goal(self.get_clock().now().to_msg(), pose=Pose2D(
+                points[0][0], points[0][1], goal_yaw if goal_yaw is not None else 0.0)))
+        else:
+            self._accept(_Goal(self.get_clock().now().to_msg(), waypoints=points,
+                               goal_yaw=goal_yaw))
+        self.get_logger().info(f'plan {self._goal.id_text}: {len(points)} waypoints')
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = _pose_from_msg(msg.pose.pose)
+        except GoalRejected as exc:
+            self.get_logger().warning(f'odom ignored: {exc}', throttle_duration_sec=5.0)
+            return
+        twist = (msg.twist.twist.linear.x, msg.twist.twist.angular.z)
+        if not all(math.isfinite(v) for v in twist):
+            twist = (0.0, 0.0)
+        if msg.header.frame_id not in ('', self._odom_frame) and not self._warned_odom_frame:
+            self._warned_odom_frame = True
+            self.get_logger().warning(
+                f"odom is in frame '{msg.header.frame_id}', not '{self._odom_frame}': "
+                'goals are tracked in the odometry frame as it is')
+        self._odom = (pose, twist)
+        # Age is measured from arrival: robust to clock offsets between machines.
+        self._odom_rx_ns = self.get_clock().now().nanoseconds
+
+    def _on_cancel(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        goal = self._goal
+        if goal is None:
+            response.success = False
+            response.message = 'no active goal'
+            return response
+        self._tracker.cancel()
+        self._end(GoalStatus.STATUS_CANCELED, 'canceled')
+        response.success = True
+        response.message = f'goal {goal.id_text} canceled'
+        return response
+
+    # --- goals -------------------------------------------------------------------------
+
+    def _accept(self, goal: _Goal) -> None:
+        if self._goal is not None:
+            self._publish_status(self._goal, GoalStatus.STATUS_CANCELED)
+            self.get_logger().info(f'goal {self._goal.id_text} replaced')
+        self._goal = goal
+        self._stop_repeats = 0
+        self._publish_status(goal, GoalStatus.STATUS_EXECUTING)
+
+    def _start(self, goal: _Goal, pose: Pose2D, t_s: float) -> bool:
+        try:
+            if goal.pose is not None:
+                path = self._tracker.set_goal(goal.pose, pose, t_s)
+            else:
+                path = self._tracker.set_plan(goal.waypoints, pose, t_s, goal.goal_yaw)
+        except (PathError, ValueError) as exc:
+            self.get_logger().warning(f'goal {goal.id_text} aborted: {exc}')
+            self._end(GoalStatus.STATUS_ABORTED, str(exc))
+            return False
+        goal.started = True
+        self._publish_path(path)
+        self.get_logger().info(
+            f'goal {goal.id_text}: path {path.length_m:.2f} m, minimum time '
+            f'{self._tracker.minimum_time_s:.1f} s')
+        return True
+
+    def _end(self, code: int, reason: str) -> None:
+        goal = self._goal
+        self._goal = None
+        if goal is not None:
+            self._publish_status(goal, code)
+            self.get_logger().info(f'goal {goal.id_text}: {reason}')
+        self._stop_repeats = STOP_REPEATS
+        self._send(0.0, 0.0)
+
+    # --- the control loop --------------------------------------------------------------
+
+    def _odom_fresh(self, now_ns: int) -> bool:
+        return self._odom_rx_ns is not None and now_ns - self._odom_rx_ns <= \
+            self._odom_timeout_ns
+
+    def _control(self) -> None:
+        goal = self._goal
+        if goal is None:
+            if self._stop_repeats > 0:
+                self._stop_repeats -= 1
+                self._send(0.0, 0.0)
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        if not self._odom_fresh(now_ns):
+            if not self._stale:
+                self._stale = True
+                self.get_logger().warning(
+                    'odometry is older than odom_timeout: wheels stopped'
+                    if self._odom_rx_ns is not None else 'no odometry yet: waiting')
+            self._tracker.reset_motion()
+            self._send(0.0, 0.0)
+            return
+        if self._stale:
+            self._stale = False
+            self.get_logger().info('odometry is back')
+        pose, twist = self._odom
+        t_s = now_ns * 1e-9
+        if not goal.started and not self._start(goal, pose, t_s):
+            return
+        try:
+            v, w = self._tracker.compute(pose, twist, t_s)
+        except ValueError as exc:
+            self._tracker.abort(str(exc))
+        status = self._tracker.status
+        if status is not TrackerStatus.EXECUTING:
+            self._end(_STATUS_CODES.get(status, GoalStatus.STATUS_ABORTED),
+                      self._tracker.status_text)
+            return
+        path = self._tracker.path
+        if path is not self._published_path:
+            self._publish_path(path)    # re-planned
+        self._send(v, w)
+
+    # --- outputs -----------------------------------------------------------------------
+
+    def _send(self, v: float, w: float) -> None:
+        left, right = inverse_kinematics(v, w, self.p['wheel_radius'],
+                                         self.p['wheel_separation'])
+        self._wheel_pub.publish(Float64MultiArray(data=[left, right]))
+        if self._cmd_vel_pub is not None:
+            msg = Twist()
+            msg.linear.x = v
+            msg.angular.z = w
+            self._cmd_vel_pub.publish(msg)
+
+    def _publish_status(self, goal: _Goal, code: int) -> None:
+        self._status_pub.publish(GoalStatus(goal_info=goal.info, status=code))
+
+    def _publish_path(self, path: Any) -> None:
+        self._published_path = path
+        msg = Path()
+        msg.header.frame_id = self._odom_frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for pose in path.poses(REFERENCE_PATH_SPACING_M)[:5000]:
+            stamped = PoseStamped()
+            stamped.header = msg.header
+            stamped.pose.position.x = pose.x
+            stamped.pose.position.y = pose.y
+            stamped.pose.orientation.z = math.sin(0.5 * pose.yaw)
+            stamped.pose.orientation.w = math.cos(0.5 * pose.yaw)
+            msg.poses.append(stamped)
+        self._path_pub.publish(msg)
+
+    def _diag_status(self):
+        now_ns = self.get_clock().now().nanoseconds
+        age = (now_ns - self._odom_rx_ns) * 1e-9 if self._odom_rx_ns is not None else -1.0
+        tracker = self._tracker
+        values = {'goal': self._goal.id_text if self._goal else '',
+                  'status': tracker.status.value, 'phase': tracker.phase.value,
+                  'odom_age_s': age, 'replans': tracker.replans,
+                  'minimum_time_s': tracker.minimum_time_s}
+        debug = tracker.debug
+        if debug is not None:
+            values['cross_track_m'] = debug.cross_track_m
+            values['remaining_m'] = debug.remaining_m
+        if self._goal is not None and not self._odom_fresh(now_ns):
+            return WARN, 'odometry stale: wheels stopped', values
+        return OK, 'executing' if self._goal is not None else 'idle', values
+
+    def close(self) -> None:
+        """Stop the wheels on the way out."""
+        try:
+            self._send(0.0, 0.0)
+        except Exception:  # noqa: B902 - the context may already be shutting down
+            pass
+
+
+def main(args=None) -> int:
+    """Run the quadratic_controller node."""
+    return run_node(QuadraticController, args)
