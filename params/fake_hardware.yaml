@@ -48,5 +48,20 @@ gyro_driver:
 # --- ekf_node ---
 
 # --- quadratic_controller ---
+quadratic_controller:
+  ros__parameters:
+    law: quadratic_curve         # quadratic_curve (the paper's 3.1) or pure_pursuit (baseline)
+    max_linear_speed: 0.3        # [m/s] speed limit
+    max_angular_speed: 1.5       # [rad/s] yaw-rate limit (turns in place use it)
+    max_linear_accel: 0.5        # [m/s^2] acceleration and braking limit
+    max_angular_accel: 2.0       # [rad/s^2] yaw acceleration limit
+    lookahead_max: 0.5           # [m] S_max: target this far along the path ahead
+    lookahead_gain: 0.5          # [m] rho of S = S_max / (1 + rho |A|), shrinks S on curves
+    xy_goal_tolerance: 0.005     # [m] position reached (latched: then only the heading)
+    yaw_goal_tolerance: 0.005    # [rad] heading reached (0.29 deg)
+    control_rate: 20.0           # [Hz] wheel_commands rate while a goal is active
+    odom_timeout: 0.5            # [s] odometry older than this -> zero wheel commands
+    allow_reverse: false         # drive a goal path backwards when that needs less turning
+    publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
 
 # --- fake_hardware ---

@@ -1,6 +1,7 @@
 """quadratic_controller as a process over real DDS, closing the loop on a kinematic robot."""
 
 import math
+import os
 import threading
 import time
 
@@ -9,10 +10,12 @@ from geometry_msgs.msg import PoseStamped, Twist
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry, Path
 from navkf_ros.core.kinematics import forward_kinematics, integrate_midpoint, Pose2D
+from navkf_ros.nodes.quadratic_controller import SPECS
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+import yaml
 
 # Deliberately not the defaults, so that a node ignoring its parameters is caught.
 RADIUS = 0.05
@@ -25,6 +28,7 @@ PARAMS = {
 }
 STATUS_QOS = QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SLACK_S = 0.3   # DDS delivery and scheduling on a loaded machine
+PARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'params')
 
 
 class KinematicRobot:
@@ -275,3 +279,16 @@ def test_bad_parameter_exits_non_zero(domain_id, param, value):
                        timeout=30.0)
     assert proc.returncode == 2
     assert param in proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize('name', ['robot.yaml', 'fake_hardware.yaml'])
+def test_params_files_match_the_declared_defaults(name):
+    """The params files carry every controller parameter, with the node's defaults."""
+    path = os.path.join(PARAMS_DIR, name)
+    with open(path) as fh:
+        data = yaml.safe_load(fh)
+    shared = data['/**']['ros__parameters']
+    own = data['quadratic_controller']['ros__parameters']
+    for spec in SPECS:
+        value = own[spec.name] if spec.name in own else shared[spec.name]
+        assert value == spec.default, spec.name
