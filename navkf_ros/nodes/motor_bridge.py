@@ -245,8 +245,10 @@ class MotorBridge(Node):
 
     def _open_port(self, now: float) -> None:
         try:
+            # exclusive: a second bridge on the same board fails here instead of
+            # interleaving requests with this one
             self._serial = serial.Serial(self.params['port'], self.params['baud'], timeout=0,
-                                         write_timeout=0.05)
+                                         write_timeout=0.05, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
             self._serial = None
             self._schedule_reopen(now, f'cannot open {self.params["port"]}: {exc}')
