@@ -63,5 +63,7 @@ quadratic_controller:
     odom_timeout: 0.5            # [s] odometry older than this -> zero wheel commands
     allow_reverse: false         # drive a goal path backwards when that needs less turning
     publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
+    min_linear_speed: 0.01       # [m/s] speed floor near the goal (>= 1 encoder count per PID frame)
+    min_angular_speed: 0.05      # [rad/s] yaw-rate floor of the final turn
 
 # --- fake_hardware ---

@@ -114,3 +114,15 @@ def test_goal_checker_latches_the_position():
     assert not checker.position_reached
     with pytest.raises(ValueError):
         GoalChecker(0.0, 0.1)
+
+
+def test_speed_floors_keep_a_counts_per_frame_board_moving():
+    """Near the goal the command does not shrink below the floors until it is reached."""
+    prof = VelocityProfile(LIMITS, min_linear_speed_m_s=0.01, min_angular_speed_rad_s=0.05)
+    prof.reset(0.01, 0.0)
+    assert prof.track(0.3, 0.0, 0.001, DT)[0] == pytest.approx(0.01)
+    assert prof.track(0.3, 0.0, 0.0, DT)[0] == 0.0          # reached: no floor
+    prof.reset()
+    assert prof.rotate(-0.001, DT)[1] == pytest.approx(-0.05)
+    with pytest.raises(ValueError, match='min_linear_speed_m_s'):
+        VelocityProfile(LIMITS, min_linear_speed_m_s=1.0)

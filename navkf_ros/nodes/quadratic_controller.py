@@ -80,6 +80,13 @@ SPECS += [
     ParamSpec('publish_cmd_vel', False, 'Also publish the command as cmd_vel (Twist)'),
     ParamSpec('law', 'quadratic_curve', 'Steering law (pure_pursuit: the baseline)',
               choices=sorted(LAWS)),
+    ParamSpec('min_linear_speed', 0.01,
+              'Speed floor toward a goal not reached yet (a board turning in whole counts '
+              'per PID frame stalls below about one count per frame)', 'm/s',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('min_angular_speed', 0.05,
+              'Yaw-rate floor of turns in place toward a heading not reached yet', 'rad/s',
+              min_value=0.0, max_value=5.0),
 ]
 
 _STATUS_CODES = {
@@ -161,7 +168,9 @@ class QuadraticController(Node):
                 lookahead_min_m=min(0.1, p['lookahead_max']),
                 xy_goal_tolerance_m=p['xy_goal_tolerance'],
                 yaw_goal_tolerance_rad=p['yaw_goal_tolerance'],
-                allow_reverse=p['allow_reverse'], nominal_dt_s=1.0 / p['control_rate'])
+                allow_reverse=p['allow_reverse'], nominal_dt_s=1.0 / p['control_rate'],
+                min_linear_speed_m_s=p['min_linear_speed'],
+                min_angular_speed_rad_s=p['min_angular_speed'])
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         self._tracker = PathTracker(config)

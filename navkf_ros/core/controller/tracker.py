@@ -97,6 +97,9 @@ class TrackerConfig:
         Goal paths may be driven backwards when that needs less turning.
     approach_gain_1_s, rotate_gain_1_s
         Linear-approach gains of the profile near the goal [1/s].
+    min_linear_speed_m_s, min_angular_speed_rad_s
+        Speed floors toward a goal not reached yet [m/s], [rad/s] (a board turning in
+        whole counts per PID frame stalls below about one count per frame).
     rotate_enter_bearing_rad, rotate_exit_bearing_rad
         Turn in place when the target's bearing exceeds the first; drive again below the
         second [rad].
@@ -121,6 +124,8 @@ class TrackerConfig:
     allow_reverse: bool = False
     approach_gain_1_s: float = 3.0
     rotate_gain_1_s: float = 3.0
+    min_linear_speed_m_s: float = 0.01
+    min_angular_speed_rad_s: float = 0.05
     rotate_enter_bearing_rad: float = math.radians(60.0)
     rotate_exit_bearing_rad: float = math.radians(15.0)
     search_window_m: float = 1.0
@@ -176,7 +181,10 @@ class PathTracker:
         self.config = config if config is not None else TrackerConfig()
         cfg = self.config
         self._curvature = LAWS[cfg.law]
-        self._profile = VelocityProfile(cfg.limits, cfg.approach_gain_1_s, cfg.rotate_gain_1_s)
+        self._profile = VelocityProfile(
+            cfg.limits, cfg.approach_gain_1_s, cfg.rotate_gain_1_s,
+            min_linear_speed_m_s=cfg.min_linear_speed_m_s,
+            min_angular_speed_rad_s=cfg.min_angular_speed_rad_s)
         self._checker = GoalChecker(cfg.xy_goal_tolerance_m, cfg.yaw_goal_tolerance_rad)
         self._status = TrackerStatus.IDLE
         self._reason = ''

@@ -91,15 +91,29 @@ class VelocityProfile:
         Fraction of the acceleration limits the approach profiles plan with (< 1), so
         the rate limiter, which enforces the full limit, never has to cut in while
         braking (which would make the robot late to slow down and overshoot).
+    min_linear_speed_m_s, min_angular_speed_rad_s
+        Floors of the speed toward a goal not yet reached [m/s], [rad/s]: a motor board
+        whose PID works in whole encoder counts per frame does not move at all below
+        about one count per frame, and an exponential approach would stall there.
 
     """
 
     def __init__(self, limits: MotionLimits, approach_gain_1_s: float = 3.0,
-                 rotate_gain_1_s: float = 3.0, decel_margin: float = 0.9) -> None:
+                 rotate_gain_1_s: float = 3.0, decel_margin: float = 0.9,
+                 min_linear_speed_m_s: float = 0.0,
+                 min_angular_speed_rad_s: float = 0.0) -> None:
         _positive('approach_gain_1_s', approach_gain_1_s)
         _positive('rotate_gain_1_s', rotate_gain_1_s)
         if not 0.0 < decel_margin <= 1.0:
             raise ValueError(f'decel_margin must be in (0, 1], got {decel_margin!r}')
+        for name, value, top in (
+                ('min_linear_speed_m_s', min_linear_speed_m_s, limits.max_linear_speed_m_s),
+                ('min_angular_speed_rad_s', min_angular_speed_rad_s,
+                 limits.max_angular_speed_rad_s)):
+            if isinstance(value, bool) or not (math.isfinite(value) and 0.0 <= value <= top):
+                raise ValueError(f'{name} must be in [0, {top}], got {value!r}')
+        self._v_min = min_linear_speed_m_s
+        self._w_min = min_angular_speed_rad_s
         self.limits = limits
         self._k_lin = approach_gain_1_s
         self._k_ang = rotate_gain_1_s
@@ -134,13 +148,16 @@ class VelocityProfile:
         Command for driving along a curvature, stopping after ``remaining_m``.
 
         The speed is the smallest of the law's ``|v_request|``, ``max_linear_speed``,
-        ``max_angular_speed / |curvature|`` and the approach speed, with the law's sign.
+        ``max_angular_speed / |curvature|`` and the approach speed (but not below the
+        floor while there is distance left), with the law's sign.
         """
         lim = self.limits
         speed = min(abs(v_request_m_s), lim.max_linear_speed_m_s,
                     self.approach_speed(remaining_m))
         if curvature_1_m != 0.0:
             speed = min(speed, lim.max_angular_speed_rad_s / abs(curvature_1_m))
+        if remaining_m > 0.0 and v_request_m_s != 0.0:
+            speed = max(speed, self._v_min)
         v_target = math.copysign(speed, v_request_m_s)
         dv = lim.max_linear_accel_m_s2 * dt_s
         dw = lim.max_angular_accel_rad_s2 * dt_s
@@ -158,7 +175,8 @@ class VelocityProfile:
     def rotate(self, angle_rad: float, dt_s: float) -> Tuple[float, float]:
         """Command for turning in place through ``angle_rad`` (signed); v brakes to 0."""
         lim = self.limits
-        rate = min(lim.max_angular_speed_rad_s, self.rotation_speed(angle_rad))
+        rate = min(lim.max_angular_speed_rad_s,
+                   max(self._w_min, self.rotation_speed(angle_rad)))
         w_target = math.copysign(rate, angle_rad) if angle_rad != 0.0 else 0.0
         v = _step_toward(self._v, 0.0, lim.max_linear_accel_m_s2 * dt_s)
         w = _step_toward(self._w, w_target, lim.max_angular_accel_rad_s2 * dt_s)
