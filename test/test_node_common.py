@@ -2,13 +2,12 @@
 
 from diagnostic_msgs.msg import DiagnosticArray
 from harness import wait_until
-import pytest
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, ERROR, geometry_specs, OK, ParameterError,
     ParamSpec, validate_value)
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 SPECS = [
     ParamSpec('rate_hz', 100, 'Output rate', 'Hz', choices=[25, 50, 100]),
