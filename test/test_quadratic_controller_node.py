@@ -6,6 +6,7 @@ import threading
 import time
 
 from action_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry, Path
@@ -229,6 +230,7 @@ def test_cancel_stops_the_wheels(ros, rig):
 @pytest.mark.timeout(60)
 def test_stale_odometry_stops_the_wheels_then_resumes(ros, rig):
     """No odom for odom_timeout: zeros within a control period (plus delivery); back: drive."""
+    diagnostics = ros.subscribe(DiagnosticArray, '/diagnostics')
     rig.send(goal_msg(5.0, 0.0, 0.0))
     goal_id = rig.executing()
     assert goal_id is not None and rig.moving()
@@ -243,10 +245,15 @@ def test_stale_odometry_stops_the_wheels_then_resumes(ros, rig):
     assert t_zero - t_last <= deadline
     # Not before the timeout: the odometry was fresh until then.
     assert t_zero - t_last >= PARAMS['odom_timeout'] - 0.1
-    # Stays stopped while stale, and the goal is still on.
+    # Stays stopped while stale, the goal is still on, and diagnostics say why.
+    diagnostics.clear()
     time.sleep(0.3)
     assert list(commands.last().data) == [0.0, 0.0]
     assert rig.status.last().status == GoalStatus.STATUS_EXECUTING
+    warn = diagnostics.wait_for(lambda a: any(
+        s.name == 'quadratic_controller: controller' and s.level == DiagnosticStatus.WARN
+        and 'stale' in s.message for s in a.status), 3.0)
+    assert warn is not None
     commands.clear()
     rig.robot.resume_odometry()
     assert rig.moving(), rig.proc.output()

@@ -256,6 +256,8 @@ class QuadraticController(Node):
                 points.append((p.x, p.y))
             o = msg.poses[-1].pose.orientation
             goal_yaw = None
+            if not all(math.isfinite(v) for v in (o.x, o.y, o.z, o.w)):
+                raise GoalRejected('the last orientation is not finite')
             if math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) > 1e-6:
                 goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, yaw_from_quaternion(
                     o.x, o.y, o.z, o.w))).yaw
