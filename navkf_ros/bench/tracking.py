@@ -91,16 +91,23 @@ class EstimatedPose:
         self.estimator = make_estimator(mode)
         self.estimator.reset(sim.pose, sim.time_s)
         self._ticks = 0
+        self._yaw_prev = sim.gyro_truth.yaw_rad
+        self._t_prev = sim.time_s
         self.tick()
 
     def tick(self) -> None:
         """Feed one 100 Hz gyro sample, and the encoders every second tick."""
         sim = self._sim
         t = sim.time_s
-        if self._ticks > 0:
-            reading = self._gyro.sample(SENSOR_TICK_S, sim.gyro_truth.yaw_rate_rad_s)
+        yaw = sim.gyro_truth.yaw_rad
+        if self._ticks > 0 and t > self._t_prev:
+            # The mean rate over the tick: the last internal step's rate carries the
+            # slip jitter of that one step, far above the gyro's own noise.
+            rate = (yaw - self._yaw_prev) / (t - self._t_prev)
+            reading = self._gyro.sample(t - self._t_prev, rate)
             # The device is clockwise positive; REP 103 is the negated angle.
             self.estimator.update_gyro(t, yaw_rad=-reading.angle_rad)
+        self._yaw_prev, self._t_prev = yaw, t
         if self._ticks % 2 == 0:
             tpr = self._geometry.ticks_per_rev
             left, right = sim.encoder_counts
