@@ -3,6 +3,7 @@
 import os
 
 from navkf_ros.bench import cli
+from navkf_ros.bench.tracking import run_scenario, scenarios
 import pytest
 
 
@@ -26,3 +27,14 @@ def test_tracking_bench_rejects_a_bad_scale(capsys):
     """A non-positive scale is an error exit, not a hang."""
     assert cli.main(['tracking', '--scale', '0', '--poses', 'truth']) == 2
     assert '--scale' in capsys.readouterr().out
+
+
+@pytest.mark.timeout(60)
+def test_estimated_pose_source_closes_the_loop():
+    """With an estimator as the pose source the goal is reached in the estimated pose."""
+    pytest.importorskip('navkf_ros.core.estimators')
+    r = run_scenario(scenarios(0.2)['paper_2'], pose_source='gyro')
+    assert r.status == 'succeeded'
+    assert r.err_xy_m <= 0.01
+    # The true pose differs from the estimate: the loop really used the estimator.
+    assert r.true_err_xy_m != r.err_xy_m
