@@ -42,7 +42,8 @@ gyro_driver:
     configure_device: true       # exercise $MIA at start (the emulator answers it)
     reset_on_start: false
     command_terminator: cr
-    read_rate: 200.0             # [Hz]
+    read_rate: 50.0              # [Hz]
+    wake_on_data: true
     reopen_timeout: 1.0          # [s]
 
 # --- ekf_node ---

@@ -101,35 +101,49 @@ def _values(status):
 @pytest.mark.timeout(60)
 def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
     """
-    An ideal gyro turning counter-clockwise at 90 deg/s, then standing still and reset.
+    An ideal gyro: start-up commands, ~/reset, then a 90 deg/s counter-clockwise turn.
 
-    Checks both messages' values, units, sign and frame; yaw continuity across the
-    device's +/-180 deg wrap; that configure_device and reset_on_start reached the
-    device; that ~/reset reaches it and the yaw restarts from zero.
+    Checks that configure_device and reset_on_start reached the device; that ~/reset
+    reaches it and the yaw restarts from zero; both messages' values, units, sign and
+    frame; and yaw continuity across the device's +/-180 deg wrap.
     """
     gyro = EmulatedGyro(gyro_link, CruizCoreEmulator(GyroErrorModel.ideal(), reset_pause_s=0.3))
     raw = ros.subscribe(Imu, 'imu/data_raw')
     data = ros.subscribe(Imu, 'imu/data')
     node = None
     try:
-        gyro.rate_rad_s = 90.0 * DEG
+        gyro.rate_rad_s = 30.0 * DEG
         node = _start(gyro_link, ros.domain_id, configure_device=True, reset_on_start=True,
                       yaw_rate_variance=2.5e-7, yaw_variance=1e-3)
         assert data.wait_for_count(1, 20.0), node.output()
         with gyro.lock:
             bodies = [body for _, body in gyro.emulator.commands]
         assert bodies[:2] == ['MIA,I,B,115200,R,100,D,Y,N', 'MIB,RESET'], bodies
-        # 3 s at 90 deg/s from the reset: the device angle wraps at 180 deg; the yaw must not.
-        assert wait_until(lambda: not gyro.emulator.paused, 5.0)
-        time.sleep(0.05)
+
+        # Turn a little, stand still, reset: the device sees it, the yaw restarts at 0.
+        time.sleep(0.5)
+        gyro.rate_rad_s = 0.0
+        time.sleep(0.1)
+        assert abs(_yaw(data.last())) > 5 * DEG
+        response = ros.call(Trigger, '/gyro_driver/reset', timeout=10.0)
+        assert response.success, response.message
+        assert wait_until(lambda: gyro.emulator.resets == 2, 5.0)
+        assert data.wait_for(lambda msg: abs(_yaw(msg)) < 1e-9, 5.0) is not None
+        data.clear()
+        assert data.wait_for_count(20, 5.0)
+        assert all(abs(_yaw(msg)) < 1e-9 for msg in data.messages)
+
+        # 3 s at 90 deg/s from zero: the device angle wraps at 180 deg; the yaw must not.
+        gyro.rate_rad_s = 90.0 * DEG
         data.clear()
         raw.clear()
         assert data.wait_for_count(300, 10.0)
         msgs = data.messages[:300]  # 3 s: less than a full turn, so 2*atan2 stays unique
         yaws = [_yaw(m) for m in msgs]
         steps = [b - a for a, b in zip(yaws, yaws[1:])]
-        assert yaws[0] < 90 * DEG and yaws[-1] > 190 * DEG, (yaws[0], yaws[-1])
-        assert all(0.0 < s < 2.0 * DEG for s in steps), max(steps, key=abs)
+        assert yaws[0] < 20 * DEG and yaws[-1] > 190 * DEG, (yaws[0], yaws[-1])
+        assert all(0.0 <= s < 2.0 * DEG for s in steps), max(steps, key=abs)
+        assert sum(1 for s in steps if s > 0.0) > 250
         stamps = [_stamp_s(m) for m in msgs]
         assert all(b > a for a, b in zip(stamps, stamps[1:]))
         now_s = ros.node.get_clock().now().nanoseconds * 1e-9
@@ -150,18 +164,6 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         assert r.orientation_covariance[0] == -1.0
         assert r.linear_acceleration_covariance[0] == -1.0
         assert r.angular_velocity_covariance[8] == pytest.approx(2.5e-7)
-
-        # Stand still, then reset: the device sees the command, the yaw restarts at 0.
-        gyro.rate_rad_s = 0.0
-        time.sleep(0.1)
-        assert abs(_yaw(data.last())) > 10 * DEG
-        response = ros.call(Trigger, '/gyro_driver/reset', timeout=10.0)
-        assert response.success, response.message
-        assert wait_until(lambda: gyro.emulator.resets == 2, 5.0)
-        assert data.wait_for(lambda msg: abs(_yaw(msg)) < 1e-9, 5.0) is not None
-        data.clear()
-        assert data.wait_for_count(20, 5.0)
-        assert all(abs(_yaw(msg)) < 1e-9 for msg in data.messages)
     finally:
         if node is not None:
             node.stop()
@@ -185,7 +187,8 @@ def test_one_percent_corrupted_bytes(ros, gyro_link):
     node = None
     try:
         gyro.rate_rad_s = 20.0 * DEG
-        node = _start(gyro_link, ros.domain_id)
+        # Also covers the poll-only read path (no wake thread).
+        node = _start(gyro_link, ros.domain_id, wake_on_data=False, read_rate=200.0)
         assert raw.wait_for_count(20, 20.0), node.output()
 
         def mark():

@@ -20,7 +20,9 @@ opened, vanishes or goes silent, the node says so once, retries with a backoff c
 from __future__ import annotations
 
 import math
+import select
 import sys
+import threading
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -86,8 +88,14 @@ PARAMS = [
               'Send $MIB,RESET when the port is first opened (the unit must be still)'),
     ParamSpec('command_terminator', 'cr', "Bytes after a command's *hh checksum",
               choices=sorted(TERMINATORS)),
-    ParamSpec('read_rate', 200.0, 'How often the port is read', 'Hz', min_value=10.0,
-              max_value=1000.0),
+    ParamSpec('read_rate', 50.0,
+              'How often the port is polled (reads, reopening); with wake_on_data the reads '
+              'happen as bytes arrive and this is only the safety net', 'Hz',
+              min_value=10.0, max_value=1000.0),
+    ParamSpec('wake_on_data', True,
+              'Wake the executor when bytes arrive (a helper thread waits on the port with '
+              'select; the read itself stays a non-blocking callback). False: poll only, '
+              'at read_rate'),
     ParamSpec('reopen_timeout', 1.0,
               'Reopen the port when no byte arrived for this long (catches a device that '
               'was replaced behind the same path)', 's', min_value=0.1, max_value=60.0),
@@ -129,6 +137,15 @@ class GyroDriver(Node):
         self._diag = DiagnosticsPublisher(self, hardware_id=f'CruizCore R1001E on {p["port"]}')
         self._diag.add('gyro', self._diagnostics)
         self._timer = self.create_timer(1.0 / p['read_rate'], self._tick)
+        self._wake_stop = threading.Event()
+        self._wake_served = threading.Event()
+        self._wake_served.set()
+        self._wake_thread: Optional[threading.Thread] = None
+        if p['wake_on_data']:
+            self._wake_gc = self.create_guard_condition(self._on_wake)
+            self._wake_thread = threading.Thread(
+                target=self._wake_loop, name='gyro_driver_wake', daemon=True)
+            self._wake_thread.start()
         self.get_logger().info(
             f"gyro_driver: {p['port']} at {p['baud']} baud, {p['rate_hz']} Hz, "
             f"invert={p['invert']}, frame '{p['frame_id']}'")
@@ -255,6 +272,40 @@ class GyroDriver(Node):
             self.get_logger().info('sent $MIB,RESET*87; the yaw restarts from zero')
         return ok
 
+    def _wake_loop(self) -> None:
+        """
+        Wait for bytes on the port and trigger the guard condition (helper thread).
+
+        Only ``select`` runs here: reading, parsing and publishing stay in executor
+        callbacks, so the node's state has one thread. A wake is not re-armed until the
+        callback has run, so unread bytes cannot make this loop spin.
+        """
+        while not self._wake_stop.is_set():
+            ser = self._serial
+            try:
+                fd = ser.fileno() if ser is not None else None
+            except (serial.SerialException, OSError, ValueError):
+                fd = None
+            if fd is None:
+                self._wake_stop.wait(0.05)
+                continue
+            if not self._wake_served.wait(0.1):
+                continue
+            try:
+                ready, _, _ = select.select([fd], [], [], 0.1)
+            except (OSError, ValueError):  # the port was closed under us
+                self._wake_stop.wait(0.01)
+                continue
+            if ready and not self._wake_stop.is_set():
+                self._wake_served.clear()
+                self._wake_gc.trigger()
+
+    def _on_wake(self) -> None:
+        try:
+            self._tick()
+        finally:
+            self._wake_served.set()
+
     def _tick(self) -> None:
         now_s = time.monotonic()
         if self._serial is None:
@@ -335,7 +386,10 @@ class GyroDriver(Node):
         return level, message, values
 
     def close(self) -> None:
-        """Close the port (called by run_node on every way out)."""
+        """Stop the wake thread and close the port (run_node calls it on every way out)."""
+        self._wake_stop.set()
+        if self._wake_thread is not None:
+            self._wake_thread.join(timeout=1.0)
         self._close()
 
 
