@@ -1,8 +1,11 @@
 """
 ``gyro_driver``: the CruizCore R1001E serial driver.
 
-Reads the device's 8-byte packet stream with pyserial from a timer (non-blocking: the
-port has ``timeout=0`` and each tick reads only what is waiting), and publishes
+Reads the device's 8-byte packet stream with pyserial in executor callbacks that never
+block (the port has ``timeout=0`` and a callback reads only what is waiting). The
+callback runs when bytes arrive (a helper thread only ``select``s on the port and
+triggers a guard condition, ``wake_on_data``) and from a ``read_rate`` timer that also
+reopens a lost port. It publishes
 
 * ``imu/data_raw`` (sensor_msgs/Imu): ``angular_velocity.z`` with its variance;
   orientation and linear acceleration marked unknown (covariance[0] = -1);
