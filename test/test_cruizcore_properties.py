@@ -111,10 +111,36 @@ def _accepted_offsets(data):
     return out
 
 
+def _damaged(pkt_and_flip):
+    (rate, angle), index, mask = pkt_and_flip
+    raw = bytearray(encode_packet(rate, angle))
+    raw[index] ^= mask
+    return bytes(raw)
+
+
+# Streams rich in what makes parsing hard: FF bytes, valid, truncated and damaged packets.
+pieces = st.one_of(
+    packets.map(lambda p: encode_packet(*p)),
+    st.just(b'\xff'), st.just(b'\xff\xff'),
+    st.binary(max_size=4),
+    st.tuples(packets, st.integers(min_value=1, max_value=7)).map(
+        lambda t: encode_packet(*t[0])[:t[1]]),
+    st.tuples(packets, st.integers(min_value=0, max_value=7),
+              st.integers(min_value=1, max_value=255)).map(_damaged),
+)
+hard_streams = st.lists(pieces, max_size=20).map(b''.join)
+
+
 @settings(max_examples=300)
-@given(st.binary(max_size=120))
+@given(st.one_of(st.binary(max_size=120), hard_streams))
 def test_parser_matches_byte_by_byte_reference(data):
     assert CruizCoreParser().feed_raw(data) == [p for _, p in _accepted_offsets(data)]
+
+
+@settings(max_examples=200)
+@given(hard_streams, st.lists(st.integers(min_value=0, max_value=400), max_size=10))
+def test_hard_streams_any_chunking_gives_identical_output(data, cuts):
+    assert _feed_all(_chunked(data, cuts)) == _feed_all([data])
 
 
 no_ff_garbage = st.binary(max_size=12).map(lambda b: b.replace(b'\xff', b'\x00'))
