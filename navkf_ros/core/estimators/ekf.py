@@ -1,0 +1,311 @@
+"""
+``ekf``: an extended Kalman filter that calibrates the gyro and the wheels as it goes.
+
+State (9)::
+
+    x, y, theta     pose [m, m, rad]
+    b               gyro bias [rad/s]                     (random walk)
+    s               gyro scale factor error [-]           (random constant)
+    eps             wheel diameter ratio error, E_d - 1   (random constant)
+    eta             wheelbase scale error, E_b - 1        (random constant)
+    rho             mean wheel radius scale error [-]     (random constant)
+    A               true heading change since the current comparison window began [rad]
+
+Sensor models (``d_L``, ``d_R``: nominal wheel travel from the encoders over one wheel
+interval, ``ds_e = (d_L + d_R) / 2``, ``z = (d_R - d_L) / L``; ``delta``: the TRUE
+heading change over the interval)::
+
+    gyro:      dpsi = (1 + s) delta + b dt + n_g            (w_m = (1 + s) w + b + n)
+    encoders:  z    = (1 + eta) delta / (1 + rho) - eps ds_e / L + n_e
+    distance:  ds   = (1 + rho) ds_e + n_slip
+
+Every wheel interval (the estimators are wheel-clocked, see ``base``) is a prediction:
+``delta = (dpsi - b dt) / (1 + s)`` from the gyro (angle random walk as its noise) turns
+the heading, ``ds`` moves the pose along the midpoint heading (paper eq. 2-4), ``delta``
+is added to ``A``; ``b`` takes its random-walk step.
+
+Every ``ekf_window_s`` the encoders' heading change summed over the window, ``Z``,
+updates the state through ``Z = (1 + eta) A / (1 + rho) - eps S / L`` (``S``: distance
+in the window): a scalar update with a wrapped innovation, Mahalanobis gating
+(``gate_chi2``: a bump or a slip rejects that window's encoder heading) and the Joseph
+form. Through the correlations built up in the window, the update corrects the heading,
+the position, and the calibration states. Then ``A`` restarts at zero.
+
+Why windows: encoder counts and the device's 0.01 deg angle are quantised, and both are
+cumulative, so their quantisation errors do not add up over a window, while they are as
+large as the scale errors to be found in any single 20 ms step (and gating there would
+reject the one-count steps and bias the comparison).
+
+Zero-velocity update: a window in which the wheels have not turned for ``zupt_hold_s``
+is a stop: ``Z = 0`` is then known almost exactly, so the gyro's whole output in the
+window is bias. This is how ``b`` is learned.
+
+Without a gyro, ``delta`` comes from the encoders (corrected by ``eps``, ``eta``,
+``rho``) and no window is compared; the gyro is picked up again at its next sample.
+
+Why these states: with only these sensors a gyro scale error and a wheelbase error are
+seen only as their ratio (a turn that the encoders call 90 deg and the gyro 90.45 deg
+may be either sensor's fault), so both are states with honest priors and the filter
+splits the disagreement by them; ``eps`` is observable on every straight metre once the
+bias is known from a stop; ``rho`` is not observable at all (no absolute reference) and
+only makes the along-track covariance grow with distance, as the real error does.
+Compared with a constant-velocity model with ``v``, ``w`` states, driving the prediction
+with the measured increments keeps the distance exactly the encoders' (no lag through an
+accelerating start) and the heading exactly the gyro's between updates; the twist comes
+out of the same cycle: ``v = ds / dt``, ``w = delta / dt`` with their covariances.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, List
+
+from navkf_ros.core.estimators.base import Estimator, Matrix, WheelStep
+from navkf_ros.core.kinematics import Pose2D, wrap_angle
+import numpy as np
+
+X, Y, T, B, S, E, W, R, A = range(9)
+N = 9
+D = 9  # the step's heading change, a state only while a step is propagated
+_I_N = np.eye(N)
+
+# The ZUPT's measurement noise: the wheels stand still, so the heading change is zero to
+# within this (a wheel may creep by less than a count).
+_ZUPT_VARIANCE = 1e-12
+
+
+def _propagation_template() -> np.ndarray:
+    f = np.zeros((N, N + 1))
+    f[:, :N] = _I_N
+    f[T, D] = 1.0
+    f[A, D] = 1.0
+    return f
+
+
+class ExtendedKalmanFilter(Estimator):
+    """
+    Gyro/odometry EKF with bias, scale-factor and wheel calibration states.
+
+    See the module docstring for the model. ``stats`` reports the estimated gyro bias
+    and scale factor, the wheel calibration, gating rejections and ZUPT updates.
+    """
+
+    name = 'ekf'
+
+    def _reset_state(self, pose: Pose2D) -> None:
+        cfg = self.config
+        self._x: List[float] = [pose.x, pose.y, pose.yaw] + [0.0] * (N - 3)
+        p = np.zeros((N, N))
+        p[B, B] = cfg.gyro_bias_std_rad_s ** 2
+        p[S, S] = cfg.gyro_scale_std ** 2
+        p[E, E] = cfg.wheel_diameter_ratio_std ** 2
+        p[W, W] = cfg.wheelbase_scale_std ** 2
+        p[R, R] = cfg.radius_scale_std ** 2
+        self._P = p
+        self._f_template = _propagation_template()
+        self._gated = 0
+        self._zupt_updates = 0
+        self._updates = 0
+        self._nis = 0.0
+        # The yaw rate the scale Jacobians are linearised at: the last window's estimate,
+        # never this window's readings (a Jacobian built from a reading correlates with
+        # its noise, and every update would then push the scale states one way).
+        self._w_lin = 0.0
+        self._new_window()
+
+    def _new_window(self) -> None:
+        self._x[A] = 0.0
+        self._P[A, :] = 0.0
+        self._P[:, A] = 0.0
+        self._win_valid = True
+        self._win_zupt = False
+        self._win_steps = 0
+        self._win_s = 0.0
+        self._win_z = 0.0
+        self._win_ds = 0.0
+        self._win_slip = 0.0
+
+    def _set_pose(self, pose: Pose2D, cov: Matrix) -> None:
+        self._x[X], self._x[Y], self._x[T] = pose
+        # The new pose is independent of what was learned about the sensors.
+        self._P[:3, :] = 0.0
+        self._P[:, :3] = 0.0
+        self._P[:3, :3] = cov
+
+    @property
+    def pose(self) -> Pose2D:
+        """Return the current pose estimate (yaw continuous, not wrapped)."""
+        x = self._x
+        return Pose2D(x[X], x[Y], x[T])
+
+    @property
+    def pose_covariance(self) -> Matrix:
+        """3x3 covariance of :attr:`pose` (rows/columns x, y, yaw)."""
+        return tuple(tuple(row) for row in self._P[:3, :3].tolist())
+
+    @property
+    def state(self) -> List[float]:
+        """Return the full state vector (a copy), indexed by the X ... A constants."""
+        return list(self._x)
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Return the full 9 x 9 covariance matrix (a copy)."""
+        return self._P.copy()
+
+    def _step(self, step: WheelStep) -> None:
+        cfg = self.config
+        zupt = step.still and step.still_s >= cfg.zupt_hold_s
+        if self._win_steps and zupt != self._win_zupt:
+            self._close_window()
+        self._propagate(step, zupt)
+        if self._win_s >= cfg.ekf_window_s - 1e-9:
+            self._close_window()
+
+    def _propagate(self, step: WheelStep, zupt: bool) -> None:
+        cfg = self.config
+        x = self._x
+        p = self._P
+        dt = step.dt_s
+        ds_e = step.ds_m
+        z = step.dyaw_enc_rad
+        b, s, eps, eta, rho = x[B], x[S], x[E], x[W], x[R]
+        inv_l = self._inv_sep
+        slip = cfg.slip_variance_m2_per_m
+        var_l = slip * abs(step.left_m)
+        var_r = slip * abs(step.right_m)
+        slip_dyaw = (var_l + var_r) * inv_l * inv_l
+
+        j = np.zeros(N)
+        dpsi = step.dyaw_gyro_rad
+        if dpsi is not None:
+            inv_1s = 1.0 / (1.0 + s)
+            delta = (dpsi - b * dt) * inv_1s
+            j[B] = -dt * inv_1s
+            # Linearised at the recent rate (at no rotation when the wheels stand still).
+            j[S] = 0.0 if step.still else -self._w_lin * dt * inv_1s
+            q_delta = cfg.gyro_arw_rad_per_sqrt_s ** 2 * dt * inv_1s * inv_1s
+            if cfg.gyro_input == 'rate':
+                q_delta += cfg.gyro_rate_lsb_rad_s ** 2 / 12.0 * dt * dt
+        else:
+            # Heading change from the encoders, corrected with the calibration states.
+            gain = (1.0 + rho) / (1.0 + eta)
+            delta = gain * (z + eps * ds_e * inv_l)
+            j[E] = gain * ds_e * inv_l
+            j[W] = -delta / (1.0 + eta)
+            j[R] = delta / (1.0 + rho)
+            q_delta = gain * gain * slip_dyaw
+            self._win_valid = False
+        # Augmented covariance [state, delta]; c = cov(state, delta) = P J^T.
+        c = p @ j
+        pa = np.empty((N + 1, N + 1))
+        pa[:N, :N] = p
+        pa[:N, D] = c
+        pa[D, :N] = c
+        pa[D, D] = float(j @ c) + q_delta
+
+        mid = x[T] + 0.5 * delta
+        cm = math.cos(mid)
+        sm = math.sin(mid)
+        ds = (1.0 + rho) * ds_e
+        x_new = list(x)
+        x_new[X] += ds * cm
+        x_new[Y] += ds * sm
+        x_new[T] += delta
+        x_new[A] += delta
+        f = self._f_template.copy()
+        f[X, T] = -ds * sm
+        f[X, D] = -0.5 * ds * sm
+        f[X, R] = ds_e * cm
+        f[Y, T] = ds * cm
+        f[Y, D] = 0.5 * ds * cm
+        f[Y, R] = ds_e * sm
+        p_new = f @ pa @ f.T
+        var_ds = 0.25 * (var_l + var_r)
+        p_new[X, X] += var_ds * cm * cm
+        p_new[X, Y] += var_ds * cm * sm
+        p_new[Y, X] += var_ds * cm * sm
+        p_new[Y, Y] += var_ds * sm * sm
+        p_new[B, B] += cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * dt
+        self._x = x_new
+        self._P = p_new
+
+        self._win_zupt = zupt
+        self._win_steps += 1
+        self._win_s += dt
+        self._win_z += z
+        self._win_ds += ds_e
+        self._win_slip += slip_dyaw
+
+        inv_dt = 1.0 / dt
+        inv2 = inv_dt * inv_dt
+        var_v = (var_ds + ds_e * ds_e * float(p[R, R])) * inv2
+        cov_vw = ds_e * float(c[R]) * inv2
+        self._twist = (ds * inv_dt, delta * inv_dt)
+        self._twist_cov = ((var_v, cov_vw), (cov_vw, float(pa[D, D]) * inv2))
+
+    def _close_window(self) -> None:
+        """Compare the window's encoder heading change with ``A``; start a new window."""
+        if not (self._win_valid and self._win_steps):
+            self._new_window()
+            return
+        cfg = self.config
+        x = self._x
+        p = self._P
+        inv_l = self._inv_sep
+        one_rho = 1.0 + x[R]
+        g = (1.0 + x[W]) / one_rho
+        if self._win_zupt:
+            r_var = _ZUPT_VARIANCE
+            a_lin = 0.0
+        else:
+            # Slip adds up over the window; the counts' quantisation does not (it is the
+            # first and last count's), taken as if both wheels' errors were opposed.
+            tick_m = self._r * cfg.tick_rad
+            r_var = self._win_slip + 8.0 * tick_m * tick_m / 12.0 * inv_l * inv_l
+            a_lin = self._w_lin * self._win_s
+        if cfg.gyro_input == 'angle':
+            r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
+        h = np.zeros(N)
+        h[A] = g
+        h[W] = a_lin / one_rho
+        h[R] = -g * a_lin / one_rho
+        h[E] = -self._win_ds * inv_l
+        z_hat = g * x[A] - x[E] * self._win_ds * inv_l
+        ph = p @ h
+        s_var = float(h @ ph) + r_var
+        innovation = wrap_angle(self._win_z - z_hat)
+        nis = innovation * innovation / s_var
+        self._nis = nis
+        if nis > cfg.gate_chi2:
+            self._gated += 1
+        else:
+            k = ph / s_var
+            self._x = [xi + ki * innovation for xi, ki in zip(x, k.tolist())]
+            # Joseph form (I - K H) P (I - K H)^T + K R K^T: stays symmetric positive
+            # semi-definite under rounding, which the short form P - K H P does not
+            # guarantee once the calibration variances are tiny after a long run.
+            a = _I_N - np.outer(k, h)
+            self._P = a @ p @ a.T + r_var * np.outer(k, k)
+            self._updates += 1
+            if self._win_zupt:
+                self._zupt_updates += 1
+        self._w_lin = 0.0 if self._win_zupt else self._x[A] / self._win_s
+        self._new_window()
+
+    def _extra_stats(self) -> Dict[str, Any]:
+        x = self._x
+        p = self._P
+        return {
+            'updates': self._updates,
+            'gated': self._gated,
+            'zupt_updates': self._zupt_updates,
+            'last_nis': self._nis,
+            'gyro_bias_rad_s': x[B],
+            'gyro_bias_std_rad_s': math.sqrt(max(float(p[B, B]), 0.0)),
+            'gyro_scale': 1.0 + x[S],
+            'gyro_scale_std': math.sqrt(max(float(p[S, S]), 0.0)),
+            'wheel_diameter_ratio': 1.0 + x[E],
+            'wheelbase_scale': 1.0 + x[W],
+            'radius_scale': 1.0 + x[R],
+        }
