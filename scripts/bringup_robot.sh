@@ -40,16 +40,31 @@ done
 [ -f "$params" ] || { echo "bringup_robot.sh: params file '$params' not found" >&2; exit 2; }
 params="$(cd "$(dirname "$params")" && pwd)/$(basename "$params")"
 
-gyro_args=()
-motor_args=()
-[ -n "$gyro_port" ] && gyro_args=(-p "port:=$gyro_port")
-[ -n "$motor_port" ] && motor_args=(-p "port:=$motor_port")
-
 navkf_setup
+if [ -n "$gyro_port" ] || [ -n "$motor_port" ]; then
+    # A node's own section in the params file outranks a -p override, so the port
+    # overrides go into a merged copy of the params file.
+    merged="$NAVKF_LOG_DIR/params.yaml"
+    NAVKF_GYRO_PORT="$gyro_port" NAVKF_MOTOR_PORT="$motor_port" python3 - "$params" "$merged" <<'PY' \
+        || navkf_die "cannot write the merged params file $merged"
+import os
+import sys
+
+from navkf_ros.tools.launcher import write_params
+
+overrides = {}
+if os.environ['NAVKF_GYRO_PORT']:
+    overrides['gyro_driver'] = {'port': os.environ['NAVKF_GYRO_PORT']}
+if os.environ['NAVKF_MOTOR_PORT']:
+    overrides['motor_bridge'] = {'port': os.environ['NAVKF_MOTOR_PORT']}
+write_params(sys.argv[1], sys.argv[2], overrides)
+PY
+    params="$merged"
+fi
 navkf_log "params: $params"
-navkf_start gyro_driver gyro_driver "$params" "${gyro_args[@]}"
+navkf_start gyro_driver gyro_driver "$params"
 navkf_wait_up gyro_driver "$timeout" imu/data
-navkf_start motor_bridge motor_bridge "$params" "${motor_args[@]}"
+navkf_start motor_bridge motor_bridge "$params"
 navkf_wait_up motor_bridge "$timeout" joint_states
 navkf_start ekf_node ekf_node "$params"
 navkf_wait_up ekf_node "$timeout" odom
