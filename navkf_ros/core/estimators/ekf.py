@@ -237,12 +237,18 @@ class ExtendedKalmanFilter(Estimator):
         self._win_ds += ds_e
         self._win_slip += slip_dyaw
 
+        # The twist is one step's increments over dt: here the counts' and the device
+        # angle's quantisation do count (they only cancel over many steps).
         inv_dt = 1.0 / dt
         inv2 = inv_dt * inv_dt
-        var_v = (var_ds + ds_e * ds_e * float(p[R, R])) * inv2
+        tick_m = self._r * cfg.tick_rad
+        var_v = (var_ds + tick_m * tick_m / 12.0 + ds_e * ds_e * float(p[R, R])) * inv2
+        var_w = float(pa[D, D])
+        if cfg.gyro_input == 'angle' and dpsi is not None:
+            var_w += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
         cov_vw = ds_e * float(c[R]) * inv2
         self._twist = (ds * inv_dt, delta * inv_dt)
-        self._twist_cov = ((var_v, cov_vw), (cov_vw, float(pa[D, D]) * inv2))
+        self._twist_cov = ((var_v, cov_vw), (cov_vw, var_w * inv2))
 
     def _close_window(self) -> None:
         """Compare the window's encoder heading change with ``A``; start a new window."""

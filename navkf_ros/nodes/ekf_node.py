@@ -1,0 +1,459 @@
+"""
+``ekf_node``: wheel odometry and gyro fused into ``odom``.
+
+Inputs: ``joint_states`` (sensor_msgs/JointState, the wheel joints named by
+``left_wheel_joint``/``right_wheel_joint``, cumulative angles in ``position``) and, by
+``gyro_input``, ``imu/data`` (``'angle'``: the device's integrated yaw in ``orientation``)
+or ``imu/data_raw`` (``'rate'``: ``angular_velocity.z``), REP 103 signs.
+
+Outputs: ``odom`` (nav_msgs/Odometry in ``odom_frame``, child ``base_frame``, pose and
+twist covariances from the estimator) at every accepted wheel message, stamped with it;
+with ``publish_comparison`` every other estimator on ``odom/<mode>`` from the same
+inputs; the TF ``odom_frame -> base_frame`` when ``publish_tf`` is true and tf2_ros is
+importable (one log line when it is not); ``/diagnostics``.
+
+``set_pose`` (geometry_msgs/PoseWithCovarianceStamped, frame ``odom_frame`` or empty)
+moves every estimate; ``~/reset`` (std_srvs/Trigger) starts every estimator over at the
+origin.
+
+Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`): duplicates and
+out-of-order messages are dropped and counted, a stamp that jumps back by more than
+``time_jump_threshold`` resets with a warning, NaN/inf inputs are dropped and counted. A
+gyro silent for ``gyro_timeout`` (stamp time) makes the estimators fall back to the
+encoders' heading (diagnostics WARN); they take the gyro back at its next samples.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, List, Optional, Tuple
+
+from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
+from nav_msgs.msg import Odometry
+from navkf_ros.core.estimators import (
+    Estimator, EstimatorConfig, EstimatorError, ESTIMATORS, GYRO_INPUTS, make_estimator)
+from navkf_ros.core.estimators.stamps import (
+    ACCEPT, DUPLICATE, JUMP_BACK, NOT_FINITE, OUT_OF_ORDER, StampGuard)
+from navkf_ros.core.kinematics import Pose2D
+from navkf_ros.nodes.common import (
+    declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, OK,
+    ParameterError, ParamSpec, run_node, WARN)
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+#: Variance put on what a planar estimator does not estimate (z, roll, pitch and their
+#: rates, the sideways speed).
+UNESTIMATED_VARIANCE = 1e6
+#: No wheel message for this long (wall time) is an ERROR in the diagnostics.
+WHEELS_STALE_S = 1.0
+#: Input rates are measured over this many seconds of arrivals.
+RATE_WINDOW_S = 2.0
+
+
+SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
+    ParamSpec('mode', 'ekf', 'Estimator published on odom', choices=list(ESTIMATORS)),
+    ParamSpec('gyro_input', 'angle',
+              "Gyro output used: 'angle' = device yaw from imu/data, "
+              "'rate' = angular_velocity.z from imu/data_raw", choices=list(GYRO_INPUTS)),
+    ParamSpec('publish_tf', True, 'Broadcast odom_frame -> base_frame (needs tf2_ros)'),
+    ParamSpec('publish_comparison', False,
+              'Also publish every other estimator on odom/<mode> from the same inputs'),
+    ParamSpec('ticks_per_rev', 1320, 'Encoder counts per wheel revolution (as motor_bridge)',
+              'counts/rev', min_value=1, max_value=10 ** 7),
+    ParamSpec('gyro_timeout', 0.2,
+              'Gyro silent this long (stamp time): fall back to the encoders heading', 's',
+              min_value=0.0, max_value=10.0, exclusive_min=True),
+    ParamSpec('time_jump_threshold', 1.0,
+              'A stamp this much older than the previous one resets the estimators', 's',
+              min_value=0.0, max_value=3600.0, exclusive_min=True),
+    ParamSpec('slip_variance', 1e-8, 'Wheel slip variance per metre rolled', 'm^2/m',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('radius_scale_std', 0.003, 'Uncertainty of the mean wheel radius (relative)',
+              min_value=0.0, max_value=0.5),
+    ParamSpec('wheel_diameter_ratio_std', 0.005,
+              'Prior uncertainty of the right/left wheel diameter ratio (UMBmark E_d - 1)',
+              min_value=0.0, max_value=0.5),
+    ParamSpec('wheelbase_scale_std', 0.02,
+              'Prior uncertainty of the wheelbase (UMBmark E_b - 1; ~0.002 after UMBmark)',
+              min_value=0.0, max_value=0.5),
+    ParamSpec('gyro_noise_density', 0.05 * math.pi / 180.0 * 0.1,
+              'Gyro angle random walk (rate noise x sqrt(sample period))', 'rad/sqrt(s)',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('gyro_bias_std', 0.5 * math.pi / 180.0, 'Prior uncertainty of the gyro bias',
+              'rad/s', min_value=0.0, max_value=1.0),
+    ParamSpec('gyro_bias_walk', 3.0 * 10.0 * math.pi / 180.0 / 3600.0 / 60.0,
+              'Random walk of the gyro bias', 'rad/s/sqrt(s)', min_value=0.0, max_value=1.0),
+    ParamSpec('gyro_scale_std', 0.005, 'Prior uncertainty of the gyro scale factor',
+              min_value=0.0, max_value=0.5),
+    ParamSpec('zupt_hold', 0.5, 'Wheels still this long: zero-velocity update', 's',
+              min_value=0.0, max_value=60.0),
+    ParamSpec('compare_window', 0.25,
+              'EKF compares encoder and gyro heading change over windows this long', 's',
+              min_value=0.0, max_value=10.0, exclusive_min=True),
+    ParamSpec('gate_chi2', 10.83,
+              'Mahalanobis gate of the EKF updates (chi-square, 1 dof; 10.83 = 0.1 %)',
+              min_value=0.0, max_value=1e6, exclusive_min=True),
+    ParamSpec('gyrodometry_threshold', 0.05,
+              'Gyrodometry: use the gyro when the two yaw rates differ by more', 'rad/s',
+              min_value=0.0, max_value=100.0),
+    ParamSpec('kf_max_accel', 0.5, 'Paper KF: a_max of the process noise G', 'm/s^2',
+              min_value=0.0, max_value=100.0),
+    ParamSpec('kf_max_yaw_rate', 2.0, 'Paper KF: W_max of the process noise G', 'rad/s',
+              min_value=0.0, max_value=100.0),
+    ParamSpec('kf_heading_noise', 0.5 * math.pi / 180.0,
+              'Paper KF: std of the encoder-minus-gyro heading measurement', 'rad',
+              min_value=0.0, max_value=10.0, exclusive_min=True),
+    ParamSpec('diagnostics_period', 1.0, 'Period of the /diagnostics status', 's',
+              min_value=0.0, max_value=60.0, exclusive_min=True),
+]
+
+
+def estimator_config(p: Dict[str, Any]) -> EstimatorConfig:
+    """Build the estimators' configuration from the node's parameter values."""
+    return EstimatorConfig(
+        wheel_radius_m=p['wheel_radius'], wheel_separation_m=p['wheel_separation'],
+        ticks_per_rev=p['ticks_per_rev'], gyro_input=p['gyro_input'],
+        gyro_timeout_s=p['gyro_timeout'], slip_variance_m2_per_m=p['slip_variance'],
+        radius_scale_std=p['radius_scale_std'],
+        wheel_diameter_ratio_std=p['wheel_diameter_ratio_std'],
+        wheelbase_scale_std=p['wheelbase_scale_std'],
+        gyro_arw_rad_per_sqrt_s=p['gyro_noise_density'],
+        gyro_bias_std_rad_s=p['gyro_bias_std'],
+        gyro_bias_walk_rad_s_per_sqrt_s=p['gyro_bias_walk'],
+        gyro_scale_std=p['gyro_scale_std'], zupt_hold_s=p['zupt_hold'],
+        ekf_window_s=p['compare_window'], gate_chi2=p['gate_chi2'],
+        gyrodometry_threshold_rad_s=p['gyrodometry_threshold'],
+        kf_max_accel_m_s2=p['kf_max_accel'], kf_max_yaw_rate_rad_s=p['kf_max_yaw_rate'],
+        kf_heading_noise_rad=p['kf_heading_noise'])
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Return the yaw [rad] of a quaternion (z rotation of the ZYX Euler angles)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """Convert a builtin_interfaces/Time to seconds."""
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def covariance_6x6(pose3: Any) -> List[float]:
+    """Return the row-major 6x6 (x, y, z, roll, pitch, yaw) covariance of a 3x3 one."""
+    out = [0.0] * 36
+    for i in (2, 3, 4):
+        out[7 * i] = UNESTIMATED_VARIANCE
+    index = (0, 1, 5)
+    for r in range(3):
+        for c in range(3):
+            out[6 * index[r] + index[c]] = float(pose3[r][c])
+    return out
+
+
+def twist_covariance_6x6(twist2: Any) -> List[float]:
+    """Return the row-major 6x6 twist covariance of a 2x2 (v, w) one."""
+    out = [0.0] * 36
+    for i in (1, 2, 3, 4):
+        out[7 * i] = UNESTIMATED_VARIANCE
+    out[0] = float(twist2[0][0])
+    out[5] = out[30] = float(twist2[0][1])
+    out[35] = float(twist2[1][1])
+    return out
+
+
+class _RateMeter:
+    """Arrival rate of one input over the last RATE_WINDOW_S (wall time)."""
+
+    def __init__(self) -> None:
+        self._times: List[float] = []
+
+    def tick(self, now_s: float) -> None:
+        self._times.append(now_s)
+        if len(self._times) > 4096:
+            del self._times[:2048]
+
+    def rate(self, now_s: float) -> float:
+        recent = [t for t in self._times if now_s - t <= RATE_WINDOW_S]
+        self._times = recent
+        return len(recent) / RATE_WINDOW_S
+
+    def age(self, now_s: float) -> Optional[float]:
+        return now_s - self._times[-1] if self._times else None
+
+
+class EkfNode(Node):
+    """Fuse joint_states and the gyro into odom (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('ekf_node')
+        p = declare_parameters(self, SPECS)
+        self._p = p
+        try:
+            self._config = estimator_config(p)
+        except ValueError as exc:   # the specs' ranges make this unlikely, not impossible
+            raise ParameterError(str(exc)) from exc
+        self._mode = p['mode']
+        modes = list(ESTIMATORS) if p['publish_comparison'] else [self._mode]
+        self._estimators: Dict[str, Estimator] = {
+            m: make_estimator(m, self._config) for m in modes}
+        self._primary = self._estimators[self._mode]
+        self._wheel_guard = StampGuard(p['time_jump_threshold'])
+        self._gyro_guard = StampGuard(p['time_jump_threshold'])
+        self._counts: Dict[str, int] = {
+            'wheel_messages': 0, 'gyro_messages': 0, 'duplicates': 0, 'out_of_order': 0,
+            'not_finite': 0, 'missing_joints': 0, 'time_jumps': 0, 'resets': 0,
+            'gyro_without_orientation': 0, 'set_pose_rejected': 0}
+        self._wheel_rate = _RateMeter()
+        self._gyro_rate = _RateMeter()
+        self._gyro_was_in_use: Optional[bool] = None
+        self._warned: Dict[str, bool] = {}
+
+        qos = QoSProfile(depth=50)
+        self._odom_pubs = {m: self.create_publisher(
+            Odometry, 'odom' if m == self._mode else f'odom/{m}', qos) for m in modes}
+        self.create_subscription(JointState, 'joint_states', self._on_joints, qos)
+        gyro_topic = 'imu/data' if p['gyro_input'] == 'angle' else 'imu/data_raw'
+        self.create_subscription(Imu, gyro_topic, self._on_imu, qos)
+        self.create_subscription(PoseWithCovarianceStamped, 'set_pose', self._on_set_pose, 10)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._tf = self._make_tf_broadcaster() if p['publish_tf'] else None
+        self._diag = DiagnosticsPublisher(self, hardware_id='ekf_node',
+                                          period_s=p['diagnostics_period'])
+        self._diag.add('inputs', self._inputs_status)
+        self._diag.add('estimator', self._estimator_status)
+        self.get_logger().info(
+            f"mode '{self._mode}' on odom"
+            + (f", comparison on odom/<{', '.join(m for m in modes if m != self._mode)}>"
+               if len(modes) > 1 else '')
+            + f"; gyro from {gyro_topic} ({p['gyro_input']}); frames "
+            f"{p['odom_frame']} -> {p['base_frame']}")
+
+    # ------------------------------------------------------------------ setup
+
+    def _make_tf_broadcaster(self) -> Any:
+        try:
+            from tf2_ros import TransformBroadcaster
+        except ImportError:
+            self.get_logger().warning(
+                'tf2_ros is not importable: the odom -> base_link transform is NOT '
+                'broadcast (odom is still published); install tf2_ros or set '
+                'publish_tf:=false to silence this')
+            return None
+        return TransformBroadcaster(self)
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if not self._warned.get(key):
+            self._warned[key] = True
+            self.get_logger().warning(text)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _check_stamp(self, guard: StampGuard, t_s: float) -> bool:
+        verdict = guard.classify(t_s)
+        if verdict == ACCEPT:
+            return True
+        if verdict == DUPLICATE:
+            self._counts['duplicates'] += 1
+        elif verdict == OUT_OF_ORDER:
+            self._counts['out_of_order'] += 1
+        elif verdict == NOT_FINITE:
+            self._counts['not_finite'] += 1
+        elif verdict == JUMP_BACK:
+            self._counts['time_jumps'] += 1
+            self.get_logger().warning(
+                f'time jumped back from {guard.last_s:.3f} s to {t_s:.3f} s (restarted '
+                'simulation or bag loop?): resetting the estimators')
+            self._reset_all()
+            return True
+        return False
+
+    def _on_joints(self, msg: JointState) -> None:
+        self._wheel_rate.tick(self._now_s())
+        self._counts['wheel_messages'] += 1
+        p = self._p
+        try:
+            i_left = msg.name.index(p['left_wheel_joint'])
+            i_right = msg.name.index(p['right_wheel_joint'])
+            left = float(msg.position[i_left])
+            right = float(msg.position[i_right])
+        except (ValueError, IndexError):
+            self._counts['missing_joints'] += 1
+            self._warn_once('joints', 'joint_states without positions of '
+                            f"'{p['left_wheel_joint']}' and '{p['right_wheel_joint']}' "
+                            f'(got names {list(msg.name)}): ignored')
+            return
+        t_s = stamp_seconds(msg.header.stamp)
+        if not (math.isfinite(left) and math.isfinite(right)):
+            self._counts['not_finite'] += 1
+            return
+        if not self._check_stamp(self._wheel_guard, t_s):
+            return
+        self._wheel_guard.accept(t_s)
+        try:
+            for est in self._estimators.values():
+                est.update_wheels(t_s, left, right)
+        except EstimatorError as exc:
+            self._counts['not_finite'] += 1
+            self.get_logger().warning(f'wheel sample rejected: {exc}')
+            return
+        self._watch_gyro()
+        self._publish(msg.header.stamp)
+
+    def _on_imu(self, msg: Imu) -> None:
+        self._gyro_rate.tick(self._now_s())
+        self._counts['gyro_messages'] += 1
+        t_s = stamp_seconds(msg.header.stamp)
+        if self._p['gyro_input'] == 'angle':
+            if msg.orientation_covariance[0] == -1.0:
+                self._counts['gyro_without_orientation'] += 1
+                self._warn_once('orientation', 'imu/data carries no orientation '
+                                '(orientation_covariance[0] = -1): with gyro_input '
+                                "'angle' the device yaw is needed (or use 'rate')")
+                return
+            o = msg.orientation
+            value = yaw_from_quaternion(o.x, o.y, o.z, o.w)
+            kwargs = {'yaw_rad': value}
+        else:
+            value = float(msg.angular_velocity.z)
+            kwargs = {'yaw_rate_rad_s': value}
+        if not math.isfinite(value):
+            self._counts['not_finite'] += 1
+            return
+        if not self._check_stamp(self._gyro_guard, t_s):
+            return
+        self._gyro_guard.accept(t_s)
+        try:
+            for est in self._estimators.values():
+                est.update_gyro(t_s, **kwargs)
+        except EstimatorError as exc:
+            self._counts['not_finite'] += 1
+            self.get_logger().warning(f'gyro sample rejected: {exc}')
+
+    def _watch_gyro(self) -> None:
+        uses = [e for e in self._estimators.values() if e.uses_gyro]
+        if not uses:
+            return
+        in_use = uses[0].gyro_in_use
+        if self._gyro_was_in_use is not None and in_use != self._gyro_was_in_use:
+            if in_use:
+                self.get_logger().info('gyro back: heading from the gyro again')
+            else:
+                self.get_logger().warning(
+                    f"gyro lost (no sample within gyro_timeout {self._p['gyro_timeout']} s"
+                    ' of the wheels): heading from the encoders until it returns')
+        self._gyro_was_in_use = in_use
+
+    def _on_set_pose(self, msg: PoseWithCovarianceStamped) -> None:
+        frame = msg.header.frame_id
+        if frame not in ('', self._p['odom_frame']):
+            self._counts['set_pose_rejected'] += 1
+            self.get_logger().warning(
+                f"set_pose in frame '{frame}' ignored: it must be '{self._p['odom_frame']}'")
+            return
+        q = msg.pose.pose.orientation
+        pose = Pose2D(msg.pose.pose.position.x, msg.pose.pose.position.y,
+                      yaw_from_quaternion(q.x, q.y, q.z, q.w))
+        c = msg.pose.covariance
+        index = (0, 1, 5)
+        cov = [[c[6 * i + j] for j in index] for i in index]
+        try:
+            for est in self._estimators.values():
+                est.set_pose(pose, cov)
+        except EstimatorError as exc:
+            self._counts['set_pose_rejected'] += 1
+            self.get_logger().warning(f'set_pose ignored: {exc}')
+            return
+        self.get_logger().info(
+            f'pose set to x={pose.x:.3f} m, y={pose.y:.3f} m, yaw={pose.yaw:.4f} rad')
+
+    def _reset_all(self) -> None:
+        for est in self._estimators.values():
+            est.reset()
+        self._wheel_guard.reset()
+        self._gyro_guard.reset()
+        self._gyro_was_in_use = None
+        self._counts['resets'] += 1
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        self._reset_all()
+        self.get_logger().info('~/reset: every estimator starts over at the origin')
+        response.success = True
+        response.message = 'estimators reset to the origin'
+        return response
+
+    # ------------------------------------------------------------------ outputs
+
+    def _publish(self, stamp: Any) -> None:
+        p = self._p
+        for mode, est in self._estimators.items():
+            if est.t_s is None or est.stats['wheel_updates'] == 0:
+                continue   # the first wheel message only latches the angles
+            pose = est.pose
+            v, w = est.twist
+            msg = Odometry()
+            msg.header.stamp = stamp
+            msg.header.frame_id = p['odom_frame']
+            msg.child_frame_id = p['base_frame']
+            msg.pose.pose.position.x = pose.x
+            msg.pose.pose.position.y = pose.y
+            msg.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
+            msg.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
+            msg.pose.covariance = covariance_6x6(est.pose_covariance)
+            msg.twist.twist.linear.x = v
+            msg.twist.twist.angular.z = w
+            msg.twist.covariance = twist_covariance_6x6(est.twist_covariance)
+            self._odom_pubs[mode].publish(msg)
+            if mode == self._mode and self._tf is not None:
+                tf = TransformStamped()
+                tf.header = msg.header
+                tf.child_frame_id = p['base_frame']
+                tf.transform.translation.x = pose.x
+                tf.transform.translation.y = pose.y
+                tf.transform.rotation = msg.pose.pose.orientation
+                self._tf.sendTransform(tf)
+
+    def _inputs_status(self) -> Tuple[bytes, str, Dict[str, Any]]:
+        now = self._now_s()
+        wheel_age = self._wheel_rate.age(now)
+        gyro_age = self._gyro_rate.age(now)
+        values: Dict[str, Any] = {
+            'wheel_rate_hz': self._wheel_rate.rate(now),
+            'gyro_rate_hz': self._gyro_rate.rate(now),
+            'wheel_age_s': 'never' if wheel_age is None else wheel_age,
+            'gyro_age_s': 'never' if gyro_age is None else gyro_age,
+            'gyro_input': self._p['gyro_input'],
+        }
+        values.update(self._counts)
+        uses_gyro = [e for e in self._estimators.values() if e.uses_gyro]
+        gyro_in_use = bool(uses_gyro) and uses_gyro[0].gyro_in_use
+        values['gyro_in_use'] = gyro_in_use
+        if wheel_age is None or wheel_age > WHEELS_STALE_S:
+            return ERROR, 'no joint_states: odometry is not updated', values
+        if uses_gyro and not gyro_in_use:
+            return WARN, 'gyro lost: heading from the encoders only', values
+        return OK, 'wheels and gyro in use', values
+
+    def _estimator_status(self) -> Tuple[bytes, str, Dict[str, Any]]:
+        stats = dict(self._primary.stats)
+        values: Dict[str, Any] = {'mode': self._mode}
+        for key, value in stats.items():
+            if key == 'gyro_bias_rad_s':
+                values['gyro_bias_deg_h'] = math.degrees(value) * 3600.0
+            values[key] = value
+        cov = self._primary.pose_covariance
+        values['position_std_m'] = math.sqrt(max(cov[0][0] + cov[1][1], 0.0))
+        values['yaw_std_rad'] = math.sqrt(max(cov[2][2], 0.0))
+        return OK, f"{self._mode}: {stats.get('gated', 0)} gated updates", values
+
+    def close(self) -> None:
+        """Nothing to release (run_node calls it on the way out)."""
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the node (console script ``ekf_node``)."""
+    return run_node(EkfNode, args)

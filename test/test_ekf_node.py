@@ -1,0 +1,279 @@
+"""ekf_node as a process over real DDS, fed synthetic joint_states and imu streams."""
+
+import math
+import time
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from harness import NodeProcess, ros_args, run_to_exit, wait_until
+from nav_msgs.msg import Odometry
+import pytest
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+# Deliberately not the defaults, so that a node ignoring its parameters is caught.
+RADIUS = 0.05
+SEPARATION = 0.3
+BASE = {'wheel_radius': RADIUS, 'wheel_separation': SEPARATION,
+        'left_wheel_joint': 'wl', 'right_wheel_joint': 'wr', 'odom_frame': 'odom_t',
+        'base_frame': 'base_t', 'diagnostics_period': 0.2, 'publish_tf': False}
+DT = 0.02
+T0 = 100.0   # stamps are synthetic: the node must go by them, not by the wall clock
+
+
+def stamp(t):
+    """Seconds to a builtin_interfaces/Time."""
+    sec = int(math.floor(t))
+    return TimeMsg(sec=sec, nanosec=int(round((t - sec) * 1e9)))
+
+
+class Robot:
+    """Synthetic encoder and gyro streams of a robot driving constant twists."""
+
+    def __init__(self, ros, gyro_topic='imu/data'):
+        self.ros = ros
+        self.joints = ros.publisher(JointState, 'joint_states', 50)
+        self.imu = ros.publisher(Imu, gyro_topic, 50)
+        self.gyro_topic = gyro_topic
+        self.t = T0
+        self.left = self.right = 0.0
+        self.yaw = 0.0          # true yaw (the encoders agree with it)
+        self.gyro_extra = 0.0   # what the gyro reads on top of the truth
+
+    def wait_connected(self):
+        assert self.ros.wait_for_subscribers(self.joints, 1, 15.0)
+        assert self.ros.wait_for_subscribers(self.imu, 1, 15.0)
+
+    def send_joints(self, t, left, right, names=('wl', 'wr')):
+        msg = JointState()
+        msg.header.stamp = stamp(t)
+        msg.name = list(names)
+        msg.position = [left, right]
+        self.joints.publish(msg)
+
+    def send_gyro(self, t, yaw, rate):
+        msg = Imu()
+        msg.header.stamp = stamp(t)
+        msg.header.frame_id = 'imu_link'
+        msg.orientation.z = math.sin(0.5 * yaw)
+        msg.orientation.w = math.cos(0.5 * yaw)
+        msg.angular_velocity.z = rate
+        if self.gyro_topic == 'imu/data_raw':
+            msg.orientation_covariance[0] = -1.0
+        self.imu.publish(msg)
+
+    def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0):
+        """Publish ``seconds`` of stamps (at 4x real time) driving at (v, w)."""
+        wl = (v - 0.5 * w * SEPARATION) / RADIUS
+        wr = (v + 0.5 * w * SEPARATION) / RADIUS
+        for _ in range(int(round(seconds / DT))):
+            for _half in range(2):
+                self.t += 0.5 * DT
+                self.yaw += w * 0.5 * DT
+                self.gyro_extra += gyro_rate_extra * 0.5 * DT
+                if gyro:
+                    self.send_gyro(self.t, self.yaw + self.gyro_extra, w + gyro_rate_extra)
+            self.left += wl * DT
+            self.right += wr * DT
+            self.send_joints(self.t, self.left, self.right)
+            time.sleep(0.005)
+
+
+def odom_at(collector, t, timeout=10.0):
+    """Return the odometry message stamped ``t`` (None on timeout)."""
+    target = stamp(t)
+    return collector.wait_for(lambda m: m.header.stamp == target, timeout)
+
+
+def yaw_of(msg):
+    q = msg.pose.pose.orientation
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def diag_values(collector, task, predicate=lambda s: True, timeout=10.0):
+    """Key/values of the newest '<node>: <task>' status satisfying ``predicate``."""
+    found = {}
+
+    def check():
+        for msg in reversed(collector.messages):
+            for s in msg.status:
+                if s.name == f'ekf_node: {task}':
+                    values = {kv.key: kv.value for kv in s.values}
+                    if predicate((s, values)):
+                        found['status'] = (s, values)
+                        return True
+        return False
+    assert wait_until(check, timeout), f'no {task} status as expected'
+    return found['status']
+
+
+def start(ros, **params):
+    merged = dict(BASE)
+    merged.update(params)
+    return NodeProcess('ekf_node', ros_args(merged), ros.domain_id)
+
+
+@pytest.mark.timeout(90)
+def test_odometry_covariance_comparison_set_pose_and_reset(ros):
+    """Values, frames and 6x6 covariances; comparison topics; set_pose; ~/reset."""
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    others = {m: ros.subscribe(Odometry, f'odom/{m}', 200)
+              for m in ('encoder', 'gyro', 'gyrodometry', 'kf')}
+    node = start(ros, mode='ekf', publish_comparison=True)
+    try:
+        robot = Robot(ros)
+        robot.wait_connected()
+        robot.drive(0.0, 0.0, 1.0)
+        robot.drive(0.25, 0.0, 2.0)            # 0.5 m straight
+        robot.drive(0.0, 0.0, 0.4)
+        last = odom_at(odom, robot.t)
+        assert last is not None, node.output()
+        assert last.header.frame_id == 'odom_t' and last.child_frame_id == 'base_t'
+        assert last.pose.pose.position.x == pytest.approx(0.5, abs=0.003)
+        assert abs(last.pose.pose.position.y) < 0.003 and abs(yaw_of(last)) < 1e-3
+        cov = list(last.pose.covariance)
+        assert cov[0] > 0.0 and cov[35] > 0.0 and cov[14] == 1e6 and cov[21] == 1e6
+        for i in range(6):
+            for j in range(6):
+                assert cov[6 * i + j] == pytest.approx(cov[6 * j + i])
+        twist_cov = list(last.twist.covariance)
+        assert twist_cov[0] > 0.0 and twist_cov[35] > 0.0 and twist_cov[7] == 1e6
+
+        # The gyro now reads an extra 0.2 rad/s that the encoders do not see.
+        robot.drive(0.25, 0.0, 1.0, gyro_rate_extra=0.2)
+        t_cmp = robot.t
+        enc = odom_at(others['encoder'], t_cmp)
+        gyro = odom_at(others['gyro'], t_cmp)
+        kf = odom_at(others['kf'], t_cmp)
+        assert enc is not None and gyro is not None and kf is not None
+        assert abs(yaw_of(enc)) < 1e-3                      # encoders only
+        assert yaw_of(gyro) == pytest.approx(0.2, abs=0.01)  # gyro heading
+        assert 0.02 < yaw_of(kf) < 0.18                      # the paper's filter splits
+        assert odom_at(others['gyrodometry'], t_cmp) is not None
+        assert len(ros.node.get_publishers_info_by_topic('odom/ekf')) == 0
+
+        setp = ros.publisher(PoseWithCovarianceStamped, 'set_pose', 10)
+        assert ros.wait_for_subscribers(setp, 1, 10.0)
+        msg = PoseWithCovarianceStamped()
+        msg.header.frame_id = 'map'                           # wrong frame: ignored
+        msg.pose.pose.position.x = 9.0
+        setp.publish(msg)
+        msg.header.frame_id = 'odom_t'
+        msg.pose.pose.position.x = 2.0
+        msg.pose.pose.position.y = 3.0
+        msg.pose.pose.orientation.z = math.sin(0.5)
+        msg.pose.pose.orientation.w = math.cos(0.5)
+        msg.pose.covariance[0] = 0.04
+        msg.pose.covariance[7] = 0.04
+        msg.pose.covariance[35] = 0.01
+        setp.publish(msg)
+        time.sleep(0.5)
+        robot.drive(0.0, 0.0, 0.2)
+        moved = odom_at(odom, robot.t)
+        assert moved.pose.pose.position.x == pytest.approx(2.0, abs=1e-6)
+        assert moved.pose.pose.position.y == pytest.approx(3.0, abs=1e-6)
+        assert yaw_of(moved) == pytest.approx(1.0, abs=1e-3)
+        assert moved.pose.covariance[0] == pytest.approx(0.04, rel=0.01)
+        assert odom_at(others['encoder'], robot.t).pose.pose.position.x == pytest.approx(2.0)
+
+        response = ros.call(Trigger, '/ekf_node/reset', timeout=10.0)
+        assert response.success
+        robot.drive(0.25, 0.0, 0.4)
+        after = odom_at(odom, robot.t)
+        assert after.pose.pose.position.x == pytest.approx(0.25 * 0.38, abs=0.01)
+        assert abs(after.pose.pose.position.y) < 0.003
+        assert 'tf2_ros' not in node.output()   # publish_tf false: no complaint
+    finally:
+        node.stop()
+
+
+@pytest.mark.timeout(90)
+def test_stamps_duplicates_out_of_order_nan_and_time_jump(ros):
+    """Bad stamps and values are dropped and counted; a jump back in time resets."""
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics', 100)
+    node = start(ros, mode='ekf', publish_tf=True)
+    try:
+        robot = Robot(ros)
+        robot.wait_connected()
+        robot.drive(0.0, 0.0, 0.6)
+        robot.drive(0.25, 0.0, 2.0)
+        t_good = robot.t
+        assert odom_at(odom, t_good) is not None
+        # A duplicate, a late message and NaN angles, each with wild wheel angles.
+        robot.send_joints(t_good, 50.0, 50.0)
+        robot.send_joints(t_good - 0.1, 80.0, -80.0)
+        robot.send_joints(t_good + 0.01, float('nan'), 1.0)
+        robot.send_gyro(t_good + 0.005, float('nan'), 0.0)
+        robot.send_joints(t_good + 0.015, robot.left, robot.right, names=('a', 'b'))
+        robot.drive(0.0, 0.0, 0.4)
+        last = odom_at(odom, robot.t)
+        assert last.pose.pose.position.x == pytest.approx(0.5, abs=0.003)
+        assert abs(yaw_of(last)) < 1e-3
+        _, values = diag_values(diag, 'inputs', lambda sv: int(sv[1]['not_finite']) >= 2)
+        assert int(values['duplicates']) >= 1
+        assert int(values['out_of_order']) >= 1
+        assert int(values['missing_joints']) >= 1
+        _, est = diag_values(diag, 'estimator')
+        assert 'gyro_bias_deg_h' in est and 'gated' in est and 'gyro_scale' in est
+
+        # A restarted simulation: stamps and wheel angles start again from zero.
+        robot.t = 1.0
+        robot.left = robot.right = robot.yaw = 0.0
+        robot.drive(0.0, 0.0, 0.2)
+        robot.drive(0.25, 0.0, 0.8)
+        restarted = odom_at(odom, robot.t)
+        assert restarted is not None
+        assert restarted.pose.pose.position.x == pytest.approx(0.2, abs=0.01)
+        _, values = diag_values(diag, 'inputs', lambda sv: int(sv[1]['time_jumps']) >= 1)
+        out = node.output()
+        assert 'time jumped back' in out
+        assert 'tf2_ros is not importable' in out   # publish_tf true, no tf2_ros here
+    finally:
+        node.stop()
+
+
+@pytest.mark.timeout(90)
+def test_gyro_dropout_falls_back_and_recovers_rate_input(ros):
+    """gyro_input 'rate' on imu/data_raw: a gyro gap WARNs and falls back, then recovers."""
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics', 100)
+    node = start(ros, mode='gyro', gyro_input='rate', gyro_timeout=0.15)
+    try:
+        robot = Robot(ros, gyro_topic='imu/data_raw')
+        robot.wait_connected()
+        robot.drive(0.0, 0.3, 1.0)
+        diag_values(diag, 'inputs', lambda sv: sv[1]['gyro_in_use'] == 'True')
+        # The gyro goes silent; the encoders carry on (and see a 0.5 rad/s turn).
+        robot.drive(0.0, 0.5, 1.0, gyro=False)
+        status, values = diag_values(
+            diag, 'inputs', lambda sv: sv[1]['gyro_in_use'] == 'False')
+        assert status.level == DiagnosticStatus.WARN and 'gyro lost' in status.message
+        yaw_gap = yaw_of(odom_at(odom, robot.t))
+        # Until gyro_timeout the gyro's last rate (0.3) was extrapolated: 0.2 x 0.15 s.
+        assert yaw_gap == pytest.approx(robot.yaw, abs=0.2 * 0.15 + 0.01)
+        # The gyro returns, reading a turn the encoders do not see.
+        robot.drive(0.0, 0.0, 1.0, gyro_rate_extra=0.3)
+        status, _ = diag_values(diag, 'inputs', lambda sv: sv[1]['gyro_in_use'] == 'True')
+        assert status.level == DiagnosticStatus.OK
+        back = odom_at(odom, robot.t)
+        assert yaw_of(back) - yaw_gap == pytest.approx(0.3, abs=0.03)
+        out = node.output()
+        assert 'gyro lost' in out and 'gyro back' in out
+    finally:
+        node.stop()
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize('params, fragment', [
+    ({'mode': 'particle'}, "'mode' must be one of"),
+    ({'gyro_timeout': -1.0}, "'gyro_timeout'"),
+    ({'wheelbase_scale_std': float('nan')}, "'wheelbase_scale_std'"),
+    ({'gyro_input': 'both'}, "'gyro_input' must be one of"),
+])
+def test_bad_parameter_exits_non_zero(domain_id, params, fragment):
+    """A bad parameter ends the node at once with exit code 2 and a clear message."""
+    proc = run_to_exit('ekf_node', ros_args(params), domain_id, timeout=30.0)
+    assert proc.returncode == 2
+    assert fragment in proc.stderr + proc.stdout

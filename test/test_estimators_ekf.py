@@ -1,0 +1,123 @@
+"""The EKF: it learns the gyro's bias and scale factor, gates outliers, keeps P healthy."""
+
+import math
+
+from navkf_ros.core.estimators import EstimatorConfig, make_estimator
+from navkf_ros.core.kinematics import inverse_kinematics, ticks_to_angle
+from navkf_ros.core.simulator import OdometryErrorModel, RobotGeometry, RobotSimulator
+from navkf_ros.devices.cruizcore_emulator import GyroErrorModel, GyroSensorModel
+import numpy as np
+import pytest
+
+GEOMETRY = RobotGeometry()
+BIAS = math.radians(0.1)       # 360 deg/h
+SCALE = 0.02
+# A calibrated robot: the wheelbase is known to 0.1 %, so a turn tells the gyro's scale.
+CALIBRATED = EstimatorConfig(wheelbase_scale_std=0.001, radius_scale_std=0.001,
+                             gyro_scale_std=0.03)
+
+
+def run(est, segments, gyro_errors, odometry=OdometryErrorModel.ideal(), seed=3,
+        gyro_input='angle', disturb=None):
+    """Drive ``segments`` of (seconds, v, w) through the simulator; 50/100 Hz inputs."""
+    sim = RobotSimulator(GEOMETRY, errors=odometry, seed=seed)
+    sensor = GyroSensorModel(gyro_errors, seed=seed + 1)
+    r, sep, tpr = GEOMETRY.wheel_radius_m, GEOMETRY.wheel_separation_m, GEOMETRY.ticks_per_rev
+    t_ms = 0
+    yaw_prev = 0.0
+    for seconds, v, w in segments:
+        sim.set_wheel_targets(*inverse_kinematics(v, w, r, sep))
+        for _ in range(int(round(seconds * 100))):
+            sim.advance_steps(10)
+            t_ms += 10
+            yaw = sim.pose.yaw
+            reading = sensor.sample(0.01, (yaw - yaw_prev) / 0.01)
+            yaw_prev = yaw
+            if gyro_input == 'angle':
+                est.update_gyro(t_ms / 1000.0, yaw_rad=-reading.angle_rad)
+            else:
+                est.update_gyro(t_ms / 1000.0, yaw_rate_rad_s=-reading.rate_rad_s)
+            if t_ms % 20 == 0:
+                left, right = (ticks_to_angle(c, tpr) for c in sim.encoder_counts)
+                if disturb is not None:
+                    left, right = disturb(t_ms / 1000.0, left, right)
+                est.update_wheels(t_ms / 1000.0 + 0.003, left, right)
+    return sim
+
+
+@pytest.mark.parametrize('gyro_input', ['angle', 'rate'])
+def test_bias_is_learned_while_standing_still(gyro_input):
+    """20 s at rest: the bias estimate lands within 3 sigma of the truth, sigma shrinks."""
+    errors = GyroErrorModel(bias_rad_s=BIAS, bias_drift_rad_s_per_sqrt_s=0.0,
+                            rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=0.0)
+    est = make_estimator('ekf', EstimatorConfig(gyro_input=gyro_input))
+    run(est, [(20.0, 0.0, 0.0)], errors, gyro_input=gyro_input)
+    stats = est.stats
+    assert stats['zupt_updates'] > 50
+    assert stats['gyro_bias_std_rad_s'] < 0.05 * BIAS
+    assert abs(stats['gyro_bias_rad_s'] - BIAS) < 3.0 * stats['gyro_bias_std_rad_s']
+    # Standing still, the heading did not run away with the bias (0.1 deg/s x 20 s = 2 deg).
+    assert abs(est.pose.yaw) < math.radians(0.1)
+
+
+def test_bias_and_scale_factor_are_learned_on_a_calibrated_robot():
+    """Rest, then turns in place both ways: bias and scale factor converge to the truth."""
+    errors = GyroErrorModel(bias_rad_s=BIAS, bias_drift_rad_s_per_sqrt_s=0.0,
+                            rate_noise_std_rad_s=math.radians(0.05),
+                            scale_factor_error=SCALE)
+    est = make_estimator('ekf', CALIBRATED)
+    turns = [(6.0, 0.0, 1.0), (1.0, 0.0, 0.0), (6.0, 0.0, -1.0), (1.0, 0.0, 0.0)] * 2
+    sim = run(est, [(8.0, 0.0, 0.0)] + turns, errors)
+    stats = est.stats
+    assert abs(stats['gyro_bias_rad_s'] - BIAS) < 0.05 * BIAS
+    assert stats['gyro_scale'] == pytest.approx(1.0 + SCALE, abs=0.002)
+    assert stats['gyro_scale_std'] < 0.003
+    # The heading stayed right through 24 rad of turning (a raw gyro is off by 2 %).
+    assert abs(est.pose.yaw - sim.pose.yaw) < math.radians(0.5)
+
+
+def test_wheel_diameter_ratio_is_learned_driving_straight():
+    """With the bias known from a stop, a straight run tells the wheels' diameter ratio."""
+    errors = GyroErrorModel.ideal()
+    odometry = OdometryErrorModel(e_d=1.004, e_b=1.0, radius_scale=1.0,
+                                  slip_variance_m2_per_m=0.0)
+    est = make_estimator('ekf')
+    sim = run(est, [(3.0, 0.0, 0.0), (20.0, 0.3, 0.0)], errors, odometry)
+    assert est.stats['wheel_diameter_ratio'] == pytest.approx(1.004, abs=0.0005)
+    # The robot curved (e_d) and the EKF followed it, the encoders alone would not.
+    assert abs(est.pose.yaw - sim.pose.yaw) < math.radians(0.05)
+    assert abs(sim.pose.yaw) > math.radians(5.0)
+
+
+def test_a_wheel_slip_is_gated_and_does_not_turn_the_estimate():
+    """A 0.5 rad spin of one wheel in one step is rejected by the Mahalanobis gate."""
+    errors = GyroErrorModel(bias_rad_s=0.0, bias_drift_rad_s_per_sqrt_s=0.0,
+                            rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=0.0)
+
+    def slip(t, left, right):
+        return left, right + (0.5 if t > 6.0 else 0.0)
+
+    est = make_estimator('ekf')
+    sim = run(est, [(3.0, 0.0, 0.0), (6.0, 0.2, 0.0)], errors, disturb=slip)
+    assert est.stats['gated'] >= 1
+    assert abs(est.pose.yaw - sim.pose.yaw) < math.radians(0.1)
+    enc = make_estimator('encoder')
+    run(enc, [(3.0, 0.0, 0.0), (6.0, 0.2, 0.0)], errors, disturb=slip)
+    assert abs(enc.pose.yaw - sim.pose.yaw) > math.radians(5.0)
+
+
+def test_covariance_stays_symmetric_positive_and_consistent():
+    """After a long mixed run P is symmetric PSD and the heading error is within 4 sigma."""
+    errors = GyroErrorModel()
+    odometry = OdometryErrorModel()
+    est = make_estimator('ekf')
+    segments = [(5.0, 0.0, 0.0)] + [(4.0, 0.25, 0.3), (2.0, 0.0, -0.8), (3.0, 0.3, 0.0)] * 4
+    sim = run(est, segments, errors, odometry)
+    p = est.covariance
+    assert np.allclose(p, p.T, rtol=1e-9, atol=1e-15)
+    assert np.linalg.eigvalsh(p).min() > -1e-12
+    yaw_sigma = math.sqrt(est.pose_covariance[2][2])
+    assert abs(est.pose.yaw - sim.pose.yaw) < 4.0 * yaw_sigma
+    pos = np.array(est.pose_covariance)[:2, :2]
+    err = np.array([est.pose.x - sim.pose.x, est.pose.y - sim.pose.y])
+    assert float(err @ np.linalg.solve(pos, err)) < 16.0   # Mahalanobis, 2 dof
