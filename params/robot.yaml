@@ -48,6 +48,32 @@ gyro_driver:
     reopen_timeout: 1.0          # [s] reopen the port after this long without a byte
 
 # --- ekf_node ---
+ekf_node:
+  ros__parameters:
+    mode: ekf                    # encoder, gyro, gyrodometry, kf (the paper's) or ekf
+    gyro_input: angle            # angle: device yaw from imu/data; rate: imu/data_raw
+    publish_tf: true             # odom -> base_link (needs tf2_ros; logged once if missing)
+    publish_comparison: false    # true: also every other estimator on odom/<mode>
+    ticks_per_rev: 1320          # [counts/rev] as motor_bridge (sets the count quantisation)
+    gyro_timeout: 0.2            # [s] gyro silent this long (stamps): encoder heading
+    time_jump_threshold: 1.0     # [s] a stamp this much older resets (sim restart, bag loop)
+    # What the filters are told about the sensors (data sheet figures, not the truth).
+    slip_variance: 1.0e-8        # [m^2/m] wheel slip variance per metre rolled
+    radius_scale_std: 0.003      # mean wheel radius uncertainty (relative)
+    wheel_diameter_ratio_std: 0.005  # prior of UMBmark E_d - 1
+    wheelbase_scale_std: 0.02    # prior of UMBmark E_b - 1 (about 0.002 after UMBmark)
+    gyro_noise_density: 8.727e-5 # [rad/sqrt(s)] 0.05 deg/s per 100 Hz sample
+    gyro_bias_std: 8.727e-3      # [rad/s] prior of the gyro bias (0.5 deg/s)
+    gyro_bias_walk: 2.424e-6     # [rad/s/sqrt(s)] bias random walk (3 x 10 deg/h/sqrt(h))
+    gyro_scale_std: 0.005        # prior of the gyro scale factor error (0.5 %)
+    zupt_hold: 0.5               # [s] wheels still this long: zero-velocity update
+    compare_window: 0.25         # [s] EKF encoder-vs-gyro comparison window
+    gate_chi2: 10.83             # Mahalanobis gate (chi-square 1 dof, 0.1 %)
+    gyrodometry_threshold: 0.05  # [rad/s] Borenstein-Feng switching threshold
+    kf_max_accel: 0.5            # [m/s^2] paper KF: a_max in G
+    kf_max_yaw_rate: 2.0         # [rad/s] paper KF: W_max in G
+    kf_heading_noise: 8.727e-3   # [rad] paper KF: measurement noise (0.5 deg)
+    diagnostics_period: 1.0      # [s]
 
 # --- quadratic_controller ---
 quadratic_controller:

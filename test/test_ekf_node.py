@@ -1,6 +1,7 @@
 """ekf_node as a process over real DDS, fed synthetic joint_states and imu streams."""
 
 import math
+import os
 import time
 
 from builtin_interfaces.msg import Time as TimeMsg
@@ -8,9 +9,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry
+from navkf_ros.nodes.common import validate_value
+from navkf_ros.nodes.ekf_node import SPECS
 import pytest
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
+import yaml
 
 # Deliberately not the defaults, so that a node ignoring its parameters is caught.
 RADIUS = 0.05
@@ -18,6 +22,7 @@ SEPARATION = 0.3
 BASE = {'wheel_radius': RADIUS, 'wheel_separation': SEPARATION,
         'left_wheel_joint': 'wl', 'right_wheel_joint': 'wr', 'odom_frame': 'odom_t',
         'base_frame': 'base_t', 'diagnostics_period': 0.2, 'publish_tf': False}
+PARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'params')
 DT = 0.02
 T0 = 100.0   # stamps are synthetic: the node must go by them, not by the wall clock
 
@@ -277,3 +282,18 @@ def test_bad_parameter_exits_non_zero(domain_id, params, fragment):
     proc = run_to_exit('ekf_node', ros_args(params), domain_id, timeout=30.0)
     assert proc.returncode == 2
     assert fragment in proc.stderr + proc.stdout
+
+
+@pytest.mark.parametrize('name, overrides', [
+    ('robot.yaml', {}), ('fake_hardware.yaml', {'publish_comparison': True})])
+def test_params_files_carry_every_parameter(name, overrides):
+    """Both params files set every ekf_node parameter: valid, the defaults but overrides."""
+    with open(os.path.join(PARAMS_DIR, name)) as fh:
+        data = yaml.safe_load(fh)
+    shared = data['/**']['ros__parameters']
+    own = data['ekf_node']['ros__parameters']
+    for spec in SPECS:
+        value = own[spec.name] if spec.name in own else shared[spec.name]
+        validate_value(spec, value)
+        assert value == overrides.get(spec.name, spec.default), spec.name
+    assert set(own) <= {spec.name for spec in SPECS}

@@ -122,9 +122,9 @@ class EstimatorConfig:
     radius_scale_std: float = 0.003
     wheel_diameter_ratio_std: float = 0.005
     wheelbase_scale_std: float = 0.02
-    gyro_arw_rad_per_sqrt_s: float = 0.05 * _DEG * math.sqrt(0.01)
-    gyro_bias_std_rad_s: float = 0.5 * _DEG
-    gyro_bias_walk_rad_s_per_sqrt_s: float = 3.0 * 10.0 * _DEG / 3600.0 / 60.0
+    gyro_arw_rad_per_sqrt_s: float = 8.727e-5     # 0.05 deg/s per 100 Hz sample
+    gyro_bias_std_rad_s: float = 8.727e-3         # 0.5 deg/s
+    gyro_bias_walk_rad_s_per_sqrt_s: float = 2.424e-6   # 3 x 10 deg/h per sqrt(h)
     gyro_scale_std: float = 0.005
     gyro_angle_lsb_rad: float = 0.01 * _DEG
     gyro_rate_lsb_rad_s: float = 0.01 * _DEG
@@ -134,7 +134,7 @@ class EstimatorConfig:
     gyrodometry_threshold_rad_s: float = 0.05
     kf_max_accel_m_s2: float = 0.5
     kf_max_yaw_rate_rad_s: float = 2.0
-    kf_heading_noise_rad: float = 0.5 * _DEG
+    kf_heading_noise_rad: float = 8.727e-3        # 0.5 deg
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the bad one."""
