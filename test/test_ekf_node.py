@@ -212,6 +212,7 @@ def test_stamps_duplicates_out_of_order_nan_and_time_jump(ros):
         robot.send_joints(t_good + 0.01, float('nan'), 1.0)
         robot.send_gyro(t_good + 0.005, float('nan'), 0.0)
         robot.send_joints(t_good + 0.015, robot.left, robot.right, names=('a', 'b'))
+        robot.send_joints(t_good + 0.018, robot.left + 40.0, robot.right)   # a bad digit
         robot.drive(0.0, 0.0, 0.4)
         last = odom_at(odom, robot.t)
         assert last.pose.pose.position.x == pytest.approx(0.5, abs=0.003)
@@ -220,7 +221,7 @@ def test_stamps_duplicates_out_of_order_nan_and_time_jump(ros):
         assert int(values['duplicates']) >= 1
         assert int(values['out_of_order']) >= 1
         assert int(values['missing_joints']) >= 1
-        _, est = diag_values(diag, 'estimator')
+        _, est = diag_values(diag, 'estimator', lambda sv: int(sv[1]['wheel_outliers']) >= 1)
         assert 'gyro_bias_deg_h' in est and 'gated' in est and 'gyro_scale' in est
 
         # A restarted simulation: stamps and wheel angles start again from zero.

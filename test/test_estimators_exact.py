@@ -241,3 +241,24 @@ def test_registry_and_config_validation():
         EstimatorConfig(gyro_scale_std=float('nan'))
     with pytest.raises(ValueError, match='unknown estimator parameter'):
         EstimatorConfig.from_mapping({'gyro_noise': 1.0})
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_a_corrupted_count_is_dropped_and_a_real_jump_relatched(mode):
+    """A one-off 1 m wheel jump while turning is dropped; a lasting one is taken over."""
+    est = make_estimator(mode)
+    feeder = Feeder(est)
+    truth = feeder.drive(0.0, 1.0, 1.0)
+    assert est.update_wheels(feeder.t + 0.01, feeder.left, feeder.right + 30.0) is False
+    truth = feeder.drive(0.0, 1.0, 1.0)
+    assert_pose_close(est.pose, truth, tol_m=1e-9, tol_rad=1e-3)
+    assert est.stats['wheel_outliers'] == 1
+    # The counters jump for good (a board reset): three agreeing readings, then go on.
+    feeder.left -= 500.0
+    feeder.right -= 500.0
+    truth = feeder.drive(0.3, 0.0, 1.0)
+    assert est.stats['wheel_relatches'] == 1
+    # The three readings that told the jump did not move the estimate: 3 steps short.
+    lag = math.hypot(est.pose.x - truth.x, est.pose.y - truth.y)
+    assert lag == pytest.approx(0.3 * 3 * DT, abs=1e-3)
+    assert est.pose.yaw == pytest.approx(truth.yaw, abs=1e-3)

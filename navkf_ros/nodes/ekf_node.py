@@ -65,6 +65,9 @@ SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
     ParamSpec('ticks_per_rev', _D.ticks_per_rev,
               'Encoder counts per wheel revolution (as motor_bridge)', 'counts/rev',
               min_value=1, max_value=10 ** 7),
+    ParamSpec('wheel_speed_limit', _D.wheel_speed_limit_rad_s,
+              'A joint_states reading implying a faster wheel is dropped as corrupted',
+              'rad/s', min_value=0.0, max_value=1e4, exclusive_min=True),
     ParamSpec('gyro_timeout', _D.gyro_timeout_s,
               'Gyro silent this long (stamp time): fall back to the encoders heading', 's',
               min_value=0.0, max_value=10.0, exclusive_min=True),
@@ -118,7 +121,8 @@ def estimator_config(p: Dict[str, Any]) -> EstimatorConfig:
     return EstimatorConfig(
         wheel_radius_m=p['wheel_radius'], wheel_separation_m=p['wheel_separation'],
         ticks_per_rev=p['ticks_per_rev'], gyro_input=p['gyro_input'],
-        gyro_timeout_s=p['gyro_timeout'], slip_variance_m2_per_m=p['slip_variance'],
+        gyro_timeout_s=p['gyro_timeout'], wheel_speed_limit_rad_s=p['wheel_speed_limit'],
+        slip_variance_m2_per_m=p['slip_variance'],
         radius_scale_std=p['radius_scale_std'],
         wheel_diameter_ratio_std=p['wheel_diameter_ratio_std'],
         wheelbase_scale_std=p['wheelbase_scale_std'],
@@ -296,15 +300,20 @@ class EkfNode(Node):
         if not self._check_stamp(self._wheel_guard, t_s):
             return
         self._wheel_guard.accept(t_s)
+        advanced = {}
         try:
-            for est in self._estimators.values():
-                est.update_wheels(t_s, left, right)
+            for mode, est in self._estimators.items():
+                advanced[mode] = est.update_wheels(t_s, left, right)
         except EstimatorError as exc:
             self._counts['not_finite'] += 1
             self.get_logger().warning(f'wheel sample rejected: {exc}')
             return
+        if not advanced[self._mode] and self._primary.stats['wheel_outliers']:
+            self._warn_once('outlier', f'joint_states implying a wheel faster than '
+                            f"wheel_speed_limit {self._p['wheel_speed_limit']} rad/s "
+                            'dropped as corrupted (counted in the diagnostics)')
         self._watch_gyro()
-        self._publish(msg.header.stamp)
+        self._publish(msg.header.stamp, advanced)
 
     def _on_imu(self, msg: Imu) -> None:
         self._gyro_rate.tick(self._now_s())
@@ -391,11 +400,11 @@ class EkfNode(Node):
 
     # ------------------------------------------------------------------ outputs
 
-    def _publish(self, stamp: Any) -> None:
+    def _publish(self, stamp: Any, advanced: Dict[str, bool]) -> None:
         p = self._p
         for mode, est in self._estimators.items():
-            if est.t_s is None or est.stats['wheel_updates'] == 0:
-                continue   # the first wheel message only latches the angles
+            if not advanced[mode]:
+                continue   # latched (first message) or dropped: nothing new
             pose = est.pose
             v, w = est.twist
             msg = Odometry()

@@ -72,6 +72,12 @@ class EstimatorConfig:
         A gyro silent for longer than this (in stamp time) counts as lost: the
         estimators fall back to the encoders' heading and take the gyro back from its
         next sample on.
+    wheel_speed_limit_rad_s
+        A reading that would mean a wheel turned faster than this is dropped as
+        corrupted (the motor board's text protocol has no checksum: one wrong digit is a
+        metre-long jump, and a jump there and back does not cancel while turning).
+        Three consecutive readings that agree with each other are taken as a real jump
+        of the counters (a board reset): the estimators continue from there.
     slip_variance_m2_per_m
         Variance of each wheel's ground travel per metre it rolls (random slip).
     radius_scale_std
@@ -118,6 +124,7 @@ class EstimatorConfig:
     ticks_per_rev: int = 1320
     gyro_input: str = 'angle'
     gyro_timeout_s: float = 0.2
+    wheel_speed_limit_rad_s: float = 40.0
     slip_variance_m2_per_m: float = 1e-8
     radius_scale_std: float = 0.003
     wheel_diameter_ratio_std: float = 0.005
@@ -150,7 +157,7 @@ class EstimatorConfig:
                 raise ValueError(f'{f.name} must be finite, got {value!r}')
             positive = f.name in ('wheel_radius_m', 'wheel_separation_m', 'ticks_per_rev',
                                   'gyro_timeout_s', 'gate_chi2', 'kf_heading_noise_rad',
-                                  'ekf_window_s')
+                                  'ekf_window_s', 'wheel_speed_limit_rad_s')
             if positive and value <= 0.0:
                 raise ValueError(f'{f.name} must be > 0, got {value!r}')
             if value < 0.0:
@@ -359,7 +366,10 @@ class Estimator(abc.ABC):
         self._twist = (0.0, 0.0)
         self._twist_cov: Matrix = ((0.0, 0.0), (0.0, 0.0))
         self._counts: Dict[str, int] = {
-            'wheel_updates': 0, 'gyro_updates': 0, 'gyro_fallback_steps': 0}
+            'wheel_updates': 0, 'gyro_updates': 0, 'gyro_fallback_steps': 0,
+            'wheel_outliers': 0, 'wheel_relatches': 0}
+        self._rejected: Optional[Tuple[float, float, float]] = None
+        self._rejected_run = 0
         self._gyro_in_use = False
         self._reset_state(pose)
 
@@ -389,9 +399,12 @@ class Estimator(abc.ABC):
         self._track.add(t_s, yaw_rad, yaw_rate_rad_s)
         self._counts['gyro_updates'] += 1
 
-    def update_wheels(self, t_s: float, left_angle_rad: float, right_angle_rad: float) -> None:
+    def update_wheels(self, t_s: float, left_angle_rad: float, right_angle_rad: float) -> bool:
         """
         Take the cumulative wheel angles [rad] at ``t_s`` and advance the pose.
+
+        Returns False when the reading was only latched (the first one) or dropped as
+        implausible (see ``wheel_speed_limit_rad_s``), True when the pose advanced.
 
         Raises
         ------
@@ -414,13 +427,35 @@ class Estimator(abc.ABC):
             self._gyro_ref = yaw_g
             self._gyro_ref_segment = track.segment
             self._t_s = t_s
-            return
+            return False
         t0, left0, right0 = last
         if t_s <= t0:
             raise OutOfOrderError(f'wheel stamp {t_s!r} is not after {t0!r}')
         dt = t_s - t0
         d_left = left_angle_rad - left0
         d_right = right_angle_rad - right0
+        if not self._plausible(dt, d_left, d_right):
+            self._counts['wheel_outliers'] += 1
+            rejected = self._rejected
+            if rejected is not None and t_s > rejected[0] and self._plausible(
+                    t_s - rejected[0], left_angle_rad - rejected[1],
+                    right_angle_rad - rejected[2]):
+                self._rejected_run += 1
+            else:
+                self._rejected_run = 1
+            self._rejected = (t_s, left_angle_rad, right_angle_rad)
+            if self._rejected_run >= 3:
+                # The counters really jumped: continue from here without moving.
+                self._counts['wheel_relatches'] += 1
+                self._last_wheels = self._rejected
+                self._gyro_ref = yaw_g
+                self._gyro_ref_segment = track.segment
+                self._rejected = None
+                self._rejected_run = 0
+                self._t_s = t_s
+            return False
+        self._rejected = None
+        self._rejected_run = 0
         eps = self._still_eps_rad
         still = -eps < d_left < eps and -eps < d_right < eps
         self._still_s = self._still_s + dt if still else 0.0
@@ -443,6 +478,12 @@ class Estimator(abc.ABC):
                 self._counts['gyro_fallback_steps'] += 1
         self._step(WheelStep(t_s, dt, left_m, right_m, ds, dyaw_enc, dyaw_gyro, still,
                              self._still_s))
+        return True
+
+    def _plausible(self, dt_s: float, d_left_rad: float, d_right_rad: float) -> bool:
+        # Two counts of slack: a slow wheel may tick twice between close stamps.
+        limit = self.config.wheel_speed_limit_rad_s * dt_s + 2.0 * self.config.tick_rad
+        return -limit <= d_left_rad <= limit and -limit <= d_right_rad <= limit
 
     # ------------------------------------------------------------------ outputs
 
