@@ -446,7 +446,9 @@ class EkfNode(Node):
         values['gyro_in_use'] = gyro_in_use
         if wheel_age is None or wheel_age > WHEELS_STALE_S:
             return ERROR, 'no joint_states: odometry is not updated', values
-        if uses_gyro and not gyro_in_use:
+        if not uses_gyro:
+            return OK, f"wheels in use ('{self._mode}' ignores the gyro)", values
+        if not gyro_in_use:
             return WARN, 'gyro lost: heading from the encoders only', values
         return OK, 'wheels and gyro in use', values
 
