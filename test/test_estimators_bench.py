@@ -55,7 +55,7 @@ def test_ranking_under_the_harsh_model():
         assert pos[key]['ekf'] <= 1.5 * pos[key]['perfect'], key
 
 
-def test_runs_are_reproducible_and_independent_of_workers():
+def test_runs_are_reproducible_and_follow_the_path():
     """A seed gives the same numbers; the trace starts at the origin and ends at the goal."""
     a = simulate_run(SCENARIOS[2], 11, record=True)
     b = simulate_run(SCENARIOS[2], 11)

@@ -93,7 +93,7 @@ class EstimatorConfig:
     gyro_bias_std_rad_s
         Prior uncertainty of the gyro's turn-on bias.
     gyro_bias_walk_rad_s_per_sqrt_s
-        Random walk of the gyro bias (instability; default 3 x the 10 deg/h/h figure).
+        Random walk of the gyro bias (instability; default 3 x 10 deg/h per sqrt(h)).
     gyro_scale_std
         Prior uncertainty of the gyro scale factor (0.5 % typical for the family).
     gyro_angle_lsb_rad, gyro_rate_lsb_rad_s
