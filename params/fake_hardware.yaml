@@ -10,15 +10,16 @@
     right_wheel_joint: right_wheel_joint
     odom_frame: odom
     base_frame: base_link
+    # Encoders and the board's PID rate: read by fake_hardware (the emulated board and
+    # its wheels), motor_bridge and ekf_node, so they agree by construction.
+    ticks_per_rev: 1320          # [counts/rev]
+    pid_rate: 30.0               # [Hz]
 
 # --- motor_bridge ---
 motor_bridge:
   ros__parameters:
     port: /tmp/navkf/motor       # fake_hardware's motor_port symlink
     baud: 57600                  # [baud] what the emulated board reports
-    # must equal fake_hardware's ticks_per_rev and pid_rate (the emulated board's)
-    ticks_per_rev: 1320          # [counts/rev]
-    pid_rate: 30.0               # [Hz]
     max_wheel_speed: 15.0        # [rad/s]
     max_wheel_accel: 30.0        # [rad/s^2]
     command_timeout: 0.5         # [s]
@@ -53,7 +54,6 @@ ekf_node:
     gyro_input: angle            # angle: device yaw from imu/data; rate: imu/data_raw
     publish_tf: true             # odom -> base_link (needs tf2_ros; logged once if missing)
     publish_comparison: true     # every other estimator on odom/<mode>, side by side
-    ticks_per_rev: 1320          # [counts/rev] as motor_bridge (sets the count quantisation)
     wheel_speed_limit: 40.0      # [rad/s] readings implying a faster wheel are dropped
     gyro_timeout: 0.2            # [s] gyro silent this long (stamps): encoder heading
     time_jump_threshold: 1.0     # [s] a stamp this much older resets (sim restart, bag loop)
@@ -95,3 +95,34 @@ quadratic_controller:
     min_angular_speed: 0.05      # [rad/s] yaw-rate floor of the final turn
 
 # --- fake_hardware ---
+fake_hardware:
+  ros__parameters:
+    gyro_port: /tmp/navkf/gyro   # symlink created to the gyro pty (gyro_driver's port)
+    motor_port: /tmp/navkf/motor # symlink created to the board pty (motor_bridge's port)
+    seed: 1                      # seed of every random process: same seed, same errors
+    motor_baud: 57600            # [baud] what the emulated board answers to `b`
+    motor_reply_latency: 0.002   # [s] board reply latency
+    gyro_rate_hz: 100            # [Hz] gyro output rate at power-up (gyro_driver rate_hz)
+    loop_rate: 500.0             # [Hz] device loop; the simulation advances on each pass
+    sim_step: 0.001              # [s] simulator integration step
+    ground_truth_rate: 50.0      # [Hz] ground_truth/odom
+    publish_packet_times: false  # ~/gyro_packet_times for navkf_bench latency
+    # Odometry error model (navkf_ros/core/simulator.py documents each one):
+    e_d: 1.003                   # true right/left wheel diameter ratio (UMBmark E_d)
+    e_b: 1.01                    # true/nominal wheelbase (UMBmark E_b)
+    radius_scale: 0.998          # mean true wheel radius / nominal
+    slip_variance: 1.0e-08       # [m^2/m] wheel ground-travel noise variance per metre
+    motor_time_constant: 0.05    # [s] wheel speed loop lag
+    motor_max_accel: 60.0        # [rad/s^2] wheel acceleration limit
+    # Gyro error model (navkf_ros/devices/cruizcore_emulator.py documents each one):
+    gyro_bias: 2.424e-05         # [rad/s] turn-on bias (5 deg/h)
+    gyro_bias_drift: 8.1e-07     # [rad/s/sqrt(s)] bias random walk (~10 deg/h after 1 h)
+    gyro_noise: 8.727e-04        # [rad/s] white rate noise per sample (0.05 deg/s)
+    gyro_scale_error: 0.005      # scale-factor error (+0.5 %)
+    # Fault injection (may be changed at run time with a parameter set):
+    gyro_corrupt_rate: 0.0       # probability that a gyro byte is corrupted
+    motor_corrupt_rate: 0.0      # probability that a board reply byte is corrupted
+    gyro_silent: false
+    motor_silent: false
+    gyro_connected: true         # false: the gyro's pty and link vanish (a pulled cable)
+    motor_connected: true

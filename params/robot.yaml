@@ -10,16 +10,17 @@
     right_wheel_joint: right_wheel_joint
     odom_frame: odom
     base_frame: base_link
+    # Encoders and the motor board's firmware (motor_bridge, ekf_node; fake_hardware too).
+    # They MUST match the robot and the firmware: `m` arguments are counts per PID frame,
+    # round(w / 2pi * ticks_per_rev / pid_rate).
+    ticks_per_rev: 1320          # [counts/rev] encoder CPR x 4 (quadrature) x gear ratio
+    pid_rate: 30.0               # [Hz] the firmware's PID_RATE
 
 # --- motor_bridge ---
 motor_bridge:
   ros__parameters:
     port: /dev/ttyACM0           # the Arduino's USB serial device (a udev symlink is better)
     baud: 57600                  # [baud] the firmware's BAUDRATE
-    # ticks_per_rev and pid_rate MUST match the robot and the firmware: m arguments are
-    # counts per PID frame, round(w / 2pi * ticks_per_rev / pid_rate).
-    ticks_per_rev: 1320          # [counts/rev] encoder CPR x 4 (quadrature) x gear ratio
-    pid_rate: 30.0               # [Hz] the firmware's PID_RATE
     max_wheel_speed: 15.0        # [rad/s] clamp (0.5 m/s with a 33 mm wheel)
     max_wheel_accel: 30.0        # [rad/s^2] ramp of the commanded wheel speed
     command_timeout: 0.5         # [s] no command for this long -> m 0 0
@@ -54,7 +55,6 @@ ekf_node:
     gyro_input: angle            # angle: device yaw from imu/data; rate: imu/data_raw
     publish_tf: true             # odom -> base_link (needs tf2_ros; logged once if missing)
     publish_comparison: false    # true: also every other estimator on odom/<mode>
-    ticks_per_rev: 1320          # [counts/rev] as motor_bridge (sets the count quantisation)
     wheel_speed_limit: 40.0      # [rad/s] readings implying a faster wheel are dropped
     gyro_timeout: 0.2            # [s] gyro silent this long (stamps): encoder heading
     time_jump_threshold: 1.0     # [s] a stamp this much older resets (sim restart, bag loop)

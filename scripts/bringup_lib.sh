@@ -107,23 +107,29 @@ navkf_stop_all() {
     [ "$navkf_stopping" -eq 1 ] && return 0
     navkf_stopping=1
     local i
-    # Reverse order: the controller first, the hardware last.
+    # Reverse order: the controller first, the hardware last. SIGINT first (what Ctrl-C
+    # sends), then SIGTERM (background jobs of a script may ignore SIGINT), then SIGKILL.
     for ((i = ${#navkf_pids[@]} - 1; i >= 0; i--)); do
         kill -INT "${navkf_pids[$i]}" 2>/dev/null || true
     done
     local waited=0
-    while [ "$waited" -lt 50 ]; do
+    while [ "$waited" -lt 60 ]; do
         local alive=0
         for i in "${!navkf_pids[@]}"; do
             kill -0 "${navkf_pids[$i]}" 2>/dev/null && alive=1
         done
         [ "$alive" -eq 0 ] && break
+        if [ "$waited" -eq 20 ]; then
+            for i in "${!navkf_pids[@]}"; do
+                kill -TERM "${navkf_pids[$i]}" 2>/dev/null || true
+            done
+        fi
         sleep 0.1
         waited=$((waited + 1))
     done
     for i in "${!navkf_pids[@]}"; do
         if kill -0 "${navkf_pids[$i]}" 2>/dev/null; then
-            navkf_log "${navkf_names[$i]} did not stop in 5 s: killing it"
+            navkf_log "${navkf_names[$i]} did not stop in 6 s: killing it"
             kill -KILL "${navkf_pids[$i]}" 2>/dev/null || true
         fi
     done

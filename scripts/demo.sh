@@ -37,7 +37,8 @@ mkdir -p "$logs"
 bringup_pid=''
 cleanup() {
     if [ -n "$bringup_pid" ] && kill -0 "$bringup_pid" 2>/dev/null; then
-        kill -INT "$bringup_pid" 2>/dev/null || true
+        # SIGTERM: a background job of a script ignores SIGINT.
+        kill -TERM "$bringup_pid" 2>/dev/null || true
         wait "$bringup_pid" 2>/dev/null || true
     fi
 }

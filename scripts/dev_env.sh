@@ -73,5 +73,7 @@ cat > "$ws/activate.sh" <<ACT
 if [ -f "$ros_setup" ] && [ "$have_system_ros" -eq 1 ]; then source "$ros_setup"; fi
 source "$venv/bin/activate"
 source "$ws/install/setup.bash"
+# The executables live in lib/navkf_ros (where \`ros2 run\` looks); put them on PATH too.
+export PATH="$ws/install/navkf_ros/lib/navkf_ros:\$PATH"
 ACT
 echo "dev_env: ready (source $ws/activate.sh)"

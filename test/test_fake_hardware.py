@@ -126,3 +126,23 @@ def test_bad_parameter_exits_non_zero(domain_id, scratch):
          'gyro_rate_hz': 30}), domain_id=domain_id, timeout=25)
     assert result.returncode == 2
     assert "'gyro_rate_hz' must be one of 25, 50, 100" in result.stdout + result.stderr
+
+
+def test_params_file_documents_every_parameter_with_the_defaults():
+    """params/fake_hardware.yaml sets each fake_hardware parameter, equal to the default."""
+    import yaml
+    from navkf_ros.nodes.fake_hardware import SPECS
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        'params', 'fake_hardware.yaml')
+    with open(path) as fh:
+        data = yaml.safe_load(fh)
+    values = dict(data['/**']['ros__parameters'])
+    values.update(data['fake_hardware']['ros__parameters'])
+    names = {s.name for s in SPECS}
+    assert set(data['fake_hardware']['ros__parameters']) <= names
+    for spec in SPECS:
+        assert spec.name in values, spec.name
+        if isinstance(spec.default, float):
+            assert values[spec.name] == pytest.approx(spec.default, rel=0.01), spec.name
+        elif spec.name not in ('gyro_port', 'motor_port'):
+            assert values[spec.name] == spec.default, spec.name
