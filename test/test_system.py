@@ -229,3 +229,53 @@ def test_bringup_script_refuses_a_second_copy(domain_id, scratch):
         except subprocess.TimeoutExpired:
             pass
         _kill_group_leftovers(first.pid)
+
+
+@pytest.mark.timeout(120)
+def test_robot_bringup_script_with_port_overrides(domain_id, scratch):
+    """bringup_robot.sh with robot.yaml and --gyro-port/--motor-port runs on the fake."""
+    hw = NodeProcess('fake_hardware', ['--ros-args', '-p', 'gyro_port:=' + os.path.join(
+        scratch, 'g'), '-p', 'motor_port:=' + os.path.join(scratch, 'm')],
+        domain_id=domain_id)
+    script = os.path.join(REPO, 'scripts', 'bringup_robot.sh')
+    bringup = None
+    try:
+        assert wait_until(lambda: os.path.islink(os.path.join(scratch, 'm')), 20.0)
+        bringup = subprocess.Popen(
+            ['bash', script, '--params', os.path.join(REPO, 'params', 'robot.yaml'),
+             '--gyro-port', os.path.join(scratch, 'g'),
+             '--motor-port', os.path.join(scratch, 'm'), '--no-controller',
+             '--log-dir', os.path.join(scratch, 'logs')],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env=ros_env(domain_id), start_new_session=True)
+        lines = []
+        deadline = time.monotonic() + 80
+        while time.monotonic() < deadline:
+            line = bringup.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if 'all nodes up' in line:
+                break
+        assert any('all nodes up' in line for line in lines), ''.join(lines)
+        assert any('motor_bridge is up' in line for line in lines)
+        bringup.send_signal(signal.SIGINT)
+        assert bringup.wait(timeout=30) == 0
+    finally:
+        if bringup is not None:
+            if bringup.poll() is None:
+                bringup.kill()
+                bringup.wait(timeout=10)
+            _kill_group_leftovers(bringup.pid)
+        hw.stop()
+
+
+@pytest.mark.timeout(30)
+def test_bringup_scripts_have_help():
+    """--help prints the usage and exits 0, for every bring-up script."""
+    for name in ('bringup_fake.sh', 'bringup_robot.sh', 'demo.sh', 'dev_env.sh',
+                 'run_tests.sh'):
+        result = subprocess.run(['bash', os.path.join(REPO, 'scripts', name), '--help'],
+                                capture_output=True, text=True, timeout=10)
+        assert result.returncode == 0, name
+        assert 'bash scripts/' in result.stdout or '--' in result.stdout, name
