@@ -11,7 +11,8 @@ packet it writes (``publish_packet_times``); the driver stamps ``imu/data`` with
 packet's arrival time, and the ekf_node stamps the odometry it publishes on a gyro
 update with that imu stamp. For every odom whose stamp is an imu stamp, the packet is
 the newest one written before that stamp; latency = odom arrival - packet write.
-Targets: p50 <= 3 ms, p99 <= 10 ms.
+The ekf_node runs as on the robot (``publish_comparison`` off). Targets: p50 <= 3 ms,
+p99 <= 10 ms.
 """
 
 from __future__ import annotations
@@ -99,7 +100,9 @@ def run(args: argparse.Namespace) -> int:
             with lock:
                 odoms.append((_ns(msg.header.stamp), arrival))
 
-    overrides = {'fake_hardware': {'publish_packet_times': True}}
+    # As on the robot (params/robot.yaml): no comparison topics, only the ekf's odometry.
+    overrides = {'fake_hardware': {'publish_packet_times': True},
+                 'ekf_node': {'publish_comparison': False}}
     nodes = ('fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node')
     print(f'latency: bringing up {", ".join(nodes)}', file=sys.stderr, flush=True)
     with FakeSystem(overrides, nodes=nodes) as system:

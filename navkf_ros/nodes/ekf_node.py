@@ -62,6 +62,9 @@ SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
     ParamSpec('publish_tf', True, 'Broadcast odom_frame -> base_frame (needs tf2_ros)'),
     ParamSpec('publish_comparison', False,
               'Also publish every other estimator on odom/<mode> from the same inputs'),
+    ParamSpec('publish_on_gyro', True,
+              'Also publish odom at every gyro sample (pose extrapolated from the last '
+              'wheel reading to the sample time), not only at every wheel reading'),
     ParamSpec('ticks_per_rev', _D.ticks_per_rev,
               'Encoder counts per wheel revolution (as motor_bridge)', 'counts/rev',
               min_value=1, max_value=10 ** 7),
@@ -205,6 +208,7 @@ class EkfNode(Node):
         self._estimators: Dict[str, Estimator] = {
             m: make_estimator(m, self._config) for m in modes}
         self._primary = self._estimators[self._mode]
+        self._last_pub_s = -math.inf  # stamp of the newest odom published (primary)
         self._wheel_guard = StampGuard(p['time_jump_threshold'])
         self._gyro_guard = StampGuard(p['time_jump_threshold'])
         self._counts: Dict[str, int] = {
@@ -313,7 +317,7 @@ class EkfNode(Node):
                             f"wheel_speed_limit {self._p['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
         self._watch_gyro()
-        self._publish(msg.header.stamp, advanced)
+        self._publish(msg.header.stamp, advanced, t_s)
 
     def _on_imu(self, msg: Imu) -> None:
         self._gyro_rate.tick(self._now_s())
@@ -344,6 +348,13 @@ class EkfNode(Node):
         except EstimatorError as exc:
             self._counts['not_finite'] += 1
             self.get_logger().warning(f'gyro sample rejected: {exc}')
+            return
+        if self._p['publish_on_gyro'] and self._primary.uses_gyro \
+                and self._primary.t_s is not None and t_s > self._last_pub_s:
+            # Odometry at the gyro's time, so the heading reaches the controller without
+            # waiting up to a whole wheel poll period (only the primary estimator: the
+            # comparison topics stay at the wheel rate).
+            self._publish_one(self._mode, self._primary.pose_at(t_s), msg.header.stamp, t_s)
 
     def _watch_gyro(self) -> None:
         uses = [e for e in self._estimators.values() if e.uses_gyro]
@@ -388,6 +399,7 @@ class EkfNode(Node):
         self._wheel_guard.reset()
         self._gyro_guard.reset()
         self._gyro_was_in_use = None
+        self._last_pub_s = -math.inf
         self._counts['resets'] += 1
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
@@ -400,27 +412,36 @@ class EkfNode(Node):
 
     # ------------------------------------------------------------------ outputs
 
-    def _publish(self, stamp: Any, advanced: Dict[str, bool]) -> None:
-        p = self._p
+    def _publish(self, stamp: Any, advanced: Dict[str, bool], t_s: float) -> None:
         for mode, est in self._estimators.items():
             if not advanced[mode]:
                 continue   # latched (first message) or dropped: nothing new
-            pose = est.pose
-            v, w = est.twist
-            msg = Odometry()
-            msg.header.stamp = stamp
-            msg.header.frame_id = p['odom_frame']
-            msg.child_frame_id = p['base_frame']
-            msg.pose.pose.position.x = pose.x
-            msg.pose.pose.position.y = pose.y
-            msg.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
-            msg.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
-            msg.pose.covariance = covariance_6x6(est.pose_covariance)
-            msg.twist.twist.linear.x = v
-            msg.twist.twist.angular.z = w
-            msg.twist.covariance = twist_covariance_6x6(est.twist_covariance)
-            self._odom_pubs[mode].publish(msg)
-            if mode == self._mode and self._tf is not None:
+            if mode == self._mode and t_s <= self._last_pub_s:
+                # Already published at a newer gyro stamp: odom stamps never go back.
+                # The next gyro sample's odometry includes this wheel reading.
+                continue
+            self._publish_one(mode, est.pose, stamp, t_s)
+
+    def _publish_one(self, mode: str, pose: Pose2D, stamp: Any, t_s: float) -> None:
+        p = self._p
+        est = self._estimators[mode]
+        v, w = est.twist
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id = p['odom_frame']
+        msg.child_frame_id = p['base_frame']
+        msg.pose.pose.position.x = pose.x
+        msg.pose.pose.position.y = pose.y
+        msg.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
+        msg.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
+        msg.pose.covariance = covariance_6x6(est.pose_covariance)
+        msg.twist.twist.linear.x = v
+        msg.twist.twist.angular.z = w
+        msg.twist.covariance = twist_covariance_6x6(est.twist_covariance)
+        self._odom_pubs[mode].publish(msg)
+        if mode == self._mode:
+            self._last_pub_s = t_s
+            if self._tf is not None:
                 tf = TransformStamped()
                 tf.header = msg.header
                 tf.child_frame_id = p['base_frame']

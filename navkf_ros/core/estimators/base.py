@@ -29,7 +29,7 @@ import math
 from typing import Any, Deque, Dict, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from navkf_ros.core.kinematics import (
-    AngleUnwrapper, integrate_midpoint, Pose2D, TWO_PI, wheel_travel_to_body)
+    AngleUnwrapper, integrate_arc, integrate_midpoint, Pose2D, TWO_PI, wheel_travel_to_body)
 
 Matrix = Tuple[Tuple[float, ...], ...]
 
@@ -479,6 +479,32 @@ class Estimator(abc.ABC):
         self._step(WheelStep(t_s, dt, left_m, right_m, ds, dyaw_enc, dyaw_gyro, still,
                              self._still_s))
         return True
+
+    def pose_at(self, t_s: float) -> Pose2D:
+        """
+        Return the pose extrapolated from the newest wheel sample to ``t_s``.
+
+        Output only, the state does not change. The distance comes from the last twist;
+        the heading change from the gyro track since the newest wheel sample for the
+        estimators that use the gyro (raw: over one wheel interval its bias and scale
+        error are far below the counts' quantisation), else from the last yaw rate.
+        For publishing odometry at a gyro sample's time without waiting for the next
+        wheel reading. A ``t_s`` at or before the newest wheel sample, or more than
+        ``gyro_timeout`` after it, gives :attr:`pose` unchanged.
+        """
+        pose = self.pose
+        t0 = self._t_s
+        if t0 is None or self._last_wheels is None \
+                or not (t0 < t_s <= t0 + self.config.gyro_timeout_s):
+            return pose
+        dt = t_s - t0
+        v, w = self._twist
+        dyaw = w * dt
+        if self.uses_gyro and self._gyro_ref is not None:
+            yaw_g = self._track.yaw_at(t_s, 0.0)
+            if yaw_g is not None and self._track.segment == self._gyro_ref_segment:
+                dyaw = yaw_g - self._gyro_ref
+        return integrate_arc(pose, v * dt, dyaw)
 
     def _plausible(self, dt_s: float, d_left_rad: float, d_right_rad: float) -> bool:
         # Two counts of slack: a slow wheel may tick twice between close stamps.
