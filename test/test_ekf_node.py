@@ -298,3 +298,32 @@ def test_params_files_carry_every_parameter(name, overrides):
         validate_value(spec, value)
         assert value == overrides.get(spec.name, spec.default), spec.name
     assert set(own) <= {spec.name for spec in SPECS}
+
+
+@pytest.mark.timeout(90)
+@pytest.mark.parametrize('on_gyro', [True, False])
+def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
+    """publish_on_gyro adds odom at the gyro-only stamps; stamps never decrease."""
+    odom = ros.subscribe(Odometry, 'odom', 500)
+    node = start(ros, mode='ekf', publish_on_gyro=on_gyro)
+    try:
+        robot = Robot(ros)
+        robot.wait_connected()
+        robot.drive(0.2, 0.5, 1.0)
+        mid_step = robot.t - 0.5 * DT   # a stamp only the gyro had
+        robot.drive(0.2, 0.5, 0.5)
+        assert odom_at(odom, robot.t) is not None, node.output()
+        got_mid = odom_at(odom, mid_step, timeout=1.0)
+        if on_gyro:
+            assert got_mid is not None
+            # Carried forward from the last wheel reading: between its neighbours.
+            before = odom_at(odom, mid_step - 0.5 * DT)
+            after = odom_at(odom, mid_step + 0.5 * DT)
+            x = [m.pose.pose.position.x for m in (before, got_mid, after)]
+            assert x[0] < x[1] < x[2]
+        else:
+            assert got_mid is None
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in odom.messages]
+        assert all(b >= a for a, b in zip(stamps, stamps[1:]))
+    finally:
+        node.stop()

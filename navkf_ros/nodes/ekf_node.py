@@ -416,9 +416,10 @@ class EkfNode(Node):
         for mode, est in self._estimators.items():
             if not advanced[mode]:
                 continue   # latched (first message) or dropped: nothing new
-            if mode == self._mode and t_s <= self._last_pub_s:
+            if mode == self._mode and t_s < self._last_pub_s:
                 # Already published at a newer gyro stamp: odom stamps never go back.
-                # The next gyro sample's odometry includes this wheel reading.
+                # The next gyro sample's odometry includes this wheel reading. (At an
+                # equal stamp the wheel step's pose is published: it is the better one.)
                 continue
             self._publish_one(mode, est.pose, stamp, t_s)
 
