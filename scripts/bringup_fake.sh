@@ -38,14 +38,5 @@ navkf_setup
 navkf_log "params: $params"
 navkf_start fake_hardware fake_hardware "$params"
 navkf_wait_up fake_hardware "$timeout" ground_truth/odom
-navkf_start gyro_driver gyro_driver "$params"
-navkf_wait_up gyro_driver "$timeout" imu/data
-navkf_start motor_bridge motor_bridge "$params"
-navkf_wait_up motor_bridge "$timeout" joint_states
-navkf_start ekf_node ekf_node "$params"
-navkf_wait_up ekf_node "$timeout" odom
-if [ "$controller" -eq 1 ]; then
-    navkf_start quadratic_controller quadratic_controller "$params"
-    navkf_wait_up quadratic_controller "$timeout" wheel_commands
-fi
+navkf_start_robot_nodes "$params" "$timeout" "$controller"
 navkf_watch

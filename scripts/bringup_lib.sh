@@ -97,6 +97,22 @@ navkf_wait_up() {
     navkf_log "$name is up ($*)"
 }
 
+# navkf_start_robot_nodes PARAMS TIMEOUT WITH_CONTROLLER: the drivers, the estimator and
+# (when WITH_CONTROLLER is 1) the controller, each waited for before the next.
+navkf_start_robot_nodes() {
+    local params="$1" timeout="$2" controller="$3"
+    navkf_start gyro_driver gyro_driver "$params"
+    navkf_wait_up gyro_driver "$timeout" imu/data
+    navkf_start motor_bridge motor_bridge "$params"
+    navkf_wait_up motor_bridge "$timeout" joint_states
+    navkf_start ekf_node ekf_node "$params"
+    navkf_wait_up ekf_node "$timeout" odom
+    if [ "$controller" -eq 1 ]; then
+        navkf_start quadratic_controller quadratic_controller "$params"
+        navkf_wait_up quadratic_controller "$timeout" wheel_commands
+    fi
+}
+
 navkf_tail() {
     local log="$NAVKF_LOG_DIR/$1.log"
     [ -f "$log" ] && tail -n 5 "$log" | sed "s/^/  [$1] /" >&2

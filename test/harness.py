@@ -19,10 +19,7 @@ import time
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
 from navkf_ros.tools.launcher import executable_command
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from navkf_ros.tools.probe import BackgroundNode
 from rclpy.qos import QoSProfile
 
 _domain_counter = itertools.count()
@@ -227,7 +224,7 @@ class Collector:
         return found[0] if found else None
 
 
-class RosTestContext:
+class RosTestContext(BackgroundNode):
     """
     A private rclpy context and node spun in a background thread.
 
@@ -236,25 +233,7 @@ class RosTestContext:
     """
 
     def __init__(self, domain_id: int, node_name: str = 'navkf_test_probe') -> None:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.domain_id = domain_id
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(node_name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._running = True
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self.executor.spin_once(timeout_sec=0.02)
-            except Exception:  # noqa: B902 - shutting down while spinning
-                if not self._running:
-                    return
-                raise
+        super().__init__(domain_id, node_name)
 
     def subscribe(self, msg_type: Any, topic: str, qos: Any = 10) -> Collector:
         """Subscribe and collect messages."""
@@ -284,14 +263,6 @@ class RosTestContext:
             return future.result()
         finally:
             self.node.destroy_client(client)
-
-    def close(self) -> None:
-        """Stop spinning and shut the private context down."""
-        self._running = False
-        self._thread.join(timeout=5.0)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def reliable_qos(depth: int = 10) -> QoSProfile:

@@ -44,6 +44,20 @@ def final_error(truth_msg, goal=GOAL):
     return math.hypot(x - goal[0], y - goal[1]), abs(math.degrees(d_yaw))
 
 
+def read_until_line(proc, text, timeout):
+    """Read a process's output lines until one contains ``text``; fail on EOF or timeout."""
+    lines = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    pytest.fail(f'no line with {text!r}:\n' + ''.join(lines))
+
+
 def succeeded(statuses):
     """Tell whether a SUCCEEDED status was received."""
     return any(s.status == GoalStatus.STATUS_SUCCEEDED for s in statuses.messages)
@@ -85,17 +99,8 @@ def test_bringup_script_goal_reached_by_ground_truth(ros, domain_id, scratch):
         ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=ros_env(domain_id), start_new_session=True)
-    lines = []
     try:
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            line = bringup.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if 'all nodes up' in line:
-                break
-        assert any('all nodes up' in line for line in lines), ''.join(lines)
+        read_until_line(bringup, 'all nodes up', 90)
         result = send_goal(domain_id)
         assert result.returncode == 0, result.stdout + result.stderr
         assert 'SUCCEEDED' in result.stdout
@@ -248,16 +253,7 @@ def test_robot_bringup_script_with_port_overrides(domain_id, scratch):
              '--log-dir', os.path.join(scratch, 'logs')],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env=ros_env(domain_id), start_new_session=True)
-        lines = []
-        deadline = time.monotonic() + 80
-        while time.monotonic() < deadline:
-            line = bringup.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if 'all nodes up' in line:
-                break
-        assert any('all nodes up' in line for line in lines), ''.join(lines)
+        lines = read_until_line(bringup, 'all nodes up', 80)
         assert any('motor_bridge is up' in line for line in lines)
         bringup.send_signal(signal.SIGINT)
         assert bringup.wait(timeout=30) == 0

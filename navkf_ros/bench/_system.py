@@ -12,14 +12,11 @@ import os
 import random
 import shutil
 import tempfile
-import threading
 from typing import Any, Dict, Mapping, Optional, Sequence
 
 from navkf_ros.tools.launcher import (
     default_params_file, SYSTEM_NODES, SystemLauncher, write_params)
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from navkf_ros.tools.probe import BackgroundNode
 from rclpy.node import Node
 
 
@@ -61,22 +58,13 @@ class FakeSystem:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.launcher = SystemLauncher(self.params_file, os.path.join(self.dir, 'logs'), env)
         self.nodes = tuple(nodes)
-        self.context = Context()
         self.node: Optional[Node] = None
-        self._executor: Optional[SingleThreadedExecutor] = None
-        self._thread: Optional[threading.Thread] = None
-        self._running = False
+        self._probe: Optional[BackgroundNode] = None
 
     def __enter__(self) -> 'FakeSystem':
         """Start the probe and the nodes."""
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.node = Node('navkf_bench_probe', context=self.context)
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(self.node)
-        self._running = True
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self._probe = BackgroundNode(self.domain_id, 'navkf_bench_probe')
+        self.node = self._probe.node
         try:
             self.launcher.start_all(lambda t: self.node.count_publishers(t) > 0,
                                     nodes=self.nodes, timeout_s=40.0)
@@ -85,23 +73,11 @@ class FakeSystem:
             raise
         return self
 
-    def _spin(self) -> None:
-        while self._running and self.context.ok():
-            try:
-                self._executor.spin_once(timeout_sec=0.02)
-            except Exception:  # noqa: B902 - shutting down while spinning
-                if not self._running:
-                    return
-                raise
-
     def __exit__(self, *exc) -> None:
         """Stop the nodes and the probe, remove the temporary folder."""
         self.launcher.stop_all()
-        self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-        if self.node is not None:
-            self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        if self._probe is not None:
+            self._probe.close()
+            self._probe = None
         if not self.keep_logs:
             shutil.rmtree(self.dir, ignore_errors=True)
