@@ -16,6 +16,16 @@ error); cross-track RMS / max of that pose against the reference path, sampled a
 control rate; overshoot (how far the robot passed the goal along its arrival direction);
 peak linear / angular acceleration of the motors' output (true wheel speeds through the
 nominal geometry, differenced over a control period).
+
+An estimated pose starts the way it does on the robot, where ``ekf_node`` runs from
+bring-up and the first goal comes later: the robot stands still for ``--stand`` seconds
+(default :data:`STAND_S`, as ``table2``) with the estimator fed before the goal is sent.
+The EKF learns the gyro bias from that stop (zero-velocity update). Without it (``--stand
+0``) the bias is only known to its prior (0.5 deg/s) and, on a straight run at constant
+speed, it is the same observable as the wheel diameter ratio (both are a constant
+heading rate between gyro and encoders): the EKF then splits the encoders' E_d drift
+between the two, its heading wanders by degrees, and it is corrected at once when the
+speed changes near the goal.
 """
 
 from __future__ import annotations
@@ -41,6 +51,7 @@ TARGET_XY_M = 0.01
 TARGET_YAW_RAD = math.radians(0.5)
 TARGET_TIME_RATIO = 1.15
 TARGET_OVERSHOOT_M = 0.01
+STAND_S = 10.0         # standing still with the estimator running before the goal
 
 
 @dataclass(frozen=True)
@@ -156,13 +167,20 @@ class ClosedLoop:
         Simulator integration step.
     seed
         Seed of the simulator's slip noise and of the gyro.
+    stand_s
+        With an estimator as the pose source: how long the robot stands still, the
+        estimator fed, before :attr:`time_s` is handed to the caller (ignored with the
+        true pose). See the module docstring.
 
     """
 
     def __init__(self, tracker: PathTracker, start: Pose2D, pose_source: str = 'truth',
-                 control_rate_hz: float = 20.0, step_s: float = 0.002, seed: int = 0) -> None:
+                 control_rate_hz: float = 20.0, step_s: float = 0.002, seed: int = 0,
+                 stand_s: float = STAND_S) -> None:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
+        if not (math.isfinite(stand_s) and stand_s >= 0.0):
+            raise ValueError(f'stand_s must be >= 0, got {stand_s!r}')
         ticks = round(1.0 / (SENSOR_TICK_S * control_rate_hz))
         if ticks < 1 or abs(ticks * SENSOR_TICK_S * control_rate_hz - 1.0) > 1e-9:
             raise ValueError(f'control_rate_hz must divide 100 Hz, got {control_rate_hz!r}')
@@ -174,6 +192,10 @@ class ClosedLoop:
         self.control_period_s = ticks * SENSOR_TICK_S
         self._ekf = EstimatedPose(self.sim, seed, pose_source) if pose_source != 'truth' \
             else None
+        if self._ekf is not None:
+            for _ in range(round(stand_s / SENSOR_TICK_S)):
+                self.sim.advance(SENSOR_TICK_S)
+                self._ekf.tick()
         self.samples: List[Sample] = []
 
     @property
@@ -254,12 +276,13 @@ class RunResult:
 def run_scenario(scenario: Scenario, law: str = 'quadratic_curve',
                  pose_source: str = 'truth', config: Optional[TrackerConfig] = None,
                  control_rate_hz: float = 20.0, step_s: float = 0.002,
-                 seed: int = 0) -> RunResult:
-    """Run one scenario in closed loop and measure it."""
+                 seed: int = 0, stand_s: float = STAND_S) -> RunResult:
+    """Run one scenario in closed loop and measure it (``stand_s``: see ClosedLoop)."""
     cfg = replace(config if config is not None else TrackerConfig(), law=law,
                   nominal_dt_s=1.0 / control_rate_hz)
     tracker = PathTracker(cfg)
-    loop = ClosedLoop(tracker, scenario.start, pose_source, control_rate_hz, step_s, seed)
+    loop = ClosedLoop(tracker, scenario.start, pose_source, control_rate_hz, step_s, seed,
+                      stand_s)
     t0 = loop.time_s
     if scenario.goal is not None:
         path = tracker.set_goal(scenario.goal, loop.pose, t0)
@@ -406,6 +429,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--step', type=float, default=0.002,
                         help='simulator step [s] (default 0.002)')
     parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    parser.add_argument('--stand', type=float, default=STAND_S,
+                        help='seconds the robot stands still, the estimator fed, before '
+                             f'the goal (estimated poses only; default {STAND_S:g}, as on '
+                             'the robot; 0: the goal with the first reading)')
     parser.add_argument('--plot', metavar='FILE.png', default=None,
                         help='draw the paths into this PNG')
     parser.add_argument('--check', action='store_true',
@@ -417,6 +444,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the selected scenarios and print the table and the targets."""
     if not (math.isfinite(args.scale) and args.scale > 0.0):
         print(f'--scale must be positive, got {args.scale!r}')
+        return 2
+    if not (math.isfinite(args.stand) and args.stand >= 0.0):
+        print(f'--stand must be >= 0, got {args.stand!r}')
         return 2
     poses = args.poses
     if poses is None:
@@ -431,10 +461,12 @@ def run(args: argparse.Namespace) -> int:
         for source in poses:
             for law in args.laws:
                 results.append(run_scenario(table[name], law, source, cfg,
-                                            args.control_rate, args.step, args.seed))
+                                            args.control_rate, args.step, args.seed,
+                                            args.stand))
     lim = cfg.limits
     print(f'## tracking: control {args.control_rate:g} Hz, sim step {args.step:g} s, '
-          f'seed {args.seed}, scale {args.scale:g}; limits v {lim.max_linear_speed_m_s} m/s, '
+          f'seed {args.seed}, scale {args.scale:g}, stand {args.stand:g} s; '
+          f'limits v {lim.max_linear_speed_m_s} m/s, '
           f'w {lim.max_angular_speed_rad_s} rad/s, a {lim.max_linear_accel_m_s2} m/s^2, '
           f'alpha {lim.max_angular_accel_rad_s2} rad/s^2; tolerances '
           f'{cfg.xy_goal_tolerance_m * 100:g} cm, '
