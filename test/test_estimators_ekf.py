@@ -121,3 +121,58 @@ def test_covariance_stays_symmetric_positive_and_consistent():
     pos = np.array(est.pose_covariance)[:2, :2]
     err = np.array([est.pose.x - sim.pose.x, est.pose.y - sim.pose.y])
     assert float(err @ np.linalg.solve(pos, err)) < 16.0   # Mahalanobis, 2 dof
+
+
+def turn_in_place(est, turn_rad, odometry, gyro_errors, seed):
+    """Stand 2 s, turn with a trapezoidal rate (1 rad/s, 2 rad/s^2), stand 1 s."""
+    sim = RobotSimulator(GEOMETRY, errors=odometry, seed=seed)
+    sensor = GyroSensorModel(gyro_errors, seed=seed + 1)
+    r, sep, tpr = GEOMETRY.wheel_radius_m, GEOMETRY.wheel_separation_m, GEOMETRY.ticks_per_rev
+    w_max, alpha, t_start = 1.0, 2.0, 2.0
+    ramp_s = w_max / alpha
+    turn_s = turn_rad / w_max + ramp_s
+    yaw_prev = 0.0
+    for k in range(1, int(round((t_start + turn_s + 1.0) * 100)) + 1):
+        t_s = k / 100.0
+        tau = t_s - t_start
+        w = w_max * min(1.0, tau / ramp_s, (turn_s - tau) / ramp_s) if 0 < tau < turn_s else 0.0
+        sim.set_wheel_targets(*inverse_kinematics(0.0, w, r, sep))
+        sim.advance_steps(10)
+        yaw = sim.pose.yaw
+        reading = sensor.sample(0.01, (yaw - yaw_prev) / 0.01)
+        yaw_prev = yaw
+        est.update_gyro(t_s, yaw_rad=-reading.angle_rad)
+        if k % 2 == 0:
+            # Stamped when read: a wheel stamp later than the counts would be a real
+            # misalignment of the two sensors, which a turn shows.
+            left, right = (ticks_to_angle(c, tpr) for c in sim.encoder_counts)
+            est.update_wheels(t_s, left, right)
+    return sim
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_one_turn_splits_a_scale_disagreement_by_the_priors(seed):
+    """
+    One 45 deg turn, gyro +2 %, wheelbase +1 %, equal 2 % priors: a split, not a swing.
+
+    Only the ratio of the two scales is observable. The filter must find the ratio and
+    share it between the gyro scale and the wheelbase by their priors (about half each),
+    so that its heading is better than the raw gyro's. Scale Jacobians that lag the turn
+    (linearised at the previous window's rate) put the gyro scale on the wrong side and
+    the heading further off than the raw gyro.
+    """
+    odometry = OdometryErrorModel(e_d=1.0, e_b=1.01, radius_scale=0.998,
+                                  slip_variance_m2_per_m=0.0)
+    errors = GyroErrorModel(bias_rad_s=0.0, bias_drift_rad_s_per_sqrt_s=0.0,
+                            rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=SCALE)
+    est = make_estimator('ekf', EstimatorConfig(gyro_scale_std=0.02))
+    assert est.config.wheelbase_scale_std == pytest.approx(0.02)
+    sim = turn_in_place(est, math.pi / 4, odometry, errors, seed)
+    stats = est.stats
+    scale = stats['gyro_scale'] - 1.0
+    true_ratio = (1.0 + SCALE) * odometry.radius_scale / odometry.e_b
+    ratio = stats['gyro_scale'] * stats['radius_scale'] / stats['wheelbase_scale']
+    assert ratio == pytest.approx(true_ratio, abs=0.001)
+    assert 0.25 * (ratio - 1.0) < scale < 0.75 * (ratio - 1.0)
+    raw_gyro_error = SCALE * abs(sim.pose.yaw)
+    assert abs(est.pose.yaw - sim.pose.yaw) < 0.85 * raw_gyro_error

@@ -36,9 +36,26 @@ cumulative, so their quantisation errors do not add up over a window, while they
 large as the scale errors to be found in any single 20 ms step (and gating there would
 reject the one-count steps and bias the comparison).
 
+The scale Jacobians (``d delta / d s`` in the prediction, ``dZ / d eta``, ``dZ / d rho``
+in the update) are taken at the window's own heading change, summed over the steps that
+are turns (a heading change above ten standard deviations of the reading's noise): the
+previous window's rate would lag the start and the end of every turn and hand part of
+the disagreement to the bias and the heading; a change within the noise is taken as
+none, because a Jacobian built from noise correlates with the innovation's noise and
+pushes the scale states one way on every straight window.
+
 Zero-velocity update: a window in which the wheels have not turned for ``zupt_hold_s``
 is a stop: ``Z = 0`` is then known almost exactly, so the gyro's whole output in the
 window is bias. This is how ``b`` is learned.
+
+Without a stop since the reset, ``b`` is only known to its prior, and on a straight run
+at constant speed it is the same observable as ``eps`` (both are a constant heading rate
+between the gyro and the encoders): the filter splits the encoders' E_d drift between
+the two by their priors (with the defaults and E_d = 1.003 about 0.1 deg/s goes to the
+bias, and the heading drifts by that, inside its covariance), and resolves it when the
+speed changes, correcting the heading and, through the lever of the run behind it, the
+position at once. Stand still for ``zupt_hold_s`` plus a window after a reset before
+driving (``ekf_node`` does from bring-up; ``stats['zupt_updates']`` tells).
 
 Without a gyro, ``delta`` comes from the encoders (corrected by ``eps``, ``eta``,
 ``rho``) and no window is compared; the gyro is picked up again at its next sample.
@@ -68,6 +85,10 @@ X, Y, T, B, S, E, W, R, A = range(9)
 N = 9
 D = 9  # the step's heading change, a state only while a step is propagated
 _I_N = np.eye(N)
+
+# A step's gyro heading change is a turn (linearisation point of the scale Jacobians)
+# when it exceeds this many standard deviations of the reading's noise (squared here).
+_TURN_SIGMAS2 = 10.0 ** 2
 
 # The ZUPT's measurement noise: the wheels stand still, so the heading change is zero to
 # within this (a wheel may creep by less than a count).
@@ -107,10 +128,6 @@ class ExtendedKalmanFilter(Estimator):
         self._zupt_updates = 0
         self._updates = 0
         self._nis = 0.0
-        # The yaw rate the scale Jacobians are linearised at: the last window's estimate,
-        # never this window's readings (a Jacobian built from a reading correlates with
-        # its noise, and every update would then push the scale states one way).
-        self._w_lin = 0.0
         self._new_window()
 
     def _new_window(self) -> None:
@@ -124,6 +141,8 @@ class ExtendedKalmanFilter(Estimator):
         self._win_z = 0.0
         self._win_ds = 0.0
         self._win_slip = 0.0
+        # The window's heading change from the steps linearised as turns (see _propagate).
+        self._win_turn = 0.0
 
     def _set_pose(self, pose: Pose2D, cov: Matrix) -> None:
         self._x[X], self._x[Y], self._x[T] = pose
@@ -182,11 +201,17 @@ class ExtendedKalmanFilter(Estimator):
             inv_1s = 1.0 / (1.0 + s)
             delta = (dpsi - b * dt) * inv_1s
             j[B] = -dt * inv_1s
-            # Linearised at the recent rate (at no rotation when the wheels stand still).
-            j[S] = 0.0 if step.still else -self._w_lin * dt * inv_1s
             q_delta = cfg.gyro_arw_rad_per_sqrt_s ** 2 * dt * inv_1s * inv_1s
             if cfg.gyro_input == 'rate':
                 q_delta += cfg.gyro_rate_lsb_rad_s ** 2 / 12.0 * dt * dt
+                q_read = q_delta
+            else:
+                q_read = q_delta + 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
+            # d delta / d s at this step's own heading change where it is a turn (see the
+            # module docstring: not at noise, not at the previous window's rate).
+            if not step.still and delta * delta > _TURN_SIGMAS2 * q_read:
+                j[S] = -delta * inv_1s
+                self._win_turn += delta
         else:
             # Heading change from the encoders, corrected with the calibration states.
             gain = (1.0 + rho) / (1.0 + eta)
@@ -269,7 +294,7 @@ class ExtendedKalmanFilter(Estimator):
             # first and last count's), taken as if both wheels' errors were opposed.
             tick_m = self._r * cfg.tick_rad
             r_var = self._win_slip + 8.0 * tick_m * tick_m / 12.0 * inv_l * inv_l
-            a_lin = self._w_lin * self._win_s
+            a_lin = self._win_turn
         if cfg.gyro_input == 'angle':
             r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
         h = np.zeros(N)
@@ -296,7 +321,6 @@ class ExtendedKalmanFilter(Estimator):
             self._updates += 1
             if self._win_zupt:
                 self._zupt_updates += 1
-        self._w_lin = 0.0 if self._win_zupt else self._x[A] / self._win_s
         self._new_window()
 
     def _extra_stats(self) -> Dict[str, Any]:
