@@ -309,21 +309,23 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
     try:
         robot = Robot(ros)
         robot.wait_connected()
-        robot.drive(0.2, 0.5, 1.0)
-        mid_step = robot.t - 0.5 * DT   # a stamp only the gyro had
         robot.drive(0.2, 0.5, 0.5)
+        first = robot.t
+        robot.drive(0.2, 0.5, 1.0)   # 50 wheel readings, 100 gyro samples
         assert odom_at(odom, robot.t) is not None, node.output()
-        got_mid = odom_at(odom, mid_step, timeout=1.0)
-        if on_gyro:
-            assert got_mid is not None
-            # Carried forward from the last wheel reading: between its neighbours.
-            before = odom_at(odom, mid_step - 0.5 * DT)
-            after = odom_at(odom, mid_step + 0.5 * DT)
-            x = [m.pose.pose.position.x for m in (before, got_mid, after)]
-            assert x[0] < x[1] < x[2]
-        else:
-            assert got_mid is None
-        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in odom.messages]
+        stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                  for m in odom.messages]
         assert all(b >= a for a, b in zip(stamps, stamps[1:]))
+        recent = [m for m in odom.messages
+                  if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > first + 1e-4]
+        distinct = len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in recent})
+        if on_gyro:
+            # One per gyro sample, except samples that arrive after a newer wheel
+            # reading (two topics: the executor may take them in either order).
+            assert distinct >= 60, distinct
+            x = [m.pose.pose.position.x for m in recent]
+            assert all(b >= a - 1e-9 for a, b in zip(x, x[1:]))   # carried forward
+        else:
+            assert 45 <= distinct <= 52, distinct   # one per wheel reading
     finally:
         node.stop()
