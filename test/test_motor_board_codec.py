@@ -165,7 +165,12 @@ def test_parsers_never_raise_anything_else(data):
 def test_framer_any_chunking(pairs, cuts):
     """Replies split at arbitrary points come out whole and in order."""
     stream = b''.join(b'%d %d\r\n' % p for p in pairs)
-    framer = ReplyFramer()
+    for framer in (ReplyFramer(), ROSArduinoBridgeProtocol(1320).new_framer()):
+        check_chunking(framer, stream, cuts, pairs)
+
+
+def check_chunking(framer, stream, cuts, pairs):
+    """Feed ``stream`` cut by ``cuts``; the frames must parse back to ``pairs``."""
     frames, pos, i = [], 0, 0
     while pos < len(stream):
         step = cuts[i % len(cuts)]
@@ -175,6 +180,23 @@ def test_framer_any_chunking(pairs, cuts):
     proto = ROSArduinoBridgeProtocol(ticks_per_rev=1320)
     assert [proto.parse_encoders(f) for f in frames] == pairs
     assert framer.pending == 0
+
+
+def test_framer_bare_cr_ends_a_damaged_line():
+    r"""A ``\r`` followed by anything but ``\n`` ends the line: its ``\n`` was damaged."""
+    proto = ROSArduinoBridgeProtocol(ticks_per_rev=1320)
+    framer = proto.new_framer()
+    assert framer.feed(b'12 34\r\x9d') == [b'12 34\r']
+    with pytest.raises(MalformedReply):
+        proto.parse_encoders(b'12 34\r')
+    assert framer.pending == 1
+    assert framer.feed(b'56 78\r\n') == [b'\x9d56 78\r\n']
+    # a \r at the end of what arrived so far waits for the next byte
+    assert framer.feed(b'OK\r') == []
+    assert framer.feed(b'\n') == [b'OK\r\n']
+    assert framer.feed(b'1\r2 3\r\n') == [b'1\r', b'2 3\r\n']
+    # the plain framer splits only at \n
+    assert ReplyFramer().feed(b'12 34\r\x9d\n') == [b'12 34\r\x9d\n']
 
 
 def test_framer_bounds_garbage_without_newline():

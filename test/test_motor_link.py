@@ -5,44 +5,65 @@ import math
 from hypothesis import given, strategies as st
 from navkf_ros.core.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
+from navkf_ros.devices.faults import ByteCorrupter
 from navkf_ros.devices.motor_board import (
     InvalidCommandReply, MalformedReply, ROSArduinoBridgeProtocol)
 from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.devices.motor_link import (
-    MotorBoardLink, READ_ENCODERS, WheelEncoderTracker, WheelSpeedLimiter)
+    ImplausibleEncoderReading, LOST_GARBLED, LOST_SILENT, MOTOR, MotorBoardLink,
+    READ_ENCODERS, WheelEncoderTracker, WheelSpeedLimiter)
 import pytest
 
 TPR = 1320
 PID_HZ = 30.0
 DT = 0.002
+#: counts per radian of wheel
+K = TPR / (2 * math.pi)
 
 
 class Bench:
     """A link wired to an emulated board, stepped on one simulated clock."""
 
-    def __init__(self, latency_s=0.0, startup_delay_s=0.1, reply_timeout_s=0.05):
+    def __init__(self, latency_s=0.0, startup_delay_s=0.1, reply_timeout_s=0.05,
+                 corrupt_rate=0.0, seed=0, **link_options):
         self.proto = ROSArduinoBridgeProtocol(TPR, PID_HZ)
         plant = RobotSimulator(RobotGeometry(ticks_per_rev=TPR), MotorModel(),
                                OdometryErrorModel.ideal(), seed=2)
         self.board = MotorBoardEmulator(plant, TPR, PID_HZ, reply_latency_s=latency_s)
-        self.link = MotorBoardLink(self.proto, reply_timeout_s, startup_delay_s)
+        self.link = MotorBoardLink(self.proto, reply_timeout_s, startup_delay_s,
+                                   **link_options)
+        # line noise on the board's replies, as fake_hardware's motor_corrupt_rate
+        self.corrupter = ByteCorrupter(corrupt_rate, seed)
+        self.connected = True
         self.t = 0.0
         self.events = []
         self.sent = []
+        #: the board's true counts when it answered each e, by the time the e went out
+        self.truth_at_e = {}
+        self._received = b''
         self.link.on_port_opened(self.t)
+
+    def tick(self):
+        """Advance one DT: plant, link, board; return the link's events."""
+        self.t += DT
+        self.board.plant.advance(DT)
+        if not self.connected:
+            self.board.tick(self.t)
+            return []
+        out, events = self.link.step(self.t, self._received)
+        self.events += events
+        if out:
+            self.sent.append(out)
+            if out == b'e\r':
+                self.truth_at_e[self.t] = self.board.encoder_counts
+            self.board.feed(out, self.t)
+        self._received = self.corrupter.apply(self.board.tick(self.t))
+        return events
 
     def run(self, duration_s):
         """Step everything for duration_s; collect events and sent bytes."""
-        received = b''
         for _ in range(int(round(duration_s / DT))):
-            self.t += DT
-            self.board.plant.advance(DT)
-            out, events = self.link.step(self.t, received)
-            self.events += events
-            if out:
-                self.sent.append(out)
-                self.board.feed(out, self.t)
-            received = self.board.tick(self.t)
+            self.tick()
 
     def kinds(self, kind):
         """Events of one kind."""
@@ -119,8 +140,8 @@ def test_timeout_then_recovery():
     assert bench.link.stats.timeouts == 1
 
 
-def test_garbage_and_invalid_command_are_counted():
-    """A garbage reply is a MalformedReply error event; the link carries on."""
+def test_garbage_reply_is_counted_and_retried():
+    """A garbage reply is a MalformedReply error event; the request goes out again."""
     bench = Bench()
     bench.run(0.15)
     bench.board.inject_garbage(1)
@@ -128,10 +149,45 @@ def test_garbage_and_invalid_command_are_counted():
     bench.run(0.05)
     (err,) = bench.kinds('error')
     assert isinstance(err.error, MalformedReply) and err.request == READ_ENCODERS
-    assert bench.link.stats.malformed_replies == 1
+    assert err.retrying
+    assert bench.link.stats.malformed_replies == 1 and bench.link.stats.retries == 1
+    assert bench.sent[-2:] == [b'e\r', b'e\r']
+    (enc,) = bench.kinds('encoders')
+    assert enc.value == (0, 0)
+    assert bench.link.stats.consecutive_failures == 0
+
+
+def test_retries_are_bounded_and_do_not_lose_the_board():
+    """Up to max_retries repeats, then the request is dropped; the board is still there."""
+    bench = Bench(max_retries=2)
+    bench.run(0.15)
+    bench.board.inject_garbage(5)
     bench.link.request_encoders()
-    bench.run(0.05)
-    assert len(bench.kinds('encoders')) == 1
+    bench.run(0.1)
+    errors = bench.kinds('error')
+    assert [e.retrying for e in errors] == [True, True, False]
+    assert bench.kinds('encoders') == [] and bench.kinds('lost') == []
+    assert bench.link.ready and bench.link.stats.consecutive_timeouts == 0
+
+
+def test_a_motor_command_with_a_garbled_ok_is_repeated_unless_a_newer_one_waits():
+    """The m goes out again after a damaged OK; a newer queued m replaces the repeat."""
+    bench = Bench()
+    bench.run(0.15)
+    bench.board.inject_garbage(1)
+    bench.link.command_speeds(1.0, 1.0)
+    bench.run(0.02)
+    assert bench.sent[-2:] == [b'm 7 7\r', b'm 7 7\r']
+    assert bench.board.target_counts_per_frame == (7, 7)
+
+    link = ready_link()
+    link.command_speeds(2.0, 2.0)
+    assert link.step(0.02)[0] == b'm 14 14\r'
+    link.command_speeds(3.0, 3.0)
+    out, events = link.step(0.025, b'O\xcb\r\n')
+    assert events[0].kind == 'error' and not events[0].retrying
+    assert out == b'm 21 21\r'
+    assert link.ready and link.stats.consecutive_timeouts == 0
 
 
 def test_invalid_command_reply_event():
@@ -149,17 +205,25 @@ def test_invalid_command_reply_event():
     assert link.stats.invalid_command_replies == 1
 
 
-def test_late_reply_and_stray_bytes():
-    """A reply after its timeout is an unexpected reply; a partial one is dropped."""
-    proto = ROSArduinoBridgeProtocol(TPR, PID_HZ)
-    link = MotorBoardLink(proto, 0.05, 0.0)
+def ready_link(reply_timeout_s=0.05, **options):
+    """Return a link whose board answered the handshake at t = 0.01."""
+    link = MotorBoardLink(ROSArduinoBridgeProtocol(TPR, PID_HZ), reply_timeout_s, 0.0,
+                          **options)
     link.on_port_opened(0.0)
     link.step(0.0)
     link.step(0.01, b'57600\r\n')
+    assert link.ready
+    return link
+
+
+def test_late_reply_and_stray_bytes():
+    """A reply after its timeout is an unexpected reply; a partial one is dropped."""
+    link = ready_link()
     link.request_encoders()
     link.step(0.02)
-    _, events = link.step(0.1, b'1 2')           # too late and partial
+    _, events = link.step(0.1)
     assert events[0].kind == 'timeout'
+    link.step(0.101, b'1 2')                   # too late and partial
     link.request_encoders()
     out, _ = link.step(0.11)                   # the partial line is dropped here
     assert out == b'e\r' and link.stats.stray_bytes == 3
@@ -167,6 +231,80 @@ def test_late_reply_and_stray_bytes():
     assert events[0].value == (5, 6)
     _, events = link.step(0.13, b'7 8\r\n')    # nobody asked
     assert events[0].kind == 'error' and link.stats.unexpected_replies == 1
+
+
+def test_partial_reply_fails_soon_and_is_not_silence():
+    """A reply whose line end was lost fails after partial_timeout, as an error, retried."""
+    link = ready_link(reply_timeout_s=0.1, partial_timeout_s=0.02)
+    link.request_encoders()
+    link.step(0.02)
+    assert link.step(0.025, b'12 3')[1] == []
+    assert link.step(0.04, b'4\xf3')[1] == []     # the \r\n came out damaged
+    out, events = link.step(0.061)
+    assert [e.kind for e in events] == ['error'] and events[0].retrying
+    assert isinstance(events[0].error, MalformedReply)
+    assert out == b'e\r'                          # the retry, well before reply_timeout
+    stats = link.stats
+    assert (stats.partial_replies, stats.timeouts, stats.consecutive_timeouts) == (1, 0, 0)
+    assert link.step(0.07, b'12 34\r\n')[1][0].value == (12, 34)
+
+
+def test_silent_board_is_lost_after_max_silent_requests():
+    """Only requests without a byte of reply count towards a lost board."""
+    link = ready_link(max_silent=3, max_retries=0)
+    t = 0.02
+    kinds = []
+    for _ in range(4):
+        link.request_encoders()
+        link.step(t)
+        t += 0.06
+        kinds += [e.kind for e in link.step(t)[1]]
+    assert kinds == ['timeout', 'timeout', 'timeout', 'lost']
+    assert link.lost and not link.ready
+    link.request_encoders()
+    assert link.step(t + 1.0) == (b'', [])       # nothing more until the port reopens
+    link.on_port_opened(t + 1.0)
+    assert not link.lost
+
+
+def test_damaged_replies_between_timeouts_keep_the_board():
+    """Timeouts interrupted by damaged replies do not add up to a lost board."""
+    link = ready_link(max_silent=3, max_retries=0)
+    t = 0.02
+    for _ in range(5):
+        for reply in (None, None, b'\x9a\x07\r\n'):
+            link.request_encoders()
+            link.step(t)
+            t += 0.06 if reply is None else 0.005
+            _, events = link.step(t, reply or b'')
+            assert 'lost' not in [e.kind for e in events]
+    assert link.ready and link.stats.timeouts == 10 and link.stats.malformed_replies == 5
+
+
+def test_board_answering_only_garbage_is_lost_eventually():
+    """A board whose every reply is garbage (wrong baud rate) is lost after max_bad_replies."""
+    bench = Bench(max_bad_replies=10)
+    bench.run(0.15)
+    bench.board.garbage_reply_rate = 1.0
+    for _ in range(20):
+        bench.link.request_encoders()
+        bench.run(0.01)
+    (lost,) = bench.kinds('lost')
+    assert lost.value == LOST_GARBLED
+    assert bench.link.stats.consecutive_failures == 10 and bench.link.stats.timeouts == 0
+
+
+def test_no_reply_board_is_lost_as_silent():
+    """A board that executes but never answers is lost as silent after three requests."""
+    bench = Bench()
+    bench.run(0.15)
+    bench.board.no_reply = True
+    for _ in range(6):
+        bench.link.request_encoders()
+        bench.run(1 / 30)
+    (lost,) = bench.kinds('lost')
+    assert lost.value == LOST_SILENT
+    assert len(bench.kinds('timeout')) == 3 and bench.kinds('error') == []
 
 
 def test_closed_link_sends_nothing():
@@ -255,3 +393,207 @@ def test_bad_construction():
         WheelSpeedLimiter(1.0, -1.0)
     with pytest.raises(ValueError, match='reply_timeout'):
         MotorBoardLink(ROSArduinoBridgeProtocol(TPR), 0.0)
+
+
+class Bridge:
+    """What motor_bridge does with a link and a tracker, on a bench's simulated clock."""
+
+    def __init__(self, bench, poll_hz=30.0, speed_limit_rad_s=30.0):
+        self.bench = bench
+        self.period_s = 1.0 / poll_hz
+        self.tracker = WheelEncoderTracker(bench.proto, speed_limit_rad_s)
+        self.states = []
+        self.accepted = []        # (raw counts, true counts) of every reading taken
+        self.stops = 0
+        self._next_s = bench.t
+
+    def run(self, duration_s, left_rad_s, right_rad_s):
+        """Command these wheel speeds for a while at the control rate."""
+        link = self.bench.link
+        end = self.bench.t + duration_s
+        while self.bench.t < end:
+            if link.ready and self.bench.t >= self._next_s:
+                self._next_s += self.period_s
+                link.command_speeds(left_rad_s, right_rad_s)
+                link.request_encoders()
+            for event in self.bench.tick():
+                self._on_event(event)
+
+    def _on_event(self, event):
+        if event.kind == 'ready':
+            self.tracker.reconnected(event.t_s)
+        elif event.kind == 'encoders':
+            sent_s = event.t_s - event.rtt_s
+            try:
+                state = self.tracker.update(event.t_s, *event.value, sent_s=sent_s)
+            except ImplausibleEncoderReading:
+                self.bench.link.request_encoders()
+                return
+            self.accepted.append((event.value, self.bench.truth_at_e[sent_s]))
+            if state is not None:
+                self.states.append(state)
+        elif event.kind == 'error' and event.request == MOTOR and not event.retrying \
+                and isinstance(event.error, InvalidCommandReply):
+            self.stops += 1
+
+    def angle_counts(self):
+        """Return the last published wheel angles in counts."""
+        return (round(self.states[-1].left_rad * K), round(self.states[-1].right_rad * K))
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_a_minute_of_one_percent_corrupted_bytes(seed):
+    """
+    Replies with 1 % of their bytes flipped: no lost board, no gap, no count jump published.
+
+    About one encoder reply in seven comes back damaged, and a digit turned into another
+    digit still parses: the bridge must retry, keep joint states coming at the poll rate
+    and end on the board's exact count.
+    """
+    bench = Bench(latency_s=0.002, reply_timeout_s=0.1, corrupt_rate=0.01, seed=seed)
+    bridge = Bridge(bench)
+    bench.run(0.15)
+    for left, right in [(9, 9), (9, -9), (-6, -8), (12, 4), (1, -1), (-12, -12), (3, 14),
+                        (14, 14), (-9, 9), (5, -13), (10, 10), (-3, -3)]:
+        bridge.run(5.0, left, right)
+    bridge.run(2.0, 0.0, 0.0)
+    link, tracker = bench.link, bridge.tracker
+    # the noise was there and did its damage
+    assert bench.corrupter.corrupted > 250
+    assert link.stats.malformed_replies > 200 and link.stats.retries > 200
+    # ... but the board was never lost and never stopped
+    assert bench.kinds('lost') == [] and bench.kinds('timeout') == []
+    assert link.ready and bridge.stops == 0 and tracker.stats.jumps == 0
+    assert not any(c[1:] == (0, 0) for c in bench.board.motor_commands if c[0] < 60.0)
+    # joint states at the poll rate, never more than three periods apart
+    gaps = [b.t_s - a.t_s for a, b in zip(bridge.states, bridge.states[1:])]
+    assert len(bridge.states) > 0.95 * 62.0 * 30.0
+    assert max(gaps) <= 3 * bridge.period_s + DT
+    # no reading taken was further off the board's count than a wheel at the speed
+    # limit turns in one poll period (a damaged digit jumps by thousands)
+    bound = 30.0 * K * (bridge.period_s + 0.01)
+    assert max(max(abs(r - t) for r, t in zip(raw, true))
+               for raw, true in bridge.accepted) < bound
+    # and the wheel angles end on the board's count
+    assert bridge.angle_counts() == bench.board.encoder_counts
+    assert bench.board.encoder_counts[0] != 0
+
+
+def test_tracker_rejects_a_reading_no_wheel_can_produce():
+    """A digit flipped into another digit: a jump beyond the speed limit is rejected."""
+    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)
+    tracker.update(0.00, 1000, 2000, sent_s=0.0)
+    assert tracker.update(0.03, 1050, 2050, sent_s=0.029) is not None
+    with pytest.raises(ImplausibleEncoderReading, match='rad/s'):
+        tracker.update(0.06, 7100, 2100, sent_s=0.059)       # 1 -> 7 in the thousands
+    assert tracker.stats.rejected == 1
+    state = tracker.update(0.09, 1150, 2150, sent_s=0.089)
+    assert state.left_rad * K == pytest.approx(1150)
+    # speed over the time since the last good reading
+    assert state.left_rad_s * K == pytest.approx(100 / 0.06)
+
+
+def test_tracker_window_spans_request_to_reply():
+    """A reply that sat in a buffer: the window runs from the older request on."""
+    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)
+    tracker.update(0.0, 0, 0, sent_s=0.0)
+    # sampled right after 0.0, read at 0.1; the next sampled at 0.101, read at 0.103:
+    # 0.1 s of wheel turning between readings that arrived 3 ms apart
+    tracker.update(0.1, 10, 10, sent_s=0.0)
+    state = tracker.update(0.103, 500, 500, sent_s=0.1)
+    assert state is not None and tracker.stats.rejected == 0
+
+
+def test_tracker_repairs_after_a_damaged_reading_that_passed():
+    """A damaged reading small enough to pass does not shift the angles."""
+    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)
+    tracker.update(0.0, 1000, 1000, sent_s=0.0)
+    tracker.update(0.1, 1100, 1100, sent_s=0.1)
+    tracker.update(0.2, 700, 1200, sent_s=0.2)     # 1300 -> 700 passed the check
+    state = tracker.update(0.23, 1330, 1230, sent_s=0.23)
+    assert tracker.stats.repaired == 1 and tracker.stats.rejected == 0
+    assert (state.left_rad * K, state.right_rad * K) == pytest.approx((1330, 1230))
+    assert state.left_rad_s * K == pytest.approx(230 / 0.13)
+
+
+def test_tracker_relatches_after_a_real_jump():
+    """Three agreeing readings far from the last good one: the counts did jump."""
+    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)
+    tracker.update(0.0, 50000, 60000)
+    tracker.update(0.03, 50010, 60010)
+    for t in (0.06, 0.09):
+        with pytest.raises(ImplausibleEncoderReading):
+            tracker.update(t, 5, 5, sent_s=t)
+    assert tracker.update(0.12, 6, 6, sent_s=0.12) is None
+    jump = tracker.take_discontinuity()
+    assert jump.kind == 'jump' and jump.counts == (6 - 50010, 6 - 60010)
+    state = tracker.update(0.15, 16, 26, sent_s=0.15)
+    assert (state.left_rad * K, state.right_rad * K) == pytest.approx((50020, 60030))
+    assert tracker.take_discontinuity() is None
+
+
+@pytest.mark.parametrize('last, new, kind, angle', [
+    ((5000, 6000), (5400, 5600), 'continued', (5400, 5600)),   # turned during the break
+    ((5000, 6000), (3, -2), 'reset', (5003, 5998)),            # an Arduino reset on open
+    ((300, 200), (310, 190), 'continued', (310, 190)),         # near zero, but continuing
+    ((300, 200), (1, 0), 'reset', (301, 200)),
+    ((5000, 6000), (90000, 6000), 'jump', (5000, 6000)),       # neither: start afresh
+])
+def test_tracker_joins_a_reconnect(last, new, kind, angle):
+    """After a reconnect the counts go on if they can, else the board was reset."""
+    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)
+    tracker.update(0.0, last[0] - 10, last[1] - 10)
+    tracker.update(0.03, *last)
+    tracker.reconnected(1.5)                     # the board answered again
+    state = tracker.update(1.55, *new, sent_s=1.545)
+    note = tracker.take_discontinuity()
+    assert note.kind == kind and note.gap_s == pytest.approx(1.52)
+    assert (state is None) == (kind != 'continued')
+    if state is None:
+        state = tracker.update(1.6, new[0] + 1, new[1] + 1)
+        angle = (angle[0] + 1, angle[1] + 1)
+    assert (state.left_rad * K, state.right_rad * K) == pytest.approx(angle)
+
+
+def reconnect(bench, bridge, gap_s, power_cycle=False):
+    """Lose the port for gap_s (the wheels run on), then open it again."""
+    bench.link.on_port_closed()
+    bench.connected = False
+    bench.run(gap_s)
+    if power_cycle:
+        bench.board.power_cycle(bench.t)
+    bench.connected = True
+    bench.link.on_port_opened(bench.t)
+
+
+def test_reconnect_without_a_board_reset_keeps_the_motion():
+    """The wheels turned while the port was gone: the angles include that turning."""
+    bench = Bench(latency_s=0.002)
+    bridge = Bridge(bench)
+    bench.run(0.15)
+    bridge.run(2.0, 8.0, 6.0)
+    before = bridge.angle_counts()
+    # the board holds its last m for its 2 s auto-stop, then stops
+    reconnect(bench, bridge, 3.0)
+    bridge.run(1.0, 0.0, 0.0)
+    assert bench.board.auto_stops == 1
+    turned = [a - b for a, b in zip(bridge.angle_counts(), before)]
+    assert min(turned) > 1000                    # 8 and 6 rad/s for over 2 s
+    assert bridge.angle_counts() == bench.board.encoder_counts
+    assert bridge.tracker.stats.continued == 1 and bridge.tracker.stats.resets == 0
+
+
+def test_reconnect_after_a_board_reset_carries_on_from_the_last_angles():
+    """An Arduino resets when the port opens: the break's motion is lost, no jump."""
+    bench = Bench(latency_s=0.002)
+    bridge = Bridge(bench)
+    bench.run(0.15)
+    bridge.run(2.0, 8.0, 6.0)
+    bridge.run(0.5, 0.0, 0.0)
+    before = bridge.angle_counts()
+    reconnect(bench, bridge, 1.0, power_cycle=True)
+    bridge.run(1.5, 0.0, 0.0)
+    assert bench.board.encoder_counts == (0, 0)
+    assert bridge.angle_counts() == before
+    assert bridge.tracker.stats.resets == 1
+    assert bridge.tracker.take_discontinuity().kind == 'reset'

@@ -105,20 +105,38 @@ class ReplyFramer:
     A frame is everything up to and including ``\n``. Bytes beyond ``max_line`` without
     a newline are cut off and emitted as a frame of their own (which the parsers reject as
     malformed), so garbage without line ends can never grow the buffer without bound.
+
+    With ``cr_ends_line`` (for ``\r\n`` protocols), a ``\r`` followed by anything but
+    ``\n`` also ends a frame: the line terminator's ``\n`` was damaged on the wire. The
+    frame, which the parsers reject, comes out at once instead of the line running into
+    the next reply, and the request it answers fails now instead of at its timeout.
     """
 
-    def __init__(self, max_line: int = 64) -> None:
+    def __init__(self, max_line: int = 64, cr_ends_line: bool = False) -> None:
         if max_line < 4:
             raise ValueError(f'max_line must be >= 4, got {max_line!r}')
         self._max_line = max_line
+        self._cr_ends_line = cr_ends_line
         self._buf = bytearray()
+
+    def _line_end(self) -> int:
+        """Return the index of the byte that ends the first frame, or -1."""
+        end = self._buf.find(b'\n')
+        if self._cr_ends_line:
+            limit = len(self._buf) - 1 if end < 0 else end
+            cr = self._buf.find(b'\r', 0, limit)
+            while cr >= 0:
+                if self._buf[cr + 1] != 0x0A:
+                    return cr
+                cr = self._buf.find(b'\r', cr + 1, limit)
+        return end
 
     def feed(self, data: bytes) -> List[bytes]:
         """Add received bytes, return the complete frames found so far, in order."""
         self._buf.extend(data)
         frames: List[bytes] = []
         while True:
-            end = self._buf.find(b'\n')
+            end = self._line_end()
             if end < 0:
                 if len(self._buf) > self._max_line:
                     frames.append(bytes(self._buf[:self._max_line]))
@@ -324,8 +342,8 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
     # -- replies -------------------------------------------------------------------
 
     def new_framer(self) -> ReplyFramer:
-        r"""Return a framer for ``\r\n``-terminated reply lines."""
-        return ReplyFramer(max_line=64)
+        r"""Return a framer for ``\r\n``-terminated reply lines (a bare ``\r`` ends one too)."""
+        return ReplyFramer(max_line=64, cr_ends_line=True)
 
     def _body(self, frame: bytes) -> bytes:
         """Check the terminator and the ``Invalid Command`` reply, return the line body."""
