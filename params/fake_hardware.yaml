@@ -21,6 +21,7 @@ motor_bridge:
     port: /tmp/navkf/motor       # fake_hardware's motor_port symlink
     baud: 57600                  # [baud] what the emulated board reports
     max_wheel_speed: 15.0        # [rad/s]
+    wheel_speed_limit: 30.0      # [rad/s] e readings implying a faster wheel are dropped (> max)
     max_wheel_accel: 30.0        # [rad/s^2]
     command_timeout: 0.5         # [s]
     poll_rate: 30.0              # [Hz]

@@ -22,6 +22,7 @@ motor_bridge:
     port: /dev/ttyACM0           # the Arduino's USB serial device (a udev symlink is better)
     baud: 57600                  # [baud] the firmware's BAUDRATE
     max_wheel_speed: 15.0        # [rad/s] clamp (0.5 m/s with a 33 mm wheel)
+    wheel_speed_limit: 30.0      # [rad/s] e readings implying a faster wheel are dropped (> max)
     max_wheel_accel: 30.0        # [rad/s^2] ramp of the commanded wheel speed
     command_timeout: 0.5         # [s] no command for this long -> m 0 0
     poll_rate: 30.0              # [Hz] control step: one m and one e per step

@@ -13,6 +13,7 @@ from harness import (
     NodeProcess, ros_args, RosTestContext, run_to_exit, unique_domain_id, wait_until)
 from navkf_ros.core.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
+from navkf_ros.devices.faults import ByteCorrupter
 from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.io.pty_device import PtyDevice
 from navkf_ros.tools.launcher import write_params
@@ -37,6 +38,8 @@ class BoardOnPty:
         self.board = MotorBoardEmulator(self.plant, TPR, PID_HZ, baud=57600,
                                         reply_latency_s=reply_latency_s, boot_s=0.0)
         self.pty = PtyDevice(link_path)
+        #: line noise on the board's replies (rate 0 until a test sets it)
+        self.corrupter = ByteCorrupter(0.0, seed=7)
         self.lock = threading.Lock()
         self._running = True
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -58,7 +61,7 @@ class BoardOnPty:
                 data = self.pty.read() if self.pty.is_open else b''
                 if data:
                     self.board.feed(data, now)
-                out = self.board.tick(now)
+                out = self.corrupter.apply(self.board.tick(now))
                 if out and self.pty.is_open:
                     self.pty.write(out)
             last = now
@@ -296,6 +299,36 @@ def test_garbage_reply_counted_and_survived(rig):
 
 
 @pytest.mark.timeout(60)
+def test_corrupted_reply_bytes_do_not_lose_the_board(rig):
+    """2 % of the reply bytes damaged: counted and retried, no reconnect, exact angles."""
+    assert stopped(rig)
+    reconnects = rig.diag_value('reconnects')
+    with rig.dev.lock:
+        rig.dev.corrupter.rate = 0.02
+    try:
+        rig.drive(4.0, -3.0, 5.0)
+        assert stopped(rig)
+    finally:
+        with rig.dev.lock:
+            rig.dev.corrupter.rate = 0.0
+    n = len(rig.states)
+    assert rig.states.wait_for_count(n + 5, 3.0)
+    with rig.dev.lock:
+        counts = rig.dev.board.encoder_counts
+        damaged = rig.dev.corrupter.corrupted
+    assert damaged > 50
+    last = rig.states.last()
+    # nothing the board turned was lost or invented on the way
+    for i in (0, 1):
+        assert last.position[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
+    assert wait_until(lambda: int(rig.diag_value('retries')) > 10, 3.0)
+    assert int(rig.diag_value('malformed_replies')) > 10
+    assert rig.diag_value('reconnects') == reconnects
+    assert rig.diag_value('silent_board') == '0'
+    assert rig.node.poll() is None
+
+
+@pytest.mark.timeout(60)
 def test_diagnostics_report(rig):
     """Round-trip time, counters and commanded vs measured speed are on /diagnostics."""
     assert wait_until(lambda: rig.diag_value('round_trip_mean_ms') is not None, 3.0)
@@ -356,26 +389,50 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
         after = rig.states.last().position
         # angles continue where they were, not from the reset board's zero
         assert list(after) == pytest.approx(list(before), abs=1e-9)
+        assert 'the board reset its encoder counts' in rig.log()
 
+        rig.drive(3.0, 3.0, 0.4)
+        assert stopped(rig)
+        time.sleep(0.2)
+        with rig.dev.lock:
+            rest_counts = rig.dev.board.encoder_counts
+        rest = rig.states.last().position
         with rig.dev.lock:
             rig.dev.board.no_reply = True
         time.sleep(0.5)
         n = len(rig.states)
         time.sleep(0.5)
         assert len(rig.states) == n
+        # the wheels turn while nobody listens (pushed; the board does not reset)
         with rig.dev.lock:
+            rig.dev.plant.set_wheel_targets(3.0, 2.0)
+        time.sleep(0.4)
+        with rig.dev.lock:
+            rig.dev.plant.set_wheel_targets(0.0, 0.0)
+        assert wait_until(
+            lambda: max(abs(w) for w in rig.dev.plant.wheel_speeds_rad_s) < 1e-3, 3.0)
+        with rig.dev.lock:
+            pushed = [a - b for a, b in zip(rig.dev.board.encoder_counts, rest_counts)]
             rig.dev.board.no_reply = False
+        assert min(pushed) > 100
         assert rig.states.wait_for_count(n + 5, 8.0), rig.log()
         assert wait_until(lambda: rig.diag_value('reconnects') == '2', 3.0)
+        # the turning during the break is in the angles
+        after = rig.states.last().position
+        for i in (0, 1):
+            assert after[i] - rest[i] == pytest.approx(pushed[i] * 2 * math.pi / TPR,
+                                                       abs=1e-9)
         assert rig.node.poll() is None
         assert 'board stopped answering' in rig.log()
+        assert 'encoder counts went on across' in rig.log()
     finally:
         rig.close()
 
 
 @pytest.mark.timeout(30)
 @pytest.mark.parametrize('param, value', [
-    ('ticks_per_rev', 0), ('poll_rate', -5.0), ('port', ''), ('max_wheel_speed', 1e9)])
+    ('ticks_per_rev', 0), ('poll_rate', -5.0), ('port', ''), ('max_wheel_speed', 1e9),
+    ('wheel_speed_limit', 10.0)])
 def test_bad_parameter_exits_with_message(param, value):
     """A bad parameter ends the node at start with its name and a non-zero exit."""
     proc = run_to_exit('motor_bridge', ros_args({param: value}), domain_id=unique_domain_id(),

@@ -5,13 +5,17 @@ Opens ``port`` at ``baud``, waits ``startup_delay`` (an Arduino resets when its 
 opened) and pings the board until it answers. Then, at every control step (``poll_rate``):
 one ``m`` with the clamped and ramped wheel speeds, then one ``e`` encoder read, strictly
 one request on the wire at a time, each with a ``reply_timeout``. Encoder replies become
-``joint_states`` stamped at their arrival.
+``joint_states`` stamped at their arrival; a reply that implies a wheel faster than
+``wheel_speed_limit`` (a digit damaged on the wire) is dropped, counted and read again.
 
 The board logic (transactions, timeouts, counter wrap, limits) is pure code in
 :mod:`navkf_ros.devices.motor_link`; the protocol codec in
 :mod:`navkf_ros.devices.motor_board`. This node owns the serial port, the timers, the
 ROS messages and the decisions: stop on command timeout, bad input, faults and shutdown;
-reconnect with backoff when the port fails or the board stops answering.
+reconnect with backoff when the port fails or the board stops answering. A damaged reply
+is not a silent board: it is counted and the request retried. After a reconnect the wheel
+angles keep the motion of the break when the board's counts went on, and carry on from
+the last values (the break's motion lost, and logged) when the board reset them.
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ from navkf_ros.core.kinematics import inverse_kinematics
 from navkf_ros.devices.motor_board import (
     InvalidCommandReply, MotorBoardError, ROSArduinoBridgeProtocol)
 from navkf_ros.devices.motor_link import (
-    LinkEvent, MOTOR, MotorBoardLink, WheelEncoderTracker, WheelSpeedLimiter)
+    ImplausibleEncoderReading, LinkEvent, LOST_SILENT, MOTOR, MotorBoardLink,
+    WheelEncoderTracker, WheelSpeedLimiter)
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, OK,
     ParameterError, ParamSpec, run_node, WARN)
@@ -37,8 +42,10 @@ from std_msgs.msg import Float64MultiArray
 
 #: period of the serial I/O timer: how often received bytes are looked at [s]
 IO_PERIOD_S = 0.005
-#: consecutive failed transactions after which the board counts as silent
-MAX_CONSECUTIVE_FAILURES = 3
+#: requests in a row without a byte of reply after which the board counts as lost
+MAX_SILENT_REQUESTS = 3
+#: requests in a row without one good reply (only damaged ones) after which it is lost
+MAX_BAD_REPLIES = 20
 #: reconnect backoff: first wait, factor, longest wait [s]
 BACKOFF_FIRST_S = 0.5
 BACKOFF_MAX_S = 5.0
@@ -70,6 +77,10 @@ def parameter_specs():
                   min_value=0.0, max_value=1000.0, exclusive_min=True),
         ParamSpec('max_wheel_speed', 15.0, 'Largest wheel speed sent to the board', 'rad/s',
                   min_value=0.0, max_value=1000.0, exclusive_min=True),
+        ParamSpec('wheel_speed_limit', 30.0,
+                  'Encoder readings implying a faster wheel are dropped as damaged replies '
+                  '(must exceed max_wheel_speed)', 'rad/s', min_value=0.0,
+                  max_value=10000.0, exclusive_min=True),
         ParamSpec('max_wheel_accel', 30.0, 'Largest change of commanded wheel speed',
                   'rad/s^2', min_value=0.0, max_value=10000.0, exclusive_min=True),
         ParamSpec('command_timeout', 0.5,
@@ -104,8 +115,15 @@ class MotorBridge(Node):
                 f"parameter 'max_wheel_speed' {p['max_wheel_speed']} rad/s needs more than "
                 f"the firmware's 32767 counts per frame with ticks_per_rev "
                 f"{p['ticks_per_rev']} and pid_rate {p['pid_rate']}")
-        self.link = MotorBoardLink(self.protocol, p['reply_timeout'], p['startup_delay'])
-        self.tracker = WheelEncoderTracker(self.protocol)
+        if p['wheel_speed_limit'] <= p['max_wheel_speed']:
+            raise ParameterError(
+                f"parameter 'wheel_speed_limit' {p['wheel_speed_limit']} rad/s must exceed "
+                f"max_wheel_speed {p['max_wheel_speed']} rad/s, or good encoder readings "
+                'are dropped')
+        self.link = MotorBoardLink(self.protocol, p['reply_timeout'], p['startup_delay'],
+                                   max_silent=MAX_SILENT_REQUESTS,
+                                   max_bad_replies=MAX_BAD_REPLIES)
+        self.tracker = WheelEncoderTracker(self.protocol, p['wheel_speed_limit'])
         self.limiter = WheelSpeedLimiter(p['max_wheel_speed'], p['max_wheel_accel'])
         self.joint_names = [p['left_wheel_joint'], p['right_wheel_joint']]
 
@@ -122,9 +140,9 @@ class MotorBridge(Node):
         self._commanded = (0.0, 0.0)
         self._measured = (math.nan, math.nan)
         self.counters = {'reconnects': 0, 'port_failures': 0, 'silent_board': 0,
-                         'rejected_commands': 0, 'command_timeouts': 0,
+                         'garbled_board': 0, 'rejected_commands': 0, 'command_timeouts': 0,
                          'poll_overruns': 0, 'joint_states_published': 0}
-        self._diag_last = (0, 0)
+        self._diag_last = (0, 0, 0)
 
         self._js_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.create_subscription(Float64MultiArray, 'wheel_commands', self._on_wheel_command,
@@ -255,7 +273,6 @@ class MotorBridge(Node):
             return
         self._opened_s = now
         self.link.on_port_opened(now)
-        self.tracker.rebase()
         self.get_logger().info(
             f"opened {self.params['port']}; waiting {self.params['startup_delay']} s "
             'for the board')
@@ -299,16 +316,24 @@ class MotorBridge(Node):
         self._schedule_reopen(time.monotonic(), problem)
 
     def _check_health(self, now: float) -> None:
-        if self.link.ready:
-            if self.link.stats.consecutive_failures >= MAX_CONSECUTIVE_FAILURES:
-                self.counters['silent_board'] += 1
-                # try to stop the motors; the firmware's auto-stop is the backstop
-                self._lost(f'board stopped answering ({MAX_CONSECUTIVE_FAILURES} failed '
-                           'requests in a row)', send_stop=True)
-        elif now - self._opened_s > self.params['startup_delay'] + HANDSHAKE_GRACE_S:
+        # a board lost once ready is the link's 'lost' event; here only the handshake
+        if self._serial is not None and not self.link.ready and not self.link.lost \
+                and now - self._opened_s > self.params['startup_delay'] + HANDSHAKE_GRACE_S:
             self.counters['silent_board'] += 1
             self._lost(f"no answer to the handshake on {self.params['port']}",
                        send_stop=True)
+
+    def _on_lost(self, why: str) -> None:
+        if why == LOST_SILENT:
+            self.counters['silent_board'] += 1
+            problem = (f'board stopped answering ({MAX_SILENT_REQUESTS} requests in a row '
+                       'without a byte of reply)')
+        else:
+            self.counters['garbled_board'] += 1
+            problem = (f'board answers, but not one of {MAX_BAD_REPLIES} replies in a row '
+                       'parsed (baud rate? line noise?)')
+        # try to stop the motors; the firmware's auto-stop is the backstop
+        self._lost(problem, send_stop=True)
 
     def _on_event(self, event: LinkEvent, stamp) -> None:
         if event.kind == 'ready':
@@ -322,14 +347,14 @@ class MotorBridge(Node):
             self._backoff_s = BACKOFF_FIRST_S
             self._problem = ''
             self.get_logger().info(f"motor board ready on {self.params['port']}")
+            # the next reading decides whether the board's counts went on
+            self.tracker.reconnected(event.t_s)
             # whatever the board did before, it starts from a stop
             self._stop_now()
         elif event.kind == 'encoders':
-            left_raw, right_raw = event.value
-            state = self.tracker.update(event.t_s, left_raw, right_raw)
-            if state is not None:
-                self._measured = (state.left_rad_s, state.right_rad_s)
-                self._publish(state, stamp)
+            self._on_encoders(event, stamp)
+        elif event.kind == 'lost':
+            self._on_lost(event.value)
         elif event.kind == 'timeout':
             self.get_logger().warning(f'no reply to {event.request} within '
                                       f"{self.params['reply_timeout']} s",
@@ -337,12 +362,51 @@ class MotorBridge(Node):
         elif event.kind == 'error':
             self._on_error(event)
 
+    def _on_encoders(self, event: LinkEvent, stamp) -> None:
+        left_raw, right_raw = event.value
+        sent_s = event.t_s - event.rtt_s if event.rtt_s is not None else None
+        try:
+            state = self.tracker.update(event.t_s, left_raw, right_raw, sent_s=sent_s)
+        except ImplausibleEncoderReading as exc:
+            self.get_logger().warning(f'dropped a damaged encoder reply: {exc}',
+                                      throttle_duration_sec=2.0)
+            # read again now rather than leave a gap until the next control step
+            self.link.request_encoders()
+            return
+        self._log_discontinuity()
+        if state is not None:
+            self._measured = (state.left_rad_s, state.right_rad_s)
+            self._publish(state, stamp)
+
+    def _log_discontinuity(self) -> None:
+        note = self.tracker.take_discontinuity()
+        if note is None:
+            return
+        to_rad = self.protocol.counts_to_angle_rad
+        if note.kind == 'continued':
+            self.get_logger().info(
+                f'encoder counts went on across the {note.gap_s:.2f} s break: keeping '
+                f'{note.counts[0]} {note.counts[1]} counts ({to_rad(note.counts[0]):.3f} '
+                f'{to_rad(note.counts[1]):.3f} rad) turned meanwhile')
+        elif note.kind == 'reset':
+            self.get_logger().warning(
+                f'the board reset its encoder counts (now {note.counts[0]} '
+                f'{note.counts[1]}): wheel motion during the {note.gap_s:.2f} s break is '
+                'lost; angles carry on from the last published ones')
+        else:
+            self.get_logger().warning(
+                f'encoder counts jumped by {note.counts[0]} {note.counts[1]} and stayed '
+                f'there (board restarted?): motion over the last {note.gap_s:.2f} s is '
+                'lost; angles carry on from the last published ones')
+
     def _on_error(self, event: LinkEvent) -> None:
         error: Optional[MotorBoardError] = event.error
-        self.get_logger().warning(f'bad reply to {event.request}: {error}',
+        retry = ', retrying' if event.retrying else ''
+        self.get_logger().warning(f'bad reply to {event.request}: {error}{retry}',
                                   throttle_duration_sec=2.0)
-        if event.request == MOTOR and isinstance(error, InvalidCommandReply):
-            # the board did not take our speeds: do not let it run on old ones
+        if event.request == MOTOR and isinstance(error, InvalidCommandReply) \
+                and not event.retrying:
+            # the board did not take our speeds, twice: do not let it run on old ones
             self._stop_now()
 
     def _publish(self, state, stamp) -> None:
@@ -358,7 +422,7 @@ class MotorBridge(Node):
 
     def _diagnose(self) -> Tuple[bytes, str, dict]:
         stats = self.link.stats
-        failures = (stats.timeouts, stats.errors)
+        failures = (stats.timeouts, stats.errors, self.tracker.stats.rejected)
         new_failures = failures != self._diag_last
         self._diag_last = failures
         if self._serial is None:
@@ -385,7 +449,13 @@ class MotorBridge(Node):
             'invalid_command_replies': stats.invalid_command_replies,
             'malformed_replies': stats.malformed_replies,
             'unexpected_replies': stats.unexpected_replies,
+            'partial_replies': stats.partial_replies,
             'stray_bytes': stats.stray_bytes,
+            'retries': stats.retries,
+            'implausible_readings': self.tracker.stats.rejected,
+            'counts_continued_after_reconnect': self.tracker.stats.continued,
+            'counter_resets': self.tracker.stats.resets,
+            'counter_jumps': self.tracker.stats.jumps,
             'commanded_left_rad_s': self._commanded[0],
             'commanded_right_rad_s': self._commanded[1],
             'measured_left_rad_s': self._measured[0],
