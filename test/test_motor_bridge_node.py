@@ -302,6 +302,7 @@ def test_garbage_reply_counted_and_survived(rig):
 def test_corrupted_reply_bytes_do_not_lose_the_board(rig):
     """2 % of the reply bytes damaged: counted and retried, no reconnect, exact angles."""
     assert stopped(rig)
+    assert wait_until(lambda: rig.diag_value('reconnects') is not None, 3.0)
     reconnects = rig.diag_value('reconnects')
     with rig.dev.lock:
         rig.dev.corrupter.rate = 0.02
@@ -316,7 +317,7 @@ def test_corrupted_reply_bytes_do_not_lose_the_board(rig):
     with rig.dev.lock:
         counts = rig.dev.board.encoder_counts
         damaged = rig.dev.corrupter.corrupted
-    assert damaged > 50
+    assert damaged > 15                 # about 40 expected: 2 % of ~2000 reply bytes
     last = rig.states.last()
     # nothing the board turned was lost or invented on the way
     for i in (0, 1):
