@@ -23,6 +23,9 @@ import pytest
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BRINGUP = os.path.join(REPO, 'scripts', 'bringup_fake.sh')
 GOAL = (1.5, 0.8, 30.0)
+# The robot stands this long after bring-up before the first goal, as a robot does: the
+# ekf learns the gyro's bias while the wheels stand still (README, ekf_node).
+STAND_S = 2.0
 
 
 def system_params(scratch, **fake_hardware):
@@ -81,6 +84,7 @@ def system(ros, domain_id, scratch):
         launcher_box['l'] = launcher
         launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0,
                            timeout_s=40.0)
+        time.sleep(STAND_S)
         return launcher
     try:
         yield start
@@ -101,6 +105,7 @@ def test_bringup_script_goal_reached_by_ground_truth(ros, domain_id, scratch):
         env=ros_env(domain_id), start_new_session=True)
     try:
         read_until_line(bringup, 'all nodes up', 90)
+        time.sleep(STAND_S)
         result = send_goal(domain_id)
         assert result.returncode == 0, result.stdout + result.stderr
         assert 'SUCCEEDED' in result.stdout
