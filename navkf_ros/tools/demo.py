@@ -166,7 +166,10 @@ def main(argv: Optional[List[str]] = None) -> int:
                 label = 'odom (the ekf_node output)' if name == 'odom' else name
                 print(error_row(f'estimator {label} vs ground truth', track[-1], truth))
         if args.plot:
-            plot({k: v for k, v in node.tracks.items() if k != 'odom'}, goal, args.plot)
+            # 'odom' is the ekf_node's own output (its mode, ekf by default).
+            tracks = {('odom (ekf_node)' if k == 'odom' else k): v
+                      for k, v in node.tracks.items()}
+            plot(tracks, goal, args.plot)
             print(f'\ndemo: trajectories written to {args.plot}')
         return 0 if status == GoalStatus.STATUS_SUCCEEDED else 1
     except KeyboardInterrupt:
