@@ -11,6 +11,7 @@ from geometry_msgs.msg import PoseStamped, Twist
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry, Path
 from navkf_ros.core.kinematics import forward_kinematics, integrate_midpoint, Pose2D
+from navkf_ros.nodes.common import planar_odometry
 from navkf_ros.nodes.quadratic_controller import SPECS
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -63,16 +64,8 @@ class KinematicRobot:
             publishing = self.publishing
         if not publishing:
             return
-        msg = Odometry()
-        msg.header.stamp = self._clock.now().to_msg()
-        msg.header.frame_id = 'odom'
-        msg.child_frame_id = 'base_link'
-        msg.pose.pose.position.x = pose.x
-        msg.pose.pose.position.y = pose.y
-        msg.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
-        msg.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
-        msg.twist.twist.linear.x = v
-        msg.twist.twist.angular.z = w
+        msg = planar_odometry(self._clock.now().to_msg(), 'odom', 'base_link', pose.x,
+                              pose.y, pose.yaw, v, w)
         self._pub.publish(msg)
         with self._lock:
             self.last_odom_time = time.monotonic()

@@ -20,6 +20,7 @@ import sys
 from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.exceptions import (
@@ -262,6 +263,22 @@ class DiagnosticsPublisher:
             status.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
             msg.status.append(status)
         self._pub.publish(msg)
+
+
+def planar_odometry(stamp: Any, frame_id: str, child_frame_id: str, x_m: float, y_m: float,
+                    yaw_rad: float, v_m_s: float, w_rad_s: float) -> Odometry:
+    """Build an Odometry message for a planar pose and twist (covariances left zero)."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = x_m
+    msg.pose.pose.position.y = y_m
+    msg.pose.pose.orientation.z = math.sin(0.5 * yaw_rad)
+    msg.pose.pose.orientation.w = math.cos(0.5 * yaw_rad)
+    msg.twist.twist.linear.x = v_m_s
+    msg.twist.twist.angular.z = w_rad_s
+    return msg
 
 
 def _fmt(value: Any) -> str:

@@ -37,7 +37,7 @@ from navkf_ros.core.estimators.stamps import (
 from navkf_ros.core.kinematics import Pose2D
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, OK,
-    ParameterError, ParamSpec, run_node, WARN)
+    ParameterError, ParamSpec, planar_odometry, run_node, WARN)
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu, JointState
@@ -427,14 +427,8 @@ class EkfNode(Node):
         p = self._p
         est = self._estimators[mode]
         v, w = est.twist
-        msg = Odometry()
-        msg.header.stamp = stamp
-        msg.header.frame_id = p['odom_frame']
-        msg.child_frame_id = p['base_frame']
-        msg.pose.pose.position.x = pose.x
-        msg.pose.pose.position.y = pose.y
-        msg.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
-        msg.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
+        msg = planar_odometry(stamp, p['odom_frame'], p['base_frame'], pose.x, pose.y,
+                              pose.yaw, v, w)
         msg.pose.covariance = covariance_6x6(est.pose_covariance)
         msg.twist.twist.linear.x = v
         msg.twist.twist.angular.z = w

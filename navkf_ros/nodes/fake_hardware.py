@@ -17,7 +17,6 @@ USB adapter; reconnecting creates a new pty behind the same symlink.
 
 from __future__ import annotations
 
-import math
 import select
 import threading
 import time
@@ -32,7 +31,7 @@ from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.io.pty_device import PtyDevice, PtyDeviceError
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, OK,
-    ParameterError, ParamSpec, run_node, validate_value, WARN)
+    ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -282,16 +281,8 @@ class FakeHardware(Node):
         with self._lock:
             pose = self.sim.pose
             v, w = self.sim.twist
-        msg = Odometry()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = self.p['odom_frame']
-        msg.child_frame_id = self.p['base_frame']
-        msg.pose.pose.position.x = pose.x
-        msg.pose.pose.position.y = pose.y
-        msg.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
-        msg.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
-        msg.twist.twist.linear.x = v
-        msg.twist.twist.angular.z = w
+        msg = planar_odometry(self.get_clock().now().to_msg(), self.p['odom_frame'],
+                              self.p['base_frame'], pose.x, pose.y, pose.yaw, v, w)
         self._gt_pub.publish(msg)
 
     def _diag_status(self):
