@@ -17,7 +17,8 @@ import random
 import sys
 import threading
 import time
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Optional
+import uuid
 
 from action_msgs.msg import GoalStatus
 from navkf_ros.bench._system import FakeSystem
@@ -27,6 +28,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
 FAULTS = ('corrupt', 'gyro_unplugged', 'gyro_silent', 'motor_silent', 'none')
+_OUTCOMES = {GoalStatus.STATUS_ABORTED: 'aborted', GoalStatus.STATUS_CANCELED: 'canceled',
+             None: 'timeout'}
 
 
 def _value(v: Any) -> ParameterValue:
@@ -42,6 +45,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--seed', type=int, default=1, help='goal and fault sequence seed')
     parser.add_argument('--goal-timeout', type=float, default=90.0,
                         help='seconds a goal may take before it counts as missed')
+    parser.add_argument('--keep-logs', action='store_true',
+                        help="keep the nodes' logs (the folder is printed at the start)")
+
+
+def goal_id_of(statuses: List[GoalStatus], sent_ns: int) -> Optional[str]:
+    """Return the id (as the controller logs it) of the goal sent at ``sent_ns``, or None."""
+    for status in reversed(list(statuses)):
+        stamp = status.goal_info.stamp
+        if status.status == GoalStatus.STATUS_EXECUTING and \
+                stamp.sec * 1_000_000_000 + stamp.nanosec >= sent_ns - 10**9:
+            return str(uuid.UUID(bytes=bytes(status.goal_info.goal_id.uuid)))
+    return None
+
+
+def goal_end_reason(log_path: str, goal_id: Optional[str]) -> str:
+    """Return the controller's last log line about a goal (why it ended), or ''."""
+    if goal_id is None:
+        return ''
+    try:
+        with open(log_path, 'r', errors='replace') as fh:
+            lines = [line.strip() for line in fh if goal_id in line]
+    except OSError:
+        return ''
+    return lines[-1].split(f'{goal_id}: ', 1)[-1] if lines else ''
 
 
 def run(args: argparse.Namespace) -> int:
@@ -58,7 +85,10 @@ def run(args: argparse.Namespace) -> int:
           flush=True)
     reached = missed = 0
     faults_done: Dict[str, int] = dict.fromkeys(FAULTS, 0)
-    with FakeSystem() as system:
+    with FakeSystem(keep_logs=args.keep_logs) as system:
+        if args.keep_logs:
+            print(f"soak: the nodes' logs go to {system.launcher.log_dir}", file=sys.stderr,
+                  flush=True)
         node = system.node
         node.create_subscription(GoalStatus, '/quadratic_controller/goal_status',
                                  on_status, 50)
@@ -114,13 +144,19 @@ def run(args: argparse.Namespace) -> int:
                 time.sleep(0.05)
             if fault == 'corrupt':
                 set_params(gyro_corrupt_rate=0.0, motor_corrupt_rate=0.0)
+            elapsed_s = time.monotonic() - started
             if outcome == GoalStatus.STATUS_SUCCEEDED:
                 reached += 1
+                result = 'reached'
             else:
                 missed += 1
+                with lock:
+                    goal_id = goal_id_of(statuses, sent_ns)
+                why = goal_end_reason(system.launcher.log_path('quadratic_controller'),
+                                      goal_id) if outcome is not None else 'no outcome'
+                result = f'MISSED ({_OUTCOMES.get(outcome, outcome)}: {why})'
             print(f'soak: goal {index}: ({x:+.2f}, {y:+.2f}, {yaw_deg:+.0f} deg), fault '
-                  f'{fault}: {"reached" if outcome == GoalStatus.STATUS_SUCCEEDED else "MISSED"}'
-                  f' in {time.monotonic() - started:.1f} s', file=sys.stderr, flush=True)
+                  f'{fault}: {result} in {elapsed_s:.1f} s', file=sys.stderr, flush=True)
         memory_end = {n: resident_memory_kib(system.launcher.pid(n)) for n in SYSTEM_NODES}
         codes = system.launcher.exit_codes()
     dead = [n for n, c in codes.items() if c is not None]
