@@ -27,6 +27,8 @@ motor_bridge:
     poll_rate: 30.0              # [Hz]
     startup_delay: 0.5           # [s] the emulated board does not reset on open
     reply_timeout: 0.1           # [s]
+    silence_tolerance: 0.5       # [s] a silent board is stopped and pinged after this
+    silent_timeout: 1.0          # [s] ... and lost (port reopened) after this more
     cmd_vel_stamped: false
 
 # --- gyro_driver ---

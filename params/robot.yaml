@@ -28,6 +28,8 @@ motor_bridge:
     poll_rate: 30.0              # [Hz] control step: one m and one e per step
     startup_delay: 2.0           # [s] the Arduino resets when the port opens
     reply_timeout: 0.1           # [s] longest wait for one reply
+    silence_tolerance: 0.5       # [s] a silent board is stopped and pinged after this
+    silent_timeout: 1.0          # [s] ... and lost (port reopened) after this more
     cmd_vel_stamped: false       # cmd_vel as TwistStamped instead of Twist
 
 # --- gyro_driver ---

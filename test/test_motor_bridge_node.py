@@ -7,7 +7,7 @@ import signal
 import threading
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from harness import (
     NodeProcess, ros_args, RosTestContext, run_to_exit, unique_domain_id, wait_until)
@@ -358,10 +358,124 @@ def test_shutdown_sends_stop(tmp_path, sig, params_file):
         rig.close()
 
 
+def drive_through_silence(rig, left, right, before_s, silence_s, after_s, period_s=0.05):
+    """
+    Publish wheel commands throughout while the board answers nothing for silence_s.
+
+    Returns the (start, end) of the silence on the monotonic clock.
+    """
+    msg = Float64MultiArray(data=[float(left), float(right)])
+    marks = {}
+    t0 = time.monotonic()
+    while True:
+        now = time.monotonic()
+        if 'on' not in marks and now - t0 >= before_s:
+            with rig.dev.lock:
+                rig.dev.board.no_reply = True
+            marks['on'] = time.monotonic()
+        if 'on' in marks and 'off' not in marks and now - marks['on'] >= silence_s:
+            with rig.dev.lock:
+                rig.dev.board.no_reply = False
+            marks['off'] = time.monotonic()
+        if 'off' in marks and now - marks['off'] >= after_s:
+            return marks['on'], marks['off']
+        rig.wheels.publish(msg)
+        time.sleep(period_s)
+
+
+def arrivals(collector):
+    """Return (arrival time, message) pairs of a collector, oldest first."""
+    times = collector.arrival_times
+    return list(zip(times, collector.messages[:len(times)]))
+
+
+def bridge_statuses(rig, since_s):
+    """Bridge DiagnosticStatus entries received after since_s (monotonic), oldest first."""
+    out = []
+    for t, msg in arrivals(rig.diags):
+        if t >= since_s:
+            out += [st for st in msg.status if st.name.startswith('motor_bridge')]
+    return out
+
+
+@pytest.fixture(scope='module')
+def silence_rig(tmp_path_factory):
+    """Run a bridge that stops a board silent for 0.3 s and keeps pinging it for 3 s."""
+    r = Rig(str(tmp_path_factory.mktemp('silence')), silence_tolerance=0.3,
+            silent_timeout=3.0)
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+@pytest.mark.timeout(60)
+def test_short_silence_is_ridden_out_without_a_stop(silence_rig):
+    """A board silent for less than silence_tolerance: the wheels keep their commands."""
+    rig = silence_rig
+    assert stopped(rig)
+    assert wait_until(lambda: rig.diag_value('reconnects') is not None, 3.0)
+    keys = ('reconnects', 'silences_ridden_out', 'silent_board')
+    counters = {k: rig.diag_value(k) for k in keys}
+    on, off = drive_through_silence(rig, 3.0, 3.0, 0.5, 0.15, 0.5)
+    back = [m for t, m in arrivals(rig.states) if off < t < off + 0.5]
+    moving = (m_args(3.0),) * 2
+    # the board got the moving command and never a stop while it was silent
+    during = [c[1:] for c in rig.dev.motor_commands() if on <= c[0] <= off + 0.05]
+    assert during and all(c == moving for c in during), rig.log()
+    assert rig.dev.last_m() == moving
+    assert back, rig.log()                    # joint states came back at once
+    assert stopped(rig)
+    time.sleep(0.3)
+    for key, value in counters.items():
+        assert rig.diag_value(key) == value, (key, rig.log())
+    with rig.dev.lock:
+        counts = rig.dev.board.encoder_counts
+    last = rig.states.last()
+    for i in (0, 1):
+        assert last.position[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
+    assert 'not answering' not in rig.log()
+
+
+@pytest.mark.timeout(60)
+def test_longer_silence_stops_pings_and_resumes_on_the_open_port(silence_rig):
+    """Silent past the tolerance: m 0 0, ERROR in diagnostics; back without a reconnect."""
+    rig = silence_rig
+    assert stopped(rig)
+    assert wait_until(lambda: rig.diag_value('reconnects') is not None, 3.0)
+    reconnects = rig.diag_value('reconnects')
+    ridden_out = int(rig.diag_value('silences_ridden_out'))
+    on, off = drive_through_silence(rig, 3.0, 3.0, 0.5, 1.6, 1.0)
+    commands = rig.dev.motor_commands()
+    # stopped during the silence, within the tolerance plus a reply timeout or two
+    stop_t = next(t for t, left, right in commands if t > on and (left, right) == (0, 0))
+    assert 0.3 <= stop_t - on < 0.6, rig.log()
+    # ... and driving again with the commands after the board answered
+    assert any(t > off and (left, right) == (m_args(3.0),) * 2
+               for t, left, right in commands), rig.log()
+    levels = [(st.level, st.message, {kv.key: kv.value for kv in st.values}.get('state'))
+              for st in bridge_statuses(rig, on + 0.5)]
+    assert any(level == DiagnosticStatus.ERROR and 'not answering' in message
+               and state == 'silent' for level, message, state in levels), levels
+    assert stopped(rig)
+    assert wait_until(lambda: rig.diag_value('silences_ridden_out') == str(ridden_out + 1),
+                      3.0), rig.log()
+    assert rig.diag_value('reconnects') == reconnects      # the port was not reopened
+    assert rig.diag_value('state') == 'ready'
+    time.sleep(0.3)
+    with rig.dev.lock:
+        counts = rig.dev.board.encoder_counts
+    last = rig.states.last()
+    for i in (0, 1):
+        assert last.position[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
+    assert 'answers again after' in rig.log()
+    assert rig.node.poll() is None
+
+
 @pytest.mark.timeout(60)
 def test_port_loss_and_silent_board_are_survived(tmp_path):
     """The port vanishing, then the board going silent: stop publishing, resume after."""
-    rig = Rig(str(tmp_path), cmd_vel_stamped=True)
+    rig = Rig(str(tmp_path), cmd_vel_stamped=True, silence_tolerance=0.2, silent_timeout=0.3)
     try:
         # TwistStamped on cmd_vel when cmd_vel_stamped
         msg = TwistStamped()

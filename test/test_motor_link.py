@@ -249,22 +249,98 @@ def test_partial_reply_fails_soon_and_is_not_silence():
     assert link.step(0.07, b'12 34\r\n')[1][0].value == (12, 34)
 
 
-def test_silent_board_is_lost_after_max_silent_requests():
-    """Only requests without a byte of reply count towards a lost board."""
-    link = ready_link(max_silent=3, max_retries=0)
+def test_silent_board_is_stopped_and_pinged_after_max_silent_requests():
+    """Only requests without a byte of reply count; then a stop and pings on the open port."""
+    link = ready_link(max_silent=3, max_retries=0, silent_timeout_s=1.0)
     t = 0.02
     kinds = []
-    for _ in range(4):
+    for _ in range(3):
+        link.request_encoders()
+        link.command_speeds(5.0, 5.0)
+        link.step(t)
+        t += 0.06
+        out, events = link.step(t)
+        kinds += [e.kind for e in events]
+    assert kinds == ['timeout', 'timeout', 'timeout', 'silent']
+    assert link.silent and not link.ready and not link.lost
+    assert link.silent_since_s == pytest.approx(t)
+    # what went out right at the silence: m 0 0 (a board that listens halts), not the
+    # queued speeds
+    assert out == b'm 0 0\r'
+    link.request_encoders()
+    link.command_speeds(5.0, 5.0)
+    sent = []
+    while t < 0.9:
+        t += 0.01
+        out, events = link.step(t)
+        assert [e.kind for e in events] in ([], ['timeout'])
+        if out:
+            sent.append(out)
+    # only pings, one per reply_timeout, never the queued speeds or encoder read
+    assert set(sent) == {b'b\r'} and 12 <= len(sent) <= 17
+    assert link.silent and not link.lost
+
+
+def test_silent_board_answering_again_is_ready_at_once():
+    """The first answered ping ends the silence: ready again, no start-up delay."""
+    link = ready_link(max_silent=2, max_retries=0)
+    t = 0.02
+    for _ in range(2):
         link.request_encoders()
         link.step(t)
         t += 0.06
-        kinds += [e.kind for e in link.step(t)[1]]
-    assert kinds == ['timeout', 'timeout', 'timeout', 'lost']
-    assert link.lost and not link.ready
+        link.step(t)
+    assert link.silent
+    link.step(t)                                  # the stop
+    t += 0.06
+    out, _ = link.step(t)                         # its timeout, then a ping
+    assert out == b'b\r'
+    _, events = link.step(t + 0.003, b'57600\r\n')
+    assert [e.kind for e in events] == ['ready'] and events[0].value == 57600
+    assert link.ready and not link.silent and link.silent_since_s is None
+    link.request_encoders()
+    assert link.step(t + 0.004)[0] == b'e\r'
+    # a new silence counts from zero again
+    assert link.stats.consecutive_timeouts == 0
+
+
+def test_silent_board_is_lost_after_silent_timeout():
+    """Still no byte silent_timeout after the silence began: lost as silent, then quiet."""
+    link = ready_link(max_silent=3, max_retries=0, silent_timeout_s=0.5)
+    t = 0.02
+    for _ in range(3):
+        link.request_encoders()
+        link.step(t)
+        t += 0.06
+        link.step(t)
+    silent_s = link.silent_since_s
+    lost = []
+    while not lost:
+        t += 0.01
+        lost = [e for e in link.step(t)[1] if e.kind == 'lost']
+    assert lost[0].value == LOST_SILENT
+    assert t - silent_s == pytest.approx(0.5, abs=0.011)
+    assert link.lost and not link.silent and not link.ready
     link.request_encoders()
     assert link.step(t + 1.0) == (b'', [])       # nothing more until the port reopens
     link.on_port_opened(t + 1.0)
-    assert not link.lost
+    assert not link.lost and not link.silent
+
+
+def test_silent_board_answering_only_garbage_is_lost_as_garbled():
+    """Bytes but no intelligible ping reply while silent: lost as garbled at the timeout."""
+    link = ready_link(max_silent=1, max_retries=0, silent_timeout_s=0.3)
+    link.request_encoders()
+    link.step(0.02)
+    link.step(0.08)
+    assert link.silent
+    t = 0.08
+    lost = []
+    while not lost and t < 1.0:
+        t += 0.01
+        out, events = link.step(t, b'\x9a\x07\r\n' if link.busy else b'')
+        lost = [e for e in events if e.kind == 'lost']
+    assert lost and lost[0].value == LOST_GARBLED
 
 
 def test_damaged_replies_between_timeouts_keep_the_board():
@@ -294,17 +370,44 @@ def test_board_answering_only_garbage_is_lost_eventually():
     assert bench.link.stats.consecutive_failures == 10 and bench.link.stats.timeouts == 0
 
 
-def test_no_reply_board_is_lost_as_silent():
-    """A board that executes but never answers is lost as silent after three requests."""
-    bench = Bench()
+def test_no_reply_board_is_stopped_then_lost_as_silent():
+    """A board that executes but never answers: stopped after three requests, lost later."""
+    bench = Bench(silent_timeout_s=0.5)
     bench.run(0.15)
+    bench.link.command_speeds(5.0, 5.0)
+    bench.run(0.01)
+    assert bench.board.target_counts_per_frame != (0, 0)
     bench.board.no_reply = True
     for _ in range(6):
+        bench.link.command_speeds(5.0, 5.0)
         bench.link.request_encoders()
         bench.run(1 / 30)
+    (silent,) = bench.kinds('silent')
+    assert len([e for e in bench.kinds('timeout') if e.t_s <= silent.t_s]) == 3
+    # the stop reached the board although it answers nothing
+    assert bench.board.target_counts_per_frame == (0, 0)
+    assert bench.kinds('lost') == []
+    bench.run(0.5)
     (lost,) = bench.kinds('lost')
-    assert lost.value == LOST_SILENT
-    assert len(bench.kinds('timeout')) == 3 and bench.kinds('error') == []
+    assert lost.value == LOST_SILENT and bench.kinds('error') == []
+
+
+def test_short_silence_is_ridden_out():
+    """0.3 s without replies, max_silent 5 x 0.1 s: no silence, no stop, encoders resume."""
+    bench = Bench(reply_timeout_s=0.1, max_silent=5)
+    bench.run(0.15)
+    bench.board.no_reply = True
+    for step in range(30):
+        if step == 9:                      # 0.3 s of silence
+            bench.board.no_reply = False
+        bench.link.command_speeds(5.0, 5.0)
+        bench.link.request_encoders()
+        bench.run(1 / 30)
+    assert bench.kinds('silent') == [] and bench.kinds('lost') == []
+    # up to 4: the request on the wire when the silence ends got no reply either
+    assert 1 <= len(bench.kinds('timeout')) <= 4
+    assert bench.board.target_counts_per_frame != (0, 0)
+    assert bench.kinds('encoders')[-1].t_s > bench.t - 0.1
 
 
 def test_closed_link_sends_nothing():

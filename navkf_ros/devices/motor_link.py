@@ -7,8 +7,9 @@ board emulator byte for byte without a serial port or ROS:
 - :class:`MotorBoardLink`: the request/reply state machine over any
   :class:`~navkf_ros.devices.motor_board.MotorBoardProtocol`. One request on the wire at a
   time, a reply timeout, a start-up handshake, coalescing of repeated requests, a retry
-  of a request whose reply came back damaged, counters, and the decision that the board
-  is lost. ``step(t_s, received) -> (bytes_to_write, events)``; the node moves the bytes.
+  of a request whose reply came back damaged, counters, a re-handshake on the open port
+  when the board stops answering, and the decision that the board is lost.
+  ``step(t_s, received) -> (bytes_to_write, events)``; the node moves the bytes.
 - :class:`WheelEncoderTracker`: raw counters to wheel angles and speeds (32-bit wrap,
   readings no wheel could produce rejected, continuity across reconnects).
 - :class:`WheelSpeedLimiter`: clamp to the maximum wheel speed and ramp at the maximum
@@ -18,6 +19,11 @@ A damaged reply is not a silent board. Line noise garbles replies (with 1 % of t
 flipped, about one encoder reply in seven), but any byte that comes back proves the board
 is there: such a request is counted as an error and retried, and only requests that get
 no byte at all (or a long run of replies of which none is intelligible) lose the board.
+
+A short silence is not a lost board either. A board that stops answering is first stopped
+and pinged on the port that is still open (a glitch on the line, a busy board), and only
+declared lost when it stays silent for ``silent_timeout_s``: reopening an Arduino's port
+resets it, which loses its counts and takes seconds.
 """
 
 from __future__ import annotations
@@ -52,7 +58,9 @@ class LinkEvent:
     damaged, partial or refused reply; ``request`` is None for a reply nobody asked for;
     ``retrying`` tells whether the request was queued again), ``'lost'`` (the board counts
     as lost: ``value`` is :data:`LOST_SILENT` or :data:`LOST_GARBLED`; the link sends
-    nothing more until :meth:`MotorBoardLink.on_port_opened`). ``t_s`` is when the reply
+    nothing more until :meth:`MotorBoardLink.on_port_opened`), ``'silent'`` (``max_silent``
+    requests in a row got no byte: the link sends a stop and pings the board on the open
+    port; the next ``'ready'`` ends it). ``t_s`` is when the reply
     arrived (or the timeout fired), ``rtt_s`` the request's round-trip time when there was
     a reply.
     """
@@ -129,21 +137,29 @@ class MotorBoardLink:
     (its line end was damaged on the wire) fails then, as a partial reply, rather than at
     the reply timeout.
 
-    Once ready, the board is lost (a ``'lost'`` event) after ``max_silent`` requests in a
-    row got no byte at all, or after ``max_bad_replies`` requests in a row got no good
-    reply (the board talks, but nothing it says parses: wrong baud rate, a broken line).
+    Once ready, after ``max_silent`` requests in a row got no byte at all the board is
+    silent (a ``'silent'`` event): the queue is dropped, one stop goes out (a board that
+    still listens halts) and then pings, every ``reply_timeout_s``, on the open port. The
+    first answered ping makes it ready again (a ``'ready'`` event, with no start-up delay:
+    the port was not reopened). A board still silent ``silent_timeout_s`` after it went
+    silent is lost (a ``'lost'`` event, :data:`LOST_SILENT`, or :data:`LOST_GARBLED` when
+    bytes came but no answered ping). A ready board is lost at once after
+    ``max_bad_replies`` requests in a row got no good reply (the board talks, but nothing
+    it says parses: wrong baud rate, a broken line).
     """
 
     def __init__(self, protocol: MotorBoardProtocol, reply_timeout_s: float = 0.1,
                  startup_delay_s: float = 2.0, max_silent: int = 3,
                  max_bad_replies: int = 20, max_retries: int = 2,
-                 partial_timeout_s: float = 0.03) -> None:
+                 partial_timeout_s: float = 0.03, silent_timeout_s: float = 1.0) -> None:
         if not (math.isfinite(reply_timeout_s) and reply_timeout_s > 0.0):
             raise ValueError(f'reply_timeout must be positive, got {reply_timeout_s!r}')
         if not (math.isfinite(partial_timeout_s) and partial_timeout_s > 0.0):
             raise ValueError(f'partial_timeout must be positive, got {partial_timeout_s!r}')
         if not (math.isfinite(startup_delay_s) and startup_delay_s >= 0.0):
             raise ValueError(f'startup_delay must be >= 0, got {startup_delay_s!r}')
+        if not (math.isfinite(silent_timeout_s) and silent_timeout_s > 0.0):
+            raise ValueError(f'silent_timeout must be positive, got {silent_timeout_s!r}')
         for name, value, least in (('max_silent', max_silent, 1),
                                    ('max_bad_replies', max_bad_replies, 1),
                                    ('max_retries', max_retries, 0)):
@@ -156,6 +172,7 @@ class MotorBoardLink:
         self.max_bad_replies = max_bad_replies
         self.max_retries = max_retries
         self.partial_timeout_s = float(partial_timeout_s)
+        self.silent_timeout_s = float(silent_timeout_s)
         self.stats = LinkStats()
         self._framer = protocol.new_framer()
         # name -> (bytes, attempt)
@@ -165,6 +182,10 @@ class MotorBoardLink:
         self._ready = False
         self._lost = False
         self._opened_s: Optional[float] = None
+        # since when the board is silent (re-handshaking on the open port), else None
+        self._silent_s: Optional[float] = None
+        self._got_bytes_silent = False
+        self._stop_first = False
 
     # -- state ---------------------------------------------------------------------
 
@@ -176,6 +197,7 @@ class MotorBoardLink:
         self._ready = False
         self._lost = False
         self._opened_s = t_s
+        self._end_silence()
         self.stats.consecutive_failures = 0
         self.stats.consecutive_timeouts = 0
 
@@ -187,6 +209,12 @@ class MotorBoardLink:
         self._ready = False
         self._lost = False
         self._opened_s = None
+        self._end_silence()
+
+    def _end_silence(self) -> None:
+        self._silent_s = None
+        self._got_bytes_silent = False
+        self._stop_first = False
 
     @property
     def is_open(self) -> bool:
@@ -197,6 +225,16 @@ class MotorBoardLink:
     def ready(self) -> bool:
         """Tell whether the board answered the handshake and is not lost since."""
         return self._ready and not self._lost
+
+    @property
+    def silent(self) -> bool:
+        """Tell whether the board stopped answering and is pinged on the open port."""
+        return self._silent_s is not None and not self._lost
+
+    @property
+    def silent_since_s(self) -> Optional[float]:
+        """When the board went silent (None unless :attr:`silent`)."""
+        return self._silent_s if self.silent else None
 
     @property
     def lost(self) -> bool:
@@ -243,6 +281,8 @@ class MotorBoardLink:
         if self._opened_s is None or self._lost:
             return b'', events
         if received:
+            if self._silent_s is not None:
+                self._got_bytes_silent = True
             if self._in_flight is not None:
                 self._in_flight.got_bytes = True
                 self._in_flight.last_byte_s = t_s
@@ -274,12 +314,23 @@ class MotorBoardLink:
                 events.append(LinkEvent('timeout', flight.name, t_s))
         if self._ready:
             if self.stats.consecutive_timeouts >= self.max_silent:
-                self._lose(LOST_SILENT, t_s, events)
+                self._go_silent(t_s, events)
             elif self.stats.consecutive_failures >= self.max_bad_replies:
                 self._lose(LOST_GARBLED, t_s, events)
+        elif self._silent_s is not None and t_s - self._silent_s >= self.silent_timeout_s:
+            self._lose(LOST_GARBLED if self._got_bytes_silent else LOST_SILENT, t_s, events)
         if self._lost or self._in_flight is not None:
             return b'', events
         return self._send_next(t_s), events
+
+    def _go_silent(self, t_s: float, events: List[LinkEvent]) -> None:
+        """Stop trusting the board: a stop, then pings on the open port until it answers."""
+        self._ready = False
+        self._silent_s = t_s
+        self._got_bytes_silent = False
+        self._stop_first = True
+        self._queue.clear()
+        events.append(LinkEvent('silent', None, t_s))
 
     def _lose(self, why: str, t_s: float, events: List[LinkEvent]) -> None:
         self._lost = True
@@ -291,7 +342,12 @@ class MotorBoardLink:
         if not self._ready:
             if t_s - self._opened_s < self.startup_delay_s:
                 return b''
-            name, data, attempt = PING, self.protocol.encode_ping(), 0
+            if self._stop_first:
+                # a board that still listens (only its replies are lost) halts
+                self._stop_first = False
+                name, data, attempt = MOTOR, self.protocol.encode_stop(), 0
+            else:
+                name, data, attempt = PING, self.protocol.encode_ping(), 0
         elif self._queue:
             name, (data, attempt) = self._queue.popitem(last=False)
         else:
@@ -364,6 +420,7 @@ class MotorBoardLink:
         stats.last_reply_s = t_s
         if name == PING and not self._ready:
             self._ready = True
+            self._end_silence()
             events.append(LinkEvent('ready', name, t_s, value=value, rtt_s=rtt_s))
         elif name == READ_ENCODERS:
             events.append(LinkEvent('encoders', name, t_s, value=value, rtt_s=rtt_s))

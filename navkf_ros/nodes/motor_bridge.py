@@ -12,8 +12,13 @@ The board logic (transactions, timeouts, counter wrap, limits) is pure code in
 :mod:`navkf_ros.devices.motor_link`; the protocol codec in
 :mod:`navkf_ros.devices.motor_board`. This node owns the serial port, the timers, the
 ROS messages and the decisions: stop on command timeout, bad input, faults and shutdown;
-reconnect with backoff when the port fails or the board stops answering. A damaged reply
-is not a silent board: it is counted and the request retried. After a reconnect the wheel
+reconnect with backoff when the port fails or the board is lost. A damaged reply is not a
+silent board: it is counted and the request retried. A board silent for up to
+``silence_tolerance`` is a glitch: commands keep going out and nothing else happens. A
+board silent for longer is stopped and pinged on the open port (diagnostics ERROR); when
+it answers again it is used again at once (its counts went on); only after another
+``silent_timeout`` without an answer is it lost: the port is closed and reopened with
+backoff (which resets an Arduino and takes ``startup_delay``). After a reconnect the wheel
 angles keep the motion of the break when the board's counts went on, and carry on from
 the last values (the break's motion lost, and logged) when the board reset them.
 """
@@ -42,8 +47,6 @@ from std_msgs.msg import Float64MultiArray
 
 #: period of the serial I/O timer: how often received bytes are looked at [s]
 IO_PERIOD_S = 0.005
-#: requests in a row without a byte of reply after which the board counts as lost
-MAX_SILENT_REQUESTS = 3
 #: requests in a row without one good reply (only damaged ones) after which it is lost
 MAX_BAD_REPLIES = 20
 #: reconnect backoff: first wait, factor, longest wait [s]
@@ -94,9 +97,23 @@ def parameter_specs():
                   min_value=0.0, max_value=30.0),
         ParamSpec('reply_timeout', 0.1, 'Longest wait for one reply', 's',
                   min_value=0.0, max_value=5.0, exclusive_min=True),
+        ParamSpec('silence_tolerance', 0.5,
+                  'A board silent this long (no byte of reply, rounded up to whole '
+                  'reply_timeouts) is stopped and pinged on the open port; shorter '
+                  'silences are ridden out with the commands going on', 's',
+                  min_value=0.0, max_value=10.0, exclusive_min=True),
+        ParamSpec('silent_timeout', 1.0,
+                  'A stopped silent board still not answering after this long is lost: '
+                  'the port is closed and reopened', 's',
+                  min_value=0.0, max_value=60.0, exclusive_min=True),
         ParamSpec('cmd_vel_stamped', False,
                   'cmd_vel is geometry_msgs/TwistStamped instead of Twist'),
     ]
+
+
+def silent_requests(silence_tolerance_s: float, reply_timeout_s: float) -> int:
+    """Return how many requests in a row without a byte of reply span the tolerance."""
+    return max(1, math.ceil(silence_tolerance_s / reply_timeout_s - 1e-9))
 
 
 class MotorBridge(Node):
@@ -120,9 +137,11 @@ class MotorBridge(Node):
                 f"parameter 'wheel_speed_limit' {p['wheel_speed_limit']} rad/s must exceed "
                 f"max_wheel_speed {p['max_wheel_speed']} rad/s, or good encoder readings "
                 'are dropped')
+        self.max_silent = silent_requests(p['silence_tolerance'], p['reply_timeout'])
         self.link = MotorBoardLink(self.protocol, p['reply_timeout'], p['startup_delay'],
-                                   max_silent=MAX_SILENT_REQUESTS,
-                                   max_bad_replies=MAX_BAD_REPLIES)
+                                   max_silent=self.max_silent,
+                                   max_bad_replies=MAX_BAD_REPLIES,
+                                   silent_timeout_s=p['silent_timeout'])
         self.tracker = WheelEncoderTracker(self.protocol, p['wheel_speed_limit'])
         self.limiter = WheelSpeedLimiter(p['max_wheel_speed'], p['max_wheel_accel'])
         self.joint_names = [p['left_wheel_joint'], p['right_wheel_joint']]
@@ -133,13 +152,15 @@ class MotorBridge(Node):
         self._opened_s = 0.0
         self._problem = 'port not opened yet'
         self._ever_ready = False
+        self._silent_since: Optional[float] = None
         self._target = (0.0, 0.0)
         self._last_command_s: Optional[float] = None
         self._timed_out = True
         self._last_control_s: Optional[float] = None
         self._commanded = (0.0, 0.0)
         self._measured = (math.nan, math.nan)
-        self.counters = {'reconnects': 0, 'port_failures': 0, 'silent_board': 0,
+        self.counters = {'reconnects': 0, 'silences_ridden_out': 0, 'port_failures': 0,
+                         'silent_board': 0,
                          'garbled_board': 0, 'rejected_commands': 0, 'command_timeouts': 0,
                          'poll_overruns': 0, 'joint_states_published': 0}
         self._diag_last = (0, 0, 0)
@@ -289,6 +310,7 @@ class MotorBridge(Node):
 
     def _close_port(self, send_stop: bool) -> None:
         port, self._serial = self._serial, None
+        self._silent_since = None
         self.link.on_port_closed()
         self.limiter.reset()
         self._commanded = (0.0, 0.0)
@@ -318,6 +340,7 @@ class MotorBridge(Node):
     def _check_health(self, now: float) -> None:
         # a board lost once ready is the link's 'lost' event; here only the handshake
         if self._serial is not None and not self.link.ready and not self.link.lost \
+                and not self.link.silent \
                 and now - self._opened_s > self.params['startup_delay'] + HANDSHAKE_GRACE_S:
             self.counters['silent_board'] += 1
             self._lost(f"no answer to the handshake on {self.params['port']}",
@@ -326,8 +349,13 @@ class MotorBridge(Node):
     def _on_lost(self, why: str) -> None:
         if why == LOST_SILENT:
             self.counters['silent_board'] += 1
-            problem = (f'board stopped answering ({MAX_SILENT_REQUESTS} requests in a row '
-                       'without a byte of reply)')
+            problem = ('board stopped answering (no byte of reply for '
+                       f"{self.params['silence_tolerance'] + self.params['silent_timeout']:g}"
+                       ' s, on the open port)')
+        elif self._silent_since is not None:
+            self.counters['garbled_board'] += 1
+            problem = ('board stopped answering: no intelligible reply to a ping for '
+                       f"{self.params['silent_timeout']:g} s (baud rate? line noise?)")
         else:
             self.counters['garbled_board'] += 1
             problem = (f'board answers, but not one of {MAX_BAD_REPLIES} replies in a row '
@@ -341,18 +369,27 @@ class MotorBridge(Node):
                 self.get_logger().warning(
                     f'board reports {event.value} baud, parameter baud is '
                     f"{self.params['baud']}")
-            if self._ever_ready:
-                self.counters['reconnects'] += 1
+            if self._silent_since is not None:
+                self.counters['silences_ridden_out'] += 1
+                self.get_logger().info(
+                    f'motor board answers again after {event.t_s - self._silent_since:.2f} s '
+                    'of silence (port kept open)')
+            else:
+                if self._ever_ready:
+                    self.counters['reconnects'] += 1
+                self.get_logger().info(f"motor board ready on {self.params['port']}")
+            self._silent_since = None
             self._ever_ready = True
             self._backoff_s = BACKOFF_FIRST_S
             self._problem = ''
-            self.get_logger().info(f"motor board ready on {self.params['port']}")
             # the next reading decides whether the board's counts went on
             self.tracker.reconnected(event.t_s)
             # whatever the board did before, it starts from a stop
             self._stop_now()
         elif event.kind == 'encoders':
             self._on_encoders(event, stamp)
+        elif event.kind == 'silent':
+            self._on_silent(event.t_s)
         elif event.kind == 'lost':
             self._on_lost(event.value)
         elif event.kind == 'timeout':
@@ -361,6 +398,16 @@ class MotorBridge(Node):
                                       throttle_duration_sec=2.0)
         elif event.kind == 'error':
             self._on_error(event)
+
+    def _on_silent(self, t_s: float) -> None:
+        # the link sends m 0 0 and pings; nothing is commanded until it answers
+        self._silent_since = t_s
+        self._problem = (f'board not answering ({self.max_silent} requests in a row without '
+                         'a byte of reply): motors stopped, pinging it on the open port')
+        self.get_logger().error(self._problem)
+        self.limiter.reset()
+        self._commanded = (0.0, 0.0)
+        self._measured = (math.nan, math.nan)
 
     def _on_encoders(self, event: LinkEvent, stamp) -> None:
         left_raw, right_raw = event.value
@@ -427,6 +474,8 @@ class MotorBridge(Node):
         self._diag_last = failures
         if self._serial is None:
             level, message = ERROR, f'disconnected: {self._problem}'
+        elif self.link.silent:
+            level, message = ERROR, self._problem
         elif not self.link.ready:
             level, message = ERROR, 'port open, waiting for the board to answer'
         elif new_failures:
@@ -437,7 +486,7 @@ class MotorBridge(Node):
                else time.monotonic() - self._last_command_s)
         values = {
             'port': self.params['port'],
-            'state': ('ready' if self.link.ready else
+            'state': ('ready' if self.link.ready else 'silent' if self.link.silent else
                       'connecting' if self._serial is not None else 'disconnected'),
             'round_trip_last_ms': stats.last_rtt_s * 1e3,
             'round_trip_mean_ms': stats.mean_rtt_s * 1e3,
