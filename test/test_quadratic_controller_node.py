@@ -253,6 +253,26 @@ def test_stale_odometry_stops_the_wheels_then_resumes(ros, rig):
 
 
 @pytest.mark.timeout(60)
+def test_goal_outlives_an_outage_longer_than_its_time_budget(ros, rig):
+    """Odometry gone for longer than the goal's whole time budget: held, then reached."""
+    goal = Pose2D(0.3, 0.0, 0.0)
+    rig.send(goal_msg(*goal))
+    goal_id = rig.executing()
+    assert goal_id is not None and rig.moving()
+    rig.robot.stop_odometry()
+    # the budget: 3 x the minimum time (about 1.3 s here) + 10 s
+    time.sleep(15.0)
+    assert rig.status.last().status == GoalStatus.STATUS_EXECUTING, rig.proc.output()
+    assert list(rig.robot.commands.last().data) == [0.0, 0.0]
+    rig.robot.resume_odometry()
+    assert rig.outcome(goal_id, GoalStatus.STATUS_SUCCEEDED, 20.0) is not None, \
+        rig.proc.output()
+    pose = rig.robot.pose
+    assert math.hypot(pose.x - goal.x, pose.y - goal.y) < 0.02
+    assert 'goal resumed' in rig.proc.output()
+
+
+@pytest.mark.timeout(60)
 def test_bad_goals_are_rejected_with_a_warning(ros, rig):
     """NaN, a zero quaternion and an unknown frame are refused; a good goal still works."""
     rig.send(goal_msg(math.nan, 0.0, 0.0))

@@ -17,7 +17,9 @@ of the paper's 3.1, with a velocity profile, goal tolerances and a final rotate-
   ``control_rate`` while a goal is active, ``cmd_vel`` (geometry_msgs/Twist) alongside when
   ``publish_cmd_vel``; zeros when the odometry is older than ``odom_timeout``, and for a
   few periods after a goal ended (reached, cancelled, aborted); nothing while idle, so
-  teleoperation through ``cmd_vel`` is not fought.
+  teleoperation through ``cmd_vel`` is not fought. While the odometry is stale the goal
+  is held (not aborted): it resumes from rest when odometry returns, and the outage does
+  not count against its time budget.
 * ``~/reference_path`` (nav_msgs/Path, latched), ``~/goal_status`` (action_msgs/GoalStatus,
   latched; each goal has a UUID in goal_info), ``/diagnostics``.
 * service ``~/cancel`` (std_srvs/Trigger).
@@ -359,12 +361,14 @@ class QuadraticController(Node):
                 self.get_logger().warning(
                     'odometry is older than odom_timeout: wheels stopped'
                     if self._odom_rx_ns is not None else 'no odometry yet: waiting')
-            self._tracker.reset_motion()
+            # the goal waits (its time budget paused) with the wheels at zero
+            self._tracker.hold(now_ns * 1e-9)
             self._send(0.0, 0.0)
             return
         if self._stale:
             self._stale = False
-            self.get_logger().info('odometry is back')
+            held = self._tracker.held
+            self.get_logger().info('odometry is back' + (': goal resumed' if held else ''))
         pose, twist = self._odom
         t_s = now_ns * 1e-9
         if not goal.started and not self._start(goal, pose, t_s):
@@ -420,6 +424,7 @@ class QuadraticController(Node):
         values = {'goal': self._goal.id_text if self._goal else '',
                   'status': tracker.status.value, 'phase': tracker.phase.value,
                   'odom_age_s': age, 'replans': tracker.replans,
+                  'held_s': tracker.held_s,
                   'minimum_time_s': tracker.minimum_time_s}
         debug = tracker.debug
         if debug is not None:

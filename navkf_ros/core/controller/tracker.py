@@ -23,7 +23,8 @@ node and by the ``navkf_bench tracking`` benchmark:
 A robot that ends up at the end of the path without having reached the goal position
 (pushed off, or stopped beside it) gets a new path from where it is, up to
 ``max_replans`` times; a goal not reached within ``time_budget_factor`` times its minimum
-time plus ``time_budget_margin_s`` is ABORTED.
+time plus ``time_budget_margin_s`` is ABORTED. Time the goal spent on :meth:`PathTracker.hold`
+(the caller stopped the wheels: odometry stale) is not counted against that budget.
 """
 
 from __future__ import annotations
@@ -200,6 +201,8 @@ class PathTracker:
         self._s_target = 0.0
         self._a_prev = 0.0
         self._replans = 0
+        self._held_since: Optional[float] = None
+        self._held_s = 0.0
 
     # --- goals -------------------------------------------------------------------------
 
@@ -234,6 +237,32 @@ class PathTracker:
     def reset_motion(self) -> None:
         """Restart the rate limiter from rest (the wheels were stopped from outside)."""
         self._profile.reset(0.0, 0.0)
+
+    def hold(self, t_s: float) -> Tuple[float, float]:
+        """
+        Pause the executing goal at ``t_s``: the wheels are stopped from outside.
+
+        For as long as the caller holds instead of calling :meth:`compute` (the pose is
+        not known: odometry stale), the rate limiter rests and the time does not count
+        against the goal's time budget; the next :meth:`compute` resumes from rest.
+        Returns the command, ``(0, 0)``.
+        """
+        if not math.isfinite(t_s):
+            raise ValueError(f'time must be finite, got {t_s}')
+        self._profile.reset(0.0, 0.0)
+        if self._status is TrackerStatus.EXECUTING and self._held_since is None:
+            self._held_since = t_s
+        return 0.0, 0.0
+
+    @property
+    def held(self) -> bool:
+        """Tell whether the executing goal is on :meth:`hold`."""
+        return self._held_since is not None
+
+    @property
+    def held_s(self) -> float:
+        """Time the current goal spent on :meth:`hold` so far (not in its budget) [s]."""
+        return self._held_s
 
     # --- state -------------------------------------------------------------------------
 
@@ -299,16 +328,24 @@ class PathTracker:
         if self._status is not TrackerStatus.EXECUTING or self._path is None:
             return 0.0, 0.0
         cfg = self.config
+        if self._held_since is not None:
+            # resume after a hold: the outage is not the goal's time, and it restarts
+            # from rest (the profile was reset by hold)
+            self._held_s += max(0.0, t_s - self._held_since)
+            self._held_since = None
+            self._t_prev = None
         dt = cfg.nominal_dt_s if self._t_prev is None else \
             min(cfg.max_dt_s, max(0.0, t_s - self._t_prev))
         self._t_prev = t_s
         if self._init_motion:
             self._profile.reset(*twist)
             self._init_motion = False
-        if t_s - self._t_start > cfg.time_budget_factor * self._t_min + cfg.time_budget_margin_s:
+        elapsed_s = t_s - self._t_start - self._held_s
+        if elapsed_s > cfg.time_budget_factor * self._t_min + cfg.time_budget_margin_s:
+            held = f', {self._held_s:.1f} s on hold not counted' if self._held_s > 0.0 else ''
             self._finish(TrackerStatus.ABORTED,
-                         f'goal not reached in {t_s - self._t_start:.1f} s '
-                         f'(minimum {self._t_min:.1f} s)')
+                         f'goal not reached in {elapsed_s:.1f} s '
+                         f'(minimum {self._t_min:.1f} s{held})')
             return 0.0, 0.0
 
         cmd = (0.0, 0.0)
@@ -400,6 +437,8 @@ class PathTracker:
         self._init_motion = self._status is not TrackerStatus.EXECUTING
         self._set_path(path)
         self._replans = 0
+        self._held_since = None
+        self._held_s = 0.0
         self._t_start = t_s
         self._t_prev = None
         self._t_min = path_minimum_time_s(path, pose, self.config.limits)
@@ -415,6 +454,7 @@ class PathTracker:
         self._phase = Phase.ROTATE_TO_HEADING if path.is_point else Phase.TRACK
 
     def _finish(self, status: TrackerStatus, reason: str) -> None:
+        self._held_since = None
         self._status = status
         self._reason = reason
         self._phase = Phase.DONE
