@@ -65,13 +65,14 @@ ekf_node:
     slip_variance: 1.0e-8        # [m^2/m] wheel slip variance per metre rolled
     radius_scale_std: 0.003      # mean wheel radius uncertainty (relative)
     wheel_diameter_ratio_std: 0.005  # prior of UMBmark E_d - 1
-    wheelbase_scale_std: 0.02    # prior of UMBmark E_b - 1 (about 0.002 after UMBmark)
+    wheelbase_scale_std: 0.02    # prior of the wheelbase/radius error (0.0005 after a spin test)
     gyro_noise_density: 8.727e-5 # [rad/sqrt(s)] 0.05 deg/s per 100 Hz sample
     gyro_bias_std: 8.727e-3      # [rad/s] prior of the gyro bias (0.5 deg/s)
     gyro_bias_walk: 2.424e-6     # [rad/s/sqrt(s)] bias random walk (3 x 10 deg/h/sqrt(h))
     gyro_scale_std: 0.005        # prior of the gyro scale factor error (0.5 %)
     zupt_hold: 0.5               # [s] wheels still this long: zero-velocity update
     compare_window: 0.25         # [s] EKF encoder-vs-gyro comparison window
+    compare_window_max: 5.0      # [s] ... held open through a turn or a stop, at most this
     gate_chi2: 10.83             # Mahalanobis gate (chi-square 1 dof, 0.1 %)
     gyrodometry_threshold: 0.05  # [rad/s] Borenstein-Feng switching threshold
     kf_max_accel: 0.5            # [m/s^2] paper KF: a_max in G

@@ -5,8 +5,9 @@ import os
 from navkf_ros.bench import cli
 from navkf_ros.bench.filter_cost import measure
 from navkf_ros.bench.table2 import (
-    check_targets, ErrorModel, format_tables, run_benchmark, SCENARIOS, simulate_run,
-    summarise)
+    calibrate, check_targets, ErrorModel, format_tables, run_benchmark, SCENARIOS,
+    simulate_run, spin_test, SPIN_WHEELBASE_STD, summarise)
+from navkf_ros.core.simulator import OdometryErrorModel, RobotGeometry
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -15,9 +16,11 @@ HARSH_YAML = os.path.join(REPO, 'params', 'error_model_harsh.yaml')
 
 
 def positions(yaml_path, runs=4, seed=1):
-    """Mean final position error [cm] per scenario and column."""
+    """Mean final position error [cm] per scenario and column, spin-calibrated as the CLI."""
     model = ErrorModel.load(yaml_path)
-    summary = summarise(run_benchmark(runs, seed, model, model.estimator_config()))
+    config, spin = calibrate(model, model.estimator_config(), seed)
+    summary = summarise(run_benchmark(runs, seed, model, config,
+                                      separation_m=spin.separation_m))
     return {key: {c: v[0] for c, v in t['position_cm'].items()} for key, t in summary.items()}
 
 
@@ -37,8 +40,8 @@ def test_ranking_under_the_default_model():
         assert p['ekf'] <= 0.2 * p['gyrodometry'], key
         assert p['ekf'] <= 1.1 * p['gyro'], key
         assert p['perfect'] < p['gyro'] * 1.01, key
-    for key in ('sim1', 'exp3m'):
-        assert pos[key]['ekf'] <= 1.2 * pos[key]['perfect'], key
+        # The spin-calibrated wheelbase tells the gyro's scale: near the floor everywhere.
+        assert p['ekf'] <= 1.2 * p['perfect'], key
 
 
 @pytest.mark.timeout(120)
@@ -50,9 +53,47 @@ def test_ranking_under_the_harsh_model():
         assert p['ekf'] <= 0.2 * p['gyro'], key
         assert p['ekf'] <= 1.1 * p['kf'], key
         assert p['ekf'] <= 1.1 * p['gyrodometry'], key
-    for key in ('sim1', 'exp3m'):
-        assert pos[key]['ekf'] <= 0.5 * pos[key]['kf'], key
-        assert pos[key]['ekf'] <= 1.5 * pos[key]['perfect'], key
+        assert p['ekf'] <= 0.5 * p['kf'], key
+        # A 2 % scale error learned in one 45 deg turn; the bias from 30 s standing.
+        assert p['ekf'] <= 1.3 * p['perfect'], key
+
+
+def test_spin_test_finds_the_wheelbase_the_encoders_heading_needs():
+    """10 turns by odometry, the mark read to 0.5 deg: b / radius scale to 0.05 %."""
+    model = ErrorModel()
+    nominal = RobotGeometry().wheel_separation_m
+    wanted = nominal * model.odometry.e_b / model.odometry.radius_scale
+    for seed in (1, 2, 3):
+        spin = spin_test(model, seed)
+        assert spin.odometry_turn_rad == pytest.approx(20.0 * 3.14159265, rel=0.002)
+        assert spin.separation_m == pytest.approx(wanted, rel=0.0005)
+        assert abs(spin.separation_m - nominal) > 0.01 * nominal   # it did correct
+    exact = spin_test(model, 1, read_std_rad=0.0)
+    assert exact.separation_m == pytest.approx(wanted, rel=0.0001)
+    # The wheel diameter ratio does not enter a turn in place.
+    other = ErrorModel(odometry=OdometryErrorModel(e_d=1.01))
+    assert spin_test(other, 1, read_std_rad=0.0).separation_m == pytest.approx(
+        nominal * other.odometry.e_b / other.odometry.radius_scale, rel=0.0002)
+
+
+@pytest.mark.timeout(120)
+def test_without_calibration_no_estimator_tells_the_gyro_scale_from_the_wheelbase():
+    """
+    Uncalibrated, scenario 2's one 45 deg turn is over-read by both sensors.
+
+    The EKF then stays near the raw gyro (it splits the disagreement by the priors), far
+    from the perfect-heading floor it reaches after the spin test.
+    """
+    model = ErrorModel()
+    uncalibrated = summarise(run_benchmark(3, 1, model, model.estimator_config(),
+                                           scenarios=(1,)))['sim2']['position_cm']
+    config, spin = calibrate(model, model.estimator_config(), 1)
+    assert config.wheelbase_scale_std == SPIN_WHEELBASE_STD
+    calibrated = summarise(run_benchmark(3, 1, model, config, scenarios=(1,),
+                                         separation_m=spin.separation_m))['sim2']['position_cm']
+    assert uncalibrated['ekf'][0] > 1.5 * uncalibrated['perfect'][0]
+    assert uncalibrated['ekf'][0] > 0.7 * uncalibrated['gyro'][0]
+    assert calibrated['ekf'][0] < 0.6 * uncalibrated['ekf'][0]
 
 
 def test_runs_are_reproducible_and_follow_the_path():

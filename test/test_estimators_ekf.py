@@ -53,7 +53,7 @@ def test_bias_is_learned_while_standing_still(gyro_input):
     est = make_estimator('ekf', EstimatorConfig(gyro_input=gyro_input))
     run(est, [(20.0, 0.0, 0.0)], errors, gyro_input=gyro_input)
     stats = est.stats
-    assert stats['zupt_updates'] > 50
+    assert stats['zupt_updates'] >= 3   # one per ekf_max_window_s standing
     assert stats['gyro_bias_std_rad_s'] < 0.05 * BIAS
     assert abs(stats['gyro_bias_rad_s'] - BIAS) < 3.0 * stats['gyro_bias_std_rad_s']
     # Standing still, the heading did not run away with the bias (0.1 deg/s x 20 s = 2 deg).
@@ -171,8 +171,37 @@ def test_one_turn_splits_a_scale_disagreement_by_the_priors(seed):
     stats = est.stats
     scale = stats['gyro_scale'] - 1.0
     true_ratio = (1.0 + SCALE) * odometry.radius_scale / odometry.e_b
-    ratio = stats['gyro_scale'] * stats['radius_scale'] / stats['wheelbase_scale']
+    ratio = stats['gyro_scale'] / stats['wheelbase_scale']
     assert ratio == pytest.approx(true_ratio, abs=0.001)
     assert 0.25 * (ratio - 1.0) < scale < 0.75 * (ratio - 1.0)
     raw_gyro_error = SCALE * abs(sim.pose.yaw)
     assert abs(est.pose.yaw - sim.pose.yaw) < 0.85 * raw_gyro_error
+
+
+def test_one_turn_tells_a_calibrated_robot_the_gyro_scale():
+    """
+    A spin-calibrated wheelbase (0.05 %): one 45 deg turn tells a 0.5 % gyro scale error.
+
+    The comparison window is held open over the whole turn (one comparison, the
+    quantisation of its two ends); the heading ends far better than the raw gyro's.
+    """
+    odometry = OdometryErrorModel(e_d=1.0, e_b=1.0, radius_scale=1.0,
+                                  slip_variance_m2_per_m=0.0)
+    errors = GyroErrorModel(bias_rad_s=0.0, bias_drift_rad_s_per_sqrt_s=0.0,
+                            rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=0.005)
+    raw_gyro_error = 0.005 * math.pi / 4
+    for seed in range(4):
+        est = make_estimator('ekf', EstimatorConfig(wheelbase_scale_std=0.0005))
+        sim = turn_in_place(est, math.pi / 4, odometry, errors, seed)
+        assert est.stats['gyro_scale'] == pytest.approx(1.005, abs=0.0015)
+        assert abs(est.pose.yaw - sim.pose.yaw) < 0.35 * raw_gyro_error
+    # Uncalibrated (2 % wheelbase prior) the same turn is mostly the gyro's word.
+    est = make_estimator('ekf')
+    sim = turn_in_place(est, math.pi / 4, odometry, errors, 0)
+    assert abs(est.pose.yaw - sim.pose.yaw) > 0.7 * raw_gyro_error
+
+
+def test_max_window_must_not_be_shorter_than_the_window():
+    """ekf_max_window_s below ekf_window_s is a configuration error naming both."""
+    with pytest.raises(ValueError, match='ekf_max_window_s'):
+        EstimatorConfig(ekf_window_s=0.5, ekf_max_window_s=0.25)

@@ -4,7 +4,7 @@ The seed paper's Table 2 as a Monte Carlo benchmark: every estimator, three scen
 Scenarios: the paper's two simulated runs, (0, 0, 0) -> (10 m, 0, 0) and (0, 0, 0) ->
 (10 m, 10 m, 45 deg), and its 3 m straight experiment. The robot is driven by a scripted
 velocity profile along each path (trapezoids: 0.3 m/s at 0.3 m/s^2, turns in place at
-1 rad/s at 2 rad/s^2, still for 10 s before the start and 0.5 s between and after
+1 rad/s at 2 rad/s^2, still for 30 s before the start and 0.5 s between and after
 segments; the script holds the robot on the path like an ideal path follower, see
 :class:`VelocityProfile`) through the simulator core (1 kHz, motor lag, UMBmark
 odometry errors, slip, integer encoder counts) and the CruizCore sensor model (bias,
@@ -14,6 +14,17 @@ The estimators get the encoders at 50 Hz (stamps 7 ms off the gyro's) and the gy
 100 Hz, through the same interface the node uses. "perfect heading" is the ``gyro``
 estimator fed the TRUE heading: encoder distances with a perfect heading, the floor any
 heading fusion can reach.
+
+Before the runs the robot's builder calibrates the wheelbase (``--calibration spin``, the
+default): a simulated 10-turn spin test (:func:`spin_test`) gives the wheel separation
+every estimator then uses, and the filters are told it is good to ``SPIN_WHEELBASE_STD``.
+Without it (``--calibration none``) the nominal separation and the uncalibrated prior are
+used, and no estimator can tell the gyro's scale error from the wheelbase's (see
+:mod:`navkf_ros.core.calibration`). The 30 s standing at the start is the static
+alignment of a gyro-aided robot: what the EKF knows of the gyro bias when it starts to
+drive is what it saw standing (under the harsh model's 0.1 deg/s noise, 10 s leave the
+bias uncertain by 0.003 deg/s, 0.13 deg of heading over a 10 m run, 30 s by a
+sqrt(3) less).
 
 Printed: mean and standard deviation of the final position error [cm] and heading error
 [deg] over ``--runs`` runs per scenario, and the ratio of the means to encoder-only, as
@@ -26,9 +37,11 @@ import argparse
 from dataclasses import dataclass, replace
 import math
 import multiprocessing
+import random
 import sys
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from navkf_ros.core.calibration import spin_test_wheel_separation
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
 from navkf_ros.core.estimators.gyro import GyroEstimator
 from navkf_ros.core.kinematics import angle_diff, inverse_kinematics, Pose2D, ticks_to_angle
@@ -50,10 +63,13 @@ V_MAX_M_S = 0.3
 A_MAX_M_S2 = 0.3
 W_MAX_RAD_S = 1.0
 ALPHA_MAX_RAD_S2 = 2.0
-STILL_START_S = 10.0
+STILL_START_S = 30.0    # static alignment: the filters learn the gyro bias
 STILL_BETWEEN_S = 0.5
 HEADING_GAIN = 2.0      # [1/s] the script's heading correction
 LOOKAHEAD_M = 1.0       # [m] the script's look-ahead to the path
+SPIN_TURNS = 10         # the wheelbase spin test (navkf_ros.core.calibration)
+SPIN_READ_STD_RAD = math.radians(0.5)   # reading the floor mark after it
+SPIN_WHEELBASE_STD = 0.0005             # what the filters are told after the spin test
 
 
 @dataclass(frozen=True)
@@ -204,18 +220,20 @@ class RunResult:
 
 def simulate_run(scenario: Scenario, seed: int, model: ErrorModel = ErrorModel(),
                  config: EstimatorConfig = EstimatorConfig(), record: bool = False,
-                 geometry: RobotGeometry = RobotGeometry(), motor: MotorModel = MotorModel()
-                 ) -> RunResult:
+                 geometry: RobotGeometry = RobotGeometry(), motor: MotorModel = MotorModel(),
+                 separation_m: Optional[float] = None) -> RunResult:
     """
     Simulate one run of ``scenario`` and return every column's final error.
 
-    ``record`` keeps, per column and for the truth (``'true'``), the trajectory as
-    ``(x, y, distance)`` at every wheel update, for plots.
+    The estimators use the robot's nominal wheel radius and ticks per revolution, and
+    ``separation_m`` as the wheel separation (the spin test's, see :func:`spin_test`;
+    default the nominal one). ``record`` keeps, per column and for the truth
+    (``'true'``), the trajectory as ``(x, y, distance)`` at every wheel update, for plots.
     """
     sim = RobotSimulator(geometry, motor, model.odometry, seed=seed)
     sensor = GyroSensorModel(model.gyro, seed=seed + 7919)
     config = replace(config, wheel_radius_m=geometry.wheel_radius_m,
-                     wheel_separation_m=geometry.wheel_separation_m,
+                     wheel_separation_m=separation_m or geometry.wheel_separation_m,
                      ticks_per_rev=geometry.ticks_per_rev)
     estimators = {name: make_estimator(name, config) for name in ESTIMATORS}
     perfect = GyroEstimator(replace(config, gyro_input='angle'))
@@ -285,23 +303,81 @@ def simulate_run(scenario: Scenario, seed: int, model: ErrorModel = ErrorModel()
     return RunResult(scenario.key, seed, pos, yaw_err, trace)
 
 
-def _task(job: Tuple[int, int, int, ErrorModel, EstimatorConfig]) -> RunResult:
-    index, run, seed0, model, config = job
-    return simulate_run(SCENARIOS[index], seed0 + 1000 * index + run, model, config)
+@dataclass(frozen=True)
+class SpinTest:
+    """What :func:`spin_test` did: the turns and the wheel separation it gives."""
+
+    odometry_turn_rad: float
+    measured_turn_rad: float
+    separation_m: float
+
+
+def spin_test(model: ErrorModel = ErrorModel(), seed: int = 1,
+              geometry: RobotGeometry = RobotGeometry(), motor: MotorModel = MotorModel(),
+              turns: int = SPIN_TURNS, read_std_rad: float = SPIN_READ_STD_RAD) -> SpinTest:
+    """
+    Calibrate the simulated robot's wheel separation the way its builder would.
+
+    The robot turns in place ``turns`` full turns by its encoder odometry (the script of
+    :class:`VelocityProfile`, steered by the odometry's heading, not the true one); the
+    true turn is then read off a floor mark with a Gaussian error of ``read_std_rad``.
+    See :mod:`navkf_ros.core.calibration` for the procedure and why it is the wheelbase
+    that gets calibrated.
+    """
+    sim = RobotSimulator(geometry, motor, model.odometry, seed=seed)
+    odometry = make_estimator('encoder', EstimatorConfig(
+        wheel_radius_m=geometry.wheel_radius_m, wheel_separation_m=geometry.wheel_separation_m,
+        ticks_per_rev=geometry.ticks_per_rev))
+    profile = VelocityProfile((('turn', turns * 2.0 * math.pi),))
+    r_m, sep_m, tpr = geometry.wheel_radius_m, geometry.wheel_separation_m, geometry.ticks_per_rev
+    t_ms = 0
+    while t_ms <= int(math.ceil(profile.duration_s * 1000.0)):
+        sim.advance_steps(WHEEL_PERIOD_MS)
+        t_ms += WHEEL_PERIOD_MS
+        left_counts, right_counts = sim.encoder_counts
+        odometry.update_wheels(t_ms / 1000.0, ticks_to_angle(left_counts, tpr),
+                               ticks_to_angle(right_counts, tpr))
+        v, w = profile.command(t_ms / 1000.0, odometry.pose)
+        sim.set_wheel_targets(*inverse_kinematics(v, w, r_m, sep_m))
+    measured = sim.pose.yaw + random.Random(seed).gauss(0.0, read_std_rad)
+    turned = odometry.pose.yaw
+    return SpinTest(turned, measured, spin_test_wheel_separation(sep_m, turned, measured))
+
+
+def calibrate(model: ErrorModel, config: EstimatorConfig, seed: int = 1
+              ) -> Tuple[EstimatorConfig, SpinTest]:
+    """
+    Run the spin test; return what the filters are then told, and the test.
+
+    The configuration's ``wheelbase_scale_std`` becomes ``SPIN_WHEELBASE_STD`` unless
+    the error model's ``estimator:`` section sets it; pass the test's ``separation_m`` to
+    :func:`run_benchmark` or :func:`simulate_run`.
+    """
+    spin = spin_test(model, seed)
+    if 'wheelbase_scale_std' not in dict(model.estimator):
+        config = replace(config, wheelbase_scale_std=SPIN_WHEELBASE_STD)
+    return config, spin
+
+
+def _task(job: Tuple[int, int, int, ErrorModel, EstimatorConfig, Optional[float]]
+          ) -> RunResult:
+    index, run, seed0, model, config, separation_m = job
+    return simulate_run(SCENARIOS[index], seed0 + 1000 * index + run, model, config,
+                        separation_m=separation_m)
 
 
 def run_benchmark(runs: int, seed: int = 1, model: ErrorModel = ErrorModel(),
                   config: EstimatorConfig = EstimatorConfig(), workers: int = 1,
                   progress: bool = False,
-                  scenarios: Sequence[int] = tuple(range(len(SCENARIOS)))
-                  ) -> Dict[str, List[RunResult]]:
+                  scenarios: Sequence[int] = tuple(range(len(SCENARIOS))),
+                  separation_m: Optional[float] = None) -> Dict[str, List[RunResult]]:
     """
     Run ``runs`` Monte Carlo runs of each scenario; return the results by scenario key.
 
     Run ``i`` of scenario ``j`` uses seed ``seed + 1000 j + i`` whatever ``workers`` is,
     so the figures do not depend on the number of processes.
     """
-    jobs = [(j, i, seed, model, config) for j in scenarios for i in range(runs)]
+    jobs = [(j, i, seed, model, config, separation_m) for j in scenarios for i in range(runs)]
     results: Dict[str, List[RunResult]] = {SCENARIOS[j].key: [] for j in scenarios}
     bar = _Progress(len(jobs), enabled=progress)
     if workers > 1 and len(jobs) > 1:
@@ -409,7 +485,8 @@ def format_tables(summary: Mapping[str, Mapping[str, Mapping[str, Tuple[float, f
     return '\n'.join(lines)
 
 
-def plot_runs(path: str, model: ErrorModel, config: EstimatorConfig, seed: int) -> None:
+def plot_runs(path: str, model: ErrorModel, config: EstimatorConfig, seed: int,
+              separation_m: Optional[float] = None) -> None:
     """Draw, for one run of each scenario, the trajectories and the error vs distance."""
     import matplotlib
     matplotlib.use('Agg')
@@ -417,7 +494,8 @@ def plot_runs(path: str, model: ErrorModel, config: EstimatorConfig, seed: int) 
 
     fig, axes = plt.subplots(2, len(SCENARIOS), figsize=(6 * len(SCENARIOS), 10))
     for j, scenario in enumerate(SCENARIOS):
-        res = simulate_run(scenario, seed + 1000 * j, model, config, record=True)
+        res = simulate_run(scenario, seed + 1000 * j, model, config, record=True,
+                           separation_m=separation_m)
         trace = res.trace or {}
         top, bottom = axes[0][j], axes[1][j]
         truth = trace['true']
@@ -452,6 +530,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='error model YAML (sections odometry: and gyro:, keys = the '
                              'fields of OdometryErrorModel and GyroErrorModel); default: '
                              'the built-in defaults, as params/error_model_default.yaml')
+    parser.add_argument('--calibration', choices=('spin', 'none'), default='spin',
+                        help="'spin' (default): the robot's wheel separation comes from a "
+                             'simulated 10-turn spin test first, and the filters are told '
+                             'it is good to %g (see navkf_ros.core.calibration); '
+                             "'none': the nominal wheel separation and its uncalibrated "
+                             'prior' % SPIN_WHEELBASE_STD)
     parser.add_argument('--gyro-input', choices=('angle', 'rate'), default='angle',
                         help="gyro output the estimators use (default 'angle')")
     parser.add_argument('--workers', type=int, default=2,
@@ -476,20 +560,36 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f'table2: bad estimator section in {args.error_model}: {exc}', file=sys.stderr)
         return 2
+    separation_m = None
+    spin = None
+    if args.calibration == 'spin':
+        config, spin = calibrate(model, config, args.seed)
+        separation_m = spin.separation_m
     results = run_benchmark(args.runs, args.seed, model, config, max(1, args.workers),
-                            progress=not args.no_progress)
+                            progress=not args.no_progress, separation_m=separation_m)
     summary = summarise(results)
     print(f'error model: {args.error_model or "built-in defaults"}; '
           f'gyro_input={args.gyro_input}; runs={args.runs}; seed={args.seed}')
     print(f'  odometry: {model.odometry}')
     print(f'  gyro: {model.gyro}')
     print(f'  estimator overrides: {dict(model.estimator) or "none"}')
+    if spin is None:
+        print(f'  calibration: none (nominal wheel separation, wheelbase_scale_std='
+              f'{config.wheelbase_scale_std:g})')
+    else:
+        nominal = RobotGeometry().wheel_separation_m
+        print(f'  calibration: spin test, odometry turned '
+              f'{math.degrees(spin.odometry_turn_rad):.2f} deg, floor mark read {math.degrees(spin.measured_turn_rad):.2f} deg: '
+              f'wheel_separation {nominal:.5f} -> {spin.separation_m:.5f} m '
+              f'(the true one over the radius scale: '
+              f'{nominal * model.odometry.e_b / model.odometry.radius_scale:.5f} m), '
+              f'wheelbase_scale_std={config.wheelbase_scale_std:g}')
     print()
     print(format_tables(summary, args.runs))
     print('Targets (position error means):')
     for name, ok, detail in check_targets(summary):
         print(f'- [{"x" if ok else " "}] {name}: {detail}')
     if args.plot:
-        plot_runs(args.plot, model, config, args.seed)
+        plot_runs(args.plot, model, config, args.seed, separation_m)
         print(f'plot written to {args.plot}')
     return 0

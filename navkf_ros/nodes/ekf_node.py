@@ -85,7 +85,8 @@ SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
               'Prior uncertainty of the right/left wheel diameter ratio (UMBmark E_d - 1)',
               min_value=0.0, max_value=0.5),
     ParamSpec('wheelbase_scale_std', _D.wheelbase_scale_std,
-              'Prior uncertainty of the wheelbase (UMBmark E_b - 1; ~0.002 after UMBmark)',
+              'Prior uncertainty of the wheelbase over the wheel radius (0.02 uncalibrated; '
+              '0.0005 after a 10-turn spin test, see README "Calibration")',
               min_value=0.0, max_value=0.5),
     ParamSpec('gyro_noise_density', _D.gyro_arw_rad_per_sqrt_s,
               'Gyro angle random walk (rate noise x sqrt(sample period))', 'rad/sqrt(s)',
@@ -101,6 +102,10 @@ SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
     ParamSpec('compare_window', _D.ekf_window_s,
               'EKF compares encoder and gyro heading change over windows this long', 's',
               min_value=0.0, max_value=10.0, exclusive_min=True),
+    ParamSpec('compare_window_max', _D.ekf_max_window_s,
+              'A comparison window due during a turn or a stop stays open until it ends, '
+              'at most this long (>= compare_window)', 's',
+              min_value=0.0, max_value=60.0, exclusive_min=True),
     ParamSpec('gate_chi2', _D.gate_chi2,
               'Mahalanobis gate of the EKF updates (chi-square, 1 dof; 10.83 = 0.1 %)',
               min_value=0.0, max_value=1e6, exclusive_min=True),
@@ -133,7 +138,8 @@ def estimator_config(p: Dict[str, Any]) -> EstimatorConfig:
         gyro_bias_std_rad_s=p['gyro_bias_std'],
         gyro_bias_walk_rad_s_per_sqrt_s=p['gyro_bias_walk'],
         gyro_scale_std=p['gyro_scale_std'], zupt_hold_s=p['zupt_hold'],
-        ekf_window_s=p['compare_window'], gate_chi2=p['gate_chi2'],
+        ekf_window_s=p['compare_window'], ekf_max_window_s=p['compare_window_max'],
+        gate_chi2=p['gate_chi2'],
         gyrodometry_threshold_rad_s=p['gyrodometry_threshold'],
         kf_max_accel_m_s2=p['kf_max_accel'], kf_max_yaw_rate_rad_s=p['kf_max_yaw_rate'],
         kf_heading_noise_rad=p['kf_heading_noise'])

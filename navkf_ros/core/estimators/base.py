@@ -86,8 +86,12 @@ class EstimatorConfig:
     wheel_diameter_ratio_std
         Prior uncertainty of the right/left wheel diameter ratio (UMBmark ``E_d - 1``).
     wheelbase_scale_std
-        Prior uncertainty of the true/nominal wheelbase ratio (UMBmark ``E_b - 1``);
-        about 1 - 2 % on an uncalibrated robot, 0.1 - 0.2 % after UMBmark.
+        Prior uncertainty of the wheelbase the encoders' heading is computed with: the
+        true wheelbase over the true mean wheel radius, relative to ``wheel_separation_m``
+        over ``wheel_radius_m`` (UMBmark's ``E_b - 1`` less the radius scale error).
+        About 1 - 2 % on an uncalibrated robot; 0.05 % after a 10-turn spin test read
+        to 1 deg (:func:`navkf_ros.core.calibration.spin_test_wheel_separation`), and
+        then the EKF can learn the gyro's scale factor from the turns.
     gyro_arw_rad_per_sqrt_s
         Angle random walk of the gyro (0.05 deg/s white noise per 100 Hz sample).
     gyro_bias_std_rad_s
@@ -106,6 +110,9 @@ class EstimatorConfig:
         The EKF compares the encoders' and the gyro's heading change over windows this
         long: per 20 ms step the encoders' one-count quantisation is as large as the
         scale errors the comparison is there to find.
+    ekf_max_window_s
+        A window that is due while the robot turns stays open until the turn ends, at
+        most this long (one comparison over a whole turn; see ``ekf``).
     gate_chi2
         Mahalanobis gate of the EKF's scalar updates (chi-square, 1 degree of freedom;
         10.83 rejects 0.1 % of good measurements).
@@ -137,6 +144,7 @@ class EstimatorConfig:
     gyro_rate_lsb_rad_s: float = 0.01 * _DEG
     zupt_hold_s: float = 0.5
     ekf_window_s: float = 0.25
+    ekf_max_window_s: float = 5.0
     gate_chi2: float = 10.83
     gyrodometry_threshold_rad_s: float = 0.05
     kf_max_accel_m_s2: float = 0.5
@@ -157,11 +165,15 @@ class EstimatorConfig:
                 raise ValueError(f'{f.name} must be finite, got {value!r}')
             positive = f.name in ('wheel_radius_m', 'wheel_separation_m', 'ticks_per_rev',
                                   'gyro_timeout_s', 'gate_chi2', 'kf_heading_noise_rad',
-                                  'ekf_window_s', 'wheel_speed_limit_rad_s')
+                                  'ekf_window_s', 'ekf_max_window_s',
+                                  'wheel_speed_limit_rad_s')
             if positive and value <= 0.0:
                 raise ValueError(f'{f.name} must be > 0, got {value!r}')
             if value < 0.0:
                 raise ValueError(f'{f.name} must be >= 0, got {value!r}')
+        if self.ekf_max_window_s < self.ekf_window_s:
+            raise ValueError(f'ekf_max_window_s ({self.ekf_max_window_s!r}) must be >= '
+                             f'ekf_window_s ({self.ekf_window_s!r})')
 
     @classmethod
     def from_mapping(cls, d: Mapping[str, Any]) -> 'EstimatorConfig':

@@ -7,7 +7,7 @@ State (9)::
     b               gyro bias [rad/s]                     (random walk)
     s               gyro scale factor error [-]           (random constant)
     eps             wheel diameter ratio error, E_d - 1   (random constant)
-    eta             wheelbase scale error, E_b - 1        (random constant)
+    eta             encoder heading scale error [-]       (random constant)
     rho             mean wheel radius scale error [-]     (random constant)
     A               true heading change since the current comparison window began [rad]
 
@@ -16,8 +16,14 @@ interval, ``ds_e = (d_L + d_R) / 2``, ``z = (d_R - d_L) / L``; ``delta``: the TR
 heading change over the interval)::
 
     gyro:      dpsi = (1 + s) delta + b dt + n_g            (w_m = (1 + s) w + b + n)
-    encoders:  z    = (1 + eta) delta / (1 + rho) - eps ds_e / L + n_e
+    encoders:  z    = (1 + eta) delta - eps ds_e / L + n_e
     distance:  ds   = (1 + rho) ds_e + n_slip
+
+``1 + eta`` is the true wheelbase over the mean true wheel radius, relative to the
+nominal ones, ``(b / r) / (b_nom / r_nom)``: UMBmark's E_b over the radius scale, the one
+number a turn in place tells the encoders' heading by, and what a spin test (see
+:func:`navkf_ros.core.calibration.spin_test_wheel_separation`) calibrates. Its prior is
+``wheelbase_scale_std``; ``rho`` only scales distance.
 
 Every wheel interval (the estimators are wheel-clocked, see ``base``) is a prediction:
 ``delta = (dpsi - b dt) / (1 + s)`` from the gyro (angle random walk as its noise) turns
@@ -25,8 +31,8 @@ the heading, ``ds`` moves the pose along the midpoint heading (paper eq. 2-4), `
 is added to ``A``; ``b`` takes its random-walk step.
 
 Every ``ekf_window_s`` the encoders' heading change summed over the window, ``Z``,
-updates the state through ``Z = (1 + eta) A / (1 + rho) - eps S / L`` (``S``: distance
-in the window): a scalar update with a wrapped innovation, Mahalanobis gating
+updates the state through ``Z = (1 + eta) A - eps S / L`` (``S``: distance in the
+window): a scalar update with a wrapped innovation, Mahalanobis gating
 (``gate_chi2``: a bump or a slip rejects that window's encoder heading) and the Joseph
 form. Through the correlations built up in the window, the update corrects the heading,
 the position, and the calibration states. Then ``A`` restarts at zero.
@@ -34,10 +40,17 @@ the position, and the calibration states. Then ``A`` restarts at zero.
 Why windows: encoder counts and the device's 0.01 deg angle are quantised, and both are
 cumulative, so their quantisation errors do not add up over a window, while they are as
 large as the scale errors to be found in any single 20 ms step (and gating there would
-reject the one-count steps and bias the comparison).
+reject the one-count steps and bias the comparison). A window that is due while the
+robot turns or stands stays open until the turn or the stop ends (at most
+``ekf_max_window_s``): the quantisation errors of back-to-back windows are not
+independent (the count or the 0.01 deg step that ends one window starts the next),
+while the filter takes each window's as its own: one comparison over the whole turn or
+stop has the quantisation of its two ends only, and claims no more than that (on
+``navkf_bench table2``'s 45 deg turn, 1.13 instead of 1.19 x the perfect-heading floor
+under the harsh model).
 
-The scale Jacobians (``d delta / d s`` in the prediction, ``dZ / d eta``, ``dZ / d rho``
-in the update) are taken at the window's own heading change, summed over the steps that
+The scale Jacobians (``d delta / d s`` in the prediction, ``dZ / d eta`` in the
+update) are taken at the window's own heading change, summed over the steps that
 are turns (a heading change above ten standard deviations of the reading's noise): the
 previous window's rate would lag the start and the end of every turn and hand part of
 the disagreement to the bias and the heading; a change within the noise is taken as
@@ -128,6 +141,7 @@ class ExtendedKalmanFilter(Estimator):
         self._zupt_updates = 0
         self._updates = 0
         self._nis = 0.0
+        self._step_turned = False
         self._new_window()
 
     def _new_window(self) -> None:
@@ -178,7 +192,9 @@ class ExtendedKalmanFilter(Estimator):
         if self._win_steps and zupt != self._win_zupt:
             self._close_window()
         self._propagate(step, zupt)
-        if self._win_s >= cfg.ekf_window_s - 1e-9:
+        # A window that is due stays open through a turn or a stop (see the docstring).
+        if self._win_s >= cfg.ekf_window_s - 1e-9 and (
+                not (self._step_turned or zupt) or self._win_s >= cfg.ekf_max_window_s - 1e-9):
             self._close_window()
 
     def _propagate(self, step: WheelStep, zupt: bool) -> None:
@@ -196,6 +212,7 @@ class ExtendedKalmanFilter(Estimator):
         slip_dyaw = (var_l + var_r) * inv_l * inv_l
 
         j = np.zeros(N)
+        self._step_turned = False
         dpsi = step.dyaw_gyro_rad
         if dpsi is not None:
             inv_1s = 1.0 / (1.0 + s)
@@ -212,13 +229,13 @@ class ExtendedKalmanFilter(Estimator):
             if not step.still and delta * delta > _TURN_SIGMAS2 * q_read:
                 j[S] = -delta * inv_1s
                 self._win_turn += delta
+                self._step_turned = True
         else:
             # Heading change from the encoders, corrected with the calibration states.
-            gain = (1.0 + rho) / (1.0 + eta)
+            gain = 1.0 / (1.0 + eta)
             delta = gain * (z + eps * ds_e * inv_l)
             j[E] = gain * ds_e * inv_l
-            j[W] = -delta / (1.0 + eta)
-            j[R] = delta / (1.0 + rho)
+            j[W] = -delta * gain
             q_delta = gain * gain * slip_dyaw
             self._win_valid = False
         # Augmented covariance [state, delta]; c = cov(state, delta) = P J^T.
@@ -284,8 +301,7 @@ class ExtendedKalmanFilter(Estimator):
         x = self._x
         p = self._P
         inv_l = self._inv_sep
-        one_rho = 1.0 + x[R]
-        g = (1.0 + x[W]) / one_rho
+        g = 1.0 + x[W]
         if self._win_zupt:
             r_var = _ZUPT_VARIANCE
             a_lin = 0.0
@@ -299,8 +315,7 @@ class ExtendedKalmanFilter(Estimator):
             r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
         h = np.zeros(N)
         h[A] = g
-        h[W] = a_lin / one_rho
-        h[R] = -g * a_lin / one_rho
+        h[W] = a_lin
         h[E] = -self._win_ds * inv_l
         z_hat = g * x[A] - x[E] * self._win_ds * inv_l
         ph = p @ h
