@@ -73,7 +73,7 @@ ekf_node:
     gyro_scale_std: 0.005        # prior of the gyro scale factor error (0.5 %)
     zupt_hold: 0.5               # [s] wheels still this long: zero-velocity update
     compare_window: 0.25         # [s] EKF encoder-vs-gyro comparison window
-    compare_window_max: 5.0      # [s] ... held open through a turn or a stop, at most this
+    compare_window_max: 5.0      # [s] ... held open through a turn in place or a stop, up to this
     gate_chi2: 10.83             # Mahalanobis gate (chi-square 1 dof, 0.1 %)
     gyrodometry_threshold: 0.05  # [rad/s] Borenstein-Feng switching threshold
     kf_max_accel: 0.5            # [m/s^2] paper KF: a_max in G

@@ -103,7 +103,7 @@ SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
               'EKF compares encoder and gyro heading change over windows this long', 's',
               min_value=0.0, max_value=10.0, exclusive_min=True),
     ParamSpec('compare_window_max', _D.ekf_max_window_s,
-              'A comparison window due during a turn or a stop stays open until it ends, '
+              'A comparison window due in a turn in place or a stop stays open until it ends, '
               'at most this long (>= compare_window)', 's',
               min_value=0.0, max_value=60.0, exclusive_min=True),
     ParamSpec('gate_chi2', _D.gate_chi2,

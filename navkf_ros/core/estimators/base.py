@@ -111,8 +111,8 @@ class EstimatorConfig:
         long: per 20 ms step the encoders' one-count quantisation is as large as the
         scale errors the comparison is there to find.
     ekf_max_window_s
-        A window that is due while the robot turns stays open until the turn ends, at
-        most this long (one comparison over a whole turn; see ``ekf``).
+        A window that is due while the robot turns in place or stands stays open until
+        the turn or the stop ends, at most this long (see ``ekf``).
     gate_chi2
         Mahalanobis gate of the EKF's scalar updates (chi-square, 1 degree of freedom;
         10.83 rejects 0.1 % of good measurements).

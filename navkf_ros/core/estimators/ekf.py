@@ -41,7 +41,7 @@ Why windows: encoder counts and the device's 0.01 deg angle are quantised, and b
 cumulative, so their quantisation errors do not add up over a window, while they are as
 large as the scale errors to be found in any single 20 ms step (and gating there would
 reject the one-count steps and bias the comparison). A window that is due while the
-robot turns or stands stays open until the turn or the stop ends (at most
+robot turns in place or stands stays open until the turn or the stop ends (at most
 ``ekf_max_window_s``): the quantisation errors of back-to-back windows are not
 independent (the count or the 0.01 deg step that ends one window starts the next),
 while the filter takes each window's as its own: one comparison over the whole turn or
@@ -229,7 +229,10 @@ class ExtendedKalmanFilter(Estimator):
             if not step.still and delta * delta > _TURN_SIGMAS2 * q_read:
                 j[S] = -delta * inv_1s
                 self._win_turn += delta
-                self._step_turned = True
+                # A turn in place (a turning radius under a quarter of the wheelbase)
+                # holds the window open; a curve driven along does not (its windows
+                # also teach the wheel diameter ratio, and are not lost to a gyro gap).
+                self._step_turned = abs(ds_e) < 0.25 * abs(z) / inv_l
         else:
             # Heading change from the encoders, corrected with the calibration states.
             gain = 1.0 / (1.0 + eta)
