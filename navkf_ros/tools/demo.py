@@ -5,10 +5,13 @@ The demo's client: send one goal to the running system, wait, and report the err
 
 Expects the fake-hardware system to be up (``scripts/demo.sh`` starts it). It records
 ``ground_truth/odom``, ``odom`` and every estimator's comparison topic ``odom/<mode>``,
-publishes the goal on ``goal_pose``, waits for the controller's SUCCEEDED, then prints a
-markdown table: the controller's final error (ground truth against the goal) and each
-estimator's final error (its estimate against ground truth). Exit code 0 only when the
-robot arrived.
+waits until the gyro driver publishes and lets the robot stand ``--stand`` seconds (the
+ekf learns the gyro bias while the wheels stand), publishes the goal on ``goal_pose``,
+waits for the controller's SUCCEEDED, then prints a markdown table: the controller's
+final error (ground truth against the goal) and each estimator's final error (its
+estimate against ground truth). Exit code 0 only when the robot arrived: SUCCEEDED and,
+by ground truth, within ``--arrival-tolerance`` of the goal (the controller only knows
+the estimated pose).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from navkf_ros.core.kinematics import wrap_angle
 from navkf_ros.tools.send_goal import goal_message
 import rclpy
 from rclpy.node import Node
+from sensor_msgs.msg import Imu
 
 ESTIMATORS = ('encoder', 'gyro', 'gyrodometry', 'kf', 'ekf')
 
@@ -60,10 +64,15 @@ class DemoClient(Node):
         self.create_subscription(Odometry, 'odom', self._recorder('odom'), 50)
         for mode in ESTIMATORS:
             self.create_subscription(Odometry, f'odom/{mode}', self._recorder(mode), 50)
+        self.imu_messages = 0
+        self.create_subscription(Imu, 'imu/data', self._count_imu, 50)
         self.statuses: List[GoalStatus] = []
         self.create_subscription(GoalStatus, status_topic, self.statuses.append, 10)
         self.goal_pub = self.create_publisher(type(goal_message(0, 0, 0, 'odom')),
                                               'goal_pose', 10)
+
+    def _count_imu(self, _msg: Imu) -> None:
+        self.imu_messages += 1
 
     def _recorder(self, name: str):
         track: List[Sample] = []
@@ -115,18 +124,29 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--plot', default='', help='write the trajectories to this PNG')
     parser.add_argument('--timeout', type=float, default=300.0, help='seconds (default 300)')
     parser.add_argument('--status-topic', default='quadratic_controller/goal_status')
+    parser.add_argument('--stand', type=float, default=3.0,
+                        help='seconds the robot stands, gyro up, before the goal (default 3)')
+    parser.add_argument('--arrival-tolerance', type=float, default=0.10,
+                        help='ground-truth distance to the goal that counts as arrived '
+                             '[m] (default 0.10)')
     args = parser.parse_args(argv)
     goal = (args.goal[0], args.goal[1], math.radians(args.goal[2]))
 
     rclpy.init(args=['navkf_demo'])
     node = DemoClient(args.status_topic)
     try:
-        deadline = time.monotonic() + 20.0
-        while node.goal_pub.get_subscription_count() == 0 or not node.tracks['truth']:
+        deadline = time.monotonic() + 30.0
+        while (node.goal_pub.get_subscription_count() == 0 or not node.tracks['truth']
+               or not node.tracks['odom'] or node.imu_messages == 0):
             if time.monotonic() > deadline:
-                print('demo: the system is not up (no controller or no ground truth)',
-                      file=sys.stderr)
+                print('demo: the system is not up (no controller, ground truth, odom or '
+                      'imu/data)', file=sys.stderr)
                 return 1
+            rclpy.spin_once(node, timeout_sec=0.05)
+        print(f'demo: the robot stands {args.stand:g} s (the ekf learns the gyro bias)',
+              flush=True)
+        stand_end = time.monotonic() + args.stand
+        while time.monotonic() < stand_end:
             rclpy.spin_once(node, timeout_sec=0.05)
         msg = goal_message(args.goal[0], args.goal[1], args.goal[2], 'odom')
         msg.header.stamp = node.get_clock().now().to_msg()
@@ -152,10 +172,18 @@ def main(argv: Optional[List[str]] = None) -> int:
         status = node.terminal_status()
         elapsed = time.monotonic() - started
         truth = node.tracks['truth'][-1]
+        miss_m = math.hypot(truth[0] - goal[0], truth[1] - goal[1])
+        arrived = status == GoalStatus.STATUS_SUCCEEDED and miss_m <= args.arrival_tolerance
         print()
+        if status != GoalStatus.STATUS_SUCCEEDED:
+            verdict = 'NOT reached'
+        elif not arrived:
+            verdict = (f'SUCCEEDED by the odometry, but NOT arrived: the ground truth is '
+                       f'{100.0 * miss_m:.1f} cm from the goal')
+        else:
+            verdict = 'SUCCEEDED'
         print(f'Goal ({args.goal[0]:g} m, {args.goal[1]:g} m, {args.goal[2]:g} deg), '
-              f'{"SUCCEEDED" if status == GoalStatus.STATUS_SUCCEEDED else "NOT reached"} '
-              f'after {elapsed:.1f} s')
+              f'{verdict} after {elapsed:.1f} s')
         print()
         print('| final error | position [cm] | heading [deg] |')
         print('|---|---|---|')
@@ -171,7 +199,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                       for k, v in node.tracks.items()}
             plot(tracks, goal, args.plot)
             print(f'\ndemo: trajectories written to {args.plot}')
-        return 0 if status == GoalStatus.STATUS_SUCCEEDED else 1
+        return 0 if arrived else 1
     except KeyboardInterrupt:
         return 130
     finally:
