@@ -205,3 +205,34 @@ def test_max_window_must_not_be_shorter_than_the_window():
     """ekf_max_window_s below ekf_window_s is a configuration error naming both."""
     with pytest.raises(ValueError, match='ekf_max_window_s'):
         EstimatorConfig(ekf_window_s=0.5, ekf_max_window_s=0.25)
+
+
+def test_a_stop_teaches_the_bias_also_when_the_gyro_comes_up_late():
+    """
+    Standing 2 s on the wheels alone, then 3 s with the gyro: the bias is learned.
+
+    The window of the steps without the gyro is dropped at once, not held through the
+    stop (which would leave the gyro's 3 s waiting for the stop to end).
+    """
+    errors = GyroErrorModel(bias_rad_s=BIAS, bias_drift_rad_s_per_sqrt_s=0.0,
+                            rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=0.0)
+    sensor = GyroSensorModel(errors, seed=5)
+    tpr = GEOMETRY.ticks_per_rev
+    est = make_estimator('ekf')
+    for k in range(1, 501):                       # 5 s at 100 Hz, standing
+        t_s = k / 100.0
+        reading = sensor.sample(0.01, 0.0)
+        if t_s > 2.0:
+            est.update_gyro(t_s, yaw_rad=-reading.angle_rad)
+        if k % 2 == 0:
+            est.update_wheels(t_s + 0.003, ticks_to_angle(0, tpr), ticks_to_angle(0, tpr))
+    # The stop's window closes when the robot drives off; here the 5 s cap closes it.
+    for k in range(501, 800):
+        t_s = k / 100.0
+        est.update_gyro(t_s, yaw_rad=-sensor.sample(0.01, 0.0).angle_rad)
+        if k % 2 == 0:
+            est.update_wheels(t_s + 0.003, 0.0, 0.0)
+    stats = est.stats
+    assert stats['zupt_updates'] >= 1
+    assert stats['gyro_bias_std_rad_s'] < 0.1 * BIAS
+    assert abs(stats['gyro_bias_rad_s'] - BIAS) < 0.3 * BIAS

@@ -124,8 +124,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--plot', default='', help='write the trajectories to this PNG')
     parser.add_argument('--timeout', type=float, default=300.0, help='seconds (default 300)')
     parser.add_argument('--status-topic', default='quadratic_controller/goal_status')
-    parser.add_argument('--stand', type=float, default=3.0,
-                        help='seconds the robot stands, gyro up, before the goal (default 3)')
+    parser.add_argument('--stand', type=float, default=5.0,
+                        help='seconds the robot stands, gyro up, before the goal (default 5)')
     parser.add_argument('--arrival-tolerance', type=float, default=0.10,
                         help='ground-truth distance to the goal that counts as arrived '
                              '[m] (default 0.10)')

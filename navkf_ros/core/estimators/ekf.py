@@ -192,6 +192,11 @@ class ExtendedKalmanFilter(Estimator):
         if self._win_steps and zupt != self._win_zupt:
             self._close_window()
         self._propagate(step, zupt)
+        if not self._win_valid:
+            # A step the gyro did not cover: nothing to compare this window with. Start
+            # afresh now, so that a held window does not keep the gyro's return waiting.
+            self._new_window()
+            return
         # A window that is due stays open through a turn or a stop (see the docstring).
         if self._win_s >= cfg.ekf_window_s - 1e-9 and (
                 not (self._step_turned or zupt) or self._win_s >= cfg.ekf_max_window_s - 1e-9):
