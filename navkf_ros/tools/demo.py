@@ -10,8 +10,9 @@ ekf learns the gyro bias while the wheels stand), publishes the goal on ``goal_p
 waits for the controller's SUCCEEDED, then prints a markdown table: the controller's
 final error (ground truth against the goal) and each estimator's final error (its
 estimate against ground truth). Exit code 0 only when the robot arrived: SUCCEEDED and,
-by ground truth, within ``--arrival-tolerance`` of the goal (the controller only knows
-the estimated pose).
+by ground truth, within ``--arrival-tolerance`` of the goal (default 2 % of the distance
+to it, at least 5 cm, as the paper's filter on its robot; the controller only knows the
+estimated pose).
 """
 
 from __future__ import annotations
@@ -126,11 +127,16 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--status-topic', default='quadratic_controller/goal_status')
     parser.add_argument('--stand', type=float, default=5.0,
                         help='seconds the robot stands, gyro up, before the goal (default 5)')
-    parser.add_argument('--arrival-tolerance', type=float, default=0.10,
+    parser.add_argument('--arrival-tolerance', type=float, default=None,
                         help='ground-truth distance to the goal that counts as arrived '
-                             '[m] (default 0.10)')
+                             '[m] (default 2 %% of the distance to the goal, at least '
+                             '0.05 m: the paper\'s Kalman filter on its robot, 6.14 cm '
+                             'after 3 m; encoders alone drift by about 12 %% here)')
     args = parser.parse_args(argv)
     goal = (args.goal[0], args.goal[1], math.radians(args.goal[2]))
+    tolerance_m = args.arrival_tolerance
+    if tolerance_m is None:
+        tolerance_m = max(0.05, 0.02 * math.hypot(goal[0], goal[1]))
 
     rclpy.init(args=['navkf_demo'])
     node = DemoClient(args.status_topic)
@@ -173,15 +179,17 @@ def main(argv: Optional[List[str]] = None) -> int:
         elapsed = time.monotonic() - started
         truth = node.tracks['truth'][-1]
         miss_m = math.hypot(truth[0] - goal[0], truth[1] - goal[1])
-        arrived = status == GoalStatus.STATUS_SUCCEEDED and miss_m <= args.arrival_tolerance
+        arrived = status == GoalStatus.STATUS_SUCCEEDED and miss_m <= tolerance_m
         print()
         if status != GoalStatus.STATUS_SUCCEEDED:
             verdict = 'NOT reached'
         elif not arrived:
             verdict = (f'SUCCEEDED by the odometry, but NOT arrived: the ground truth is '
-                       f'{100.0 * miss_m:.1f} cm from the goal')
+                       f'{100.0 * miss_m:.1f} cm from the goal (tolerance '
+                       f'{100.0 * tolerance_m:.1f} cm)')
         else:
-            verdict = 'SUCCEEDED'
+            verdict = (f'SUCCEEDED (ground truth {100.0 * miss_m:.1f} cm from the goal, '
+                       f'tolerance {100.0 * tolerance_m:.1f} cm)')
         print(f'Goal ({args.goal[0]:g} m, {args.goal[1]:g} m, {args.goal[2]:g} deg), '
               f'{verdict} after {elapsed:.1f} s')
         print()
