@@ -485,6 +485,7 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
             time.sleep(0.05)
         assert rig.dev.last_m() == (m_args(0.1 / RADIUS),) * 2, rig.log()
         assert stopped(rig)
+        time.sleep(0.2)   # a reading taken after the wheels came to rest (was flaky: 1 count)
         before = rig.states.last().position
 
         with rig.dev.lock:

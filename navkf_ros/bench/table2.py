@@ -579,7 +579,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         nominal = RobotGeometry().wheel_separation_m
         print(f'  calibration: spin test, odometry turned '
-              f'{math.degrees(spin.odometry_turn_rad):.2f} deg, floor mark read {math.degrees(spin.measured_turn_rad):.2f} deg: '
+              f'{math.degrees(spin.odometry_turn_rad):.2f} deg, floor mark read '
+              f'{math.degrees(spin.measured_turn_rad):.2f} deg: '
               f'wheel_separation {nominal:.5f} -> {spin.separation_m:.5f} m '
               f'(the true one over the radius scale: '
               f'{nominal * model.odometry.e_b / model.odometry.radius_scale:.5f} m), '

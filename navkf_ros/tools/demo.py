@@ -130,7 +130,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--arrival-tolerance', type=float, default=None,
                         help='ground-truth distance to the goal that counts as arrived '
                              '[m] (default 2 %% of the distance to the goal, at least '
-                             '0.05 m: the paper\'s Kalman filter on its robot, 6.14 cm '
+                             "0.05 m: the paper's Kalman filter on its robot, 6.14 cm "
                              'after 3 m; encoders alone drift by about 12 %% here)')
     args = parser.parse_args(argv)
     goal = (args.goal[0], args.goal[1], math.radians(args.goal[2]))
