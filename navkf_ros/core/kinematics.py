@@ -206,3 +206,22 @@ def ticks_per_frame_to_wheel_speed(
     if not (math.isfinite(pid_rate_hz) and pid_rate_hz > 0):
         raise ValueError(f'pid_rate must be positive, got {pid_rate_hz!r}')
     return ticks_per_frame * pid_rate_hz * TWO_PI / ticks_per_rev
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """
+    Return the yaw [rad] of a quaternion (z rotation of the ZYX Euler angles), normalised first.
+
+    Raises
+    ------
+    ValueError
+        A component is not finite, or the quaternion is (nearly) zero.
+
+    """
+    if not all(math.isfinite(v) for v in (x, y, z, w)):
+        raise ValueError('orientation is not finite')
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    if norm < 1e-6:
+        raise ValueError('orientation quaternion cannot be normalised (zero length)')
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

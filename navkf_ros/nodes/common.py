@@ -44,10 +44,6 @@ class ParameterError(ValueError):
     """A parameter has a value the node cannot run with."""
 
 
-class FatalNodeError(RuntimeError):
-    """The node cannot go on (raised from a callback; run_node exits non-zero)."""
-
-
 @dataclass(frozen=True)
 class ParamSpec:
     """
@@ -196,7 +192,6 @@ def geometry_specs() -> List[ParamSpec]:
 
 def frame_specs() -> List[ParamSpec]:
     """Frame and joint names shared by the nodes (REP 105)."""
-    non_empty = _non_empty
     return [
         ParamSpec('left_wheel_joint', 'left_wheel_joint', 'Name of the left wheel joint',
                   check=non_empty),
@@ -207,7 +202,8 @@ def frame_specs() -> List[ParamSpec]:
     ]
 
 
-def _non_empty(value: Any) -> Optional[str]:
+def non_empty(value: Any) -> Optional[str]:
+    """Check of a string parameter: a message when it is empty or blank, else None."""
     return 'must not be empty' if not str(value).strip() else None
 
 
@@ -305,9 +301,6 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
     except ParameterError as exc:
         code = EXIT_BAD_PARAMETER
         _report_fatal(node, f'bad parameter: {exc}')
-    except FatalNodeError as exc:
-        code = EXIT_FATAL
-        _report_fatal(node, f'fatal: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:

@@ -34,7 +34,7 @@ from navkf_ros.core.estimators import (
     Estimator, EstimatorConfig, EstimatorError, ESTIMATORS, GYRO_INPUTS, make_estimator)
 from navkf_ros.core.estimators.stamps import (
     ACCEPT, DUPLICATE, JUMP_BACK, NOT_FINITE, OUT_OF_ORDER, StampGuard)
-from navkf_ros.core.kinematics import Pose2D
+from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, OK,
     ParameterError, ParamSpec, planar_odometry, run_node, WARN)
@@ -143,11 +143,6 @@ def estimator_config(p: Dict[str, Any]) -> EstimatorConfig:
         gyrodometry_threshold_rad_s=p['gyrodometry_threshold'],
         kf_max_accel_m_s2=p['kf_max_accel'], kf_max_yaw_rate_rad_s=p['kf_max_yaw_rate'],
         kf_heading_noise_rad=p['kf_heading_noise'])
-
-
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """Return the yaw [rad] of a quaternion (z rotation of the ZYX Euler angles)."""
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -337,7 +332,10 @@ class EkfNode(Node):
                                 "'angle' the device yaw is needed (or use 'rate')")
                 return
             o = msg.orientation
-            value = yaw_from_quaternion(o.x, o.y, o.z, o.w)
+            try:
+                value = yaw_from_quaternion(o.x, o.y, o.z, o.w)
+            except ValueError:
+                value = math.nan   # counted as not finite below
             kwargs = {'yaw_rad': value}
         else:
             value = float(msg.angular_velocity.z)
@@ -384,8 +382,13 @@ class EkfNode(Node):
                 f"set_pose in frame '{frame}' ignored: it must be '{self._p['odom_frame']}'")
             return
         q = msg.pose.pose.orientation
-        pose = Pose2D(msg.pose.pose.position.x, msg.pose.pose.position.y,
-                      yaw_from_quaternion(q.x, q.y, q.z, q.w))
+        try:
+            yaw = yaw_from_quaternion(q.x, q.y, q.z, q.w)
+        except ValueError as exc:
+            self._counts['set_pose_rejected'] += 1
+            self.get_logger().warning(f'set_pose ignored: {exc}')
+            return
+        pose = Pose2D(msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
         c = msg.pose.covariance
         index = (0, 1, 5)
         cov = [[c[6 * i + j] for j in index] for i in index]

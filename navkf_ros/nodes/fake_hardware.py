@@ -30,8 +30,8 @@ from navkf_ros.devices.faults import ByteCorrupter
 from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.io.pty_device import PtyDevice, PtyDeviceError
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, OK,
-    ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
+    declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, non_empty,
+    OK, ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -40,9 +40,6 @@ _DEFAULT_ODOM = OdometryErrorModel()
 _DEFAULT_GYRO = GyroErrorModel()
 _DEFAULT_MOTOR = MotorModel()
 
-
-def _non_empty(value: Any) -> Optional[str]:
-    return 'must not be empty' if not str(value).strip() else None
 
 
 RUNTIME_SPECS = [
@@ -64,9 +61,9 @@ RUNTIME_SPECS = [
 
 SPECS = geometry_specs() + frame_specs() + [
     ParamSpec('gyro_port', '/tmp/navkf/gyro', 'Symlink created to the gyro pty',
-              check=_non_empty),
+              check=non_empty),
     ParamSpec('motor_port', '/tmp/navkf/motor', 'Symlink created to the motor-board pty',
-              check=_non_empty),
+              check=non_empty),
     ParamSpec('seed', 1, 'Seed of every random process (same seed, same errors)',
               min_value=0),
     ParamSpec('ticks_per_rev', 1320, 'Encoder counts per wheel revolution', 'counts',

@@ -33,7 +33,8 @@ from navkf_ros.devices.cruizcore import (
     build_config, build_reset, SUPPORTED_BAUDS, SUPPORTED_RATES_HZ, TERMINATORS)
 from navkf_ros.devices.cruizcore_host import Backoff, CruizCoreHost, HostSample
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, OK, ParamSpec, run_node, WARN)
+    declare_parameters, DiagnosticsPublisher, ERROR, non_empty, OK, ParamSpec, run_node,
+    WARN)
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.time import Time
@@ -56,19 +57,14 @@ BACKOFF_MAX_S = 1.0
 MAX_READ_BYTES = 16384
 
 
-def _non_empty(value: Any) -> Optional[str]:
-    return 'must not be empty (the serial device, e.g. /dev/ttyUSB0)' \
-        if not str(value).strip() else None
-
-
 PARAMS = [
     ParamSpec('port', '/dev/ttyUSB0', 'Serial device of the gyro (a USB-serial adapter)',
-              check=_non_empty),
+              check=non_empty),
     ParamSpec('baud', 115200, 'Serial baud rate, 8N1', 'baud', choices=list(SUPPORTED_BAUDS)),
     ParamSpec('rate_hz', 100, "Device's output rate (and the rate sent by configure_device)",
               'Hz', choices=list(SUPPORTED_RATES_HZ)),
     ParamSpec('frame_id', 'imu_link', 'frame_id of the published Imu messages',
-              check=_non_empty),
+              check=non_empty),
     ParamSpec('invert', True,
               "Negate the device's clockwise-positive rate and angle (true gives REP 103 "
               'counter-clockwise-positive yaw)'),

@@ -38,8 +38,8 @@ from navkf_ros.devices.motor_link import (
     ImplausibleEncoderReading, LinkEvent, LOST_SILENT, MOTOR, MotorBoardLink,
     WheelEncoderTracker, WheelSpeedLimiter)
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, OK,
-    ParameterError, ParamSpec, run_node, WARN)
+    declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, non_empty,
+    OK, ParameterError, ParamSpec, run_node, WARN)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 import serial
@@ -59,16 +59,13 @@ BAUDS = (9600, 19200, 38400, 57600, 74880, 115200, 230400, 250000, 460800, 50000
          921600, 1000000)
 
 
-def _non_empty(value) -> Optional[str]:
-    return 'must not be empty' if not str(value).strip() else None
-
 
 def parameter_specs():
     """Return the parameters of the motor bridge, with units and ranges."""
     joints = [s for s in frame_specs() if s.name in ('left_wheel_joint', 'right_wheel_joint')]
     return geometry_specs() + joints + [
         ParamSpec('port', '/dev/ttyACM0', 'Serial device of the motor board',
-                  check=_non_empty),
+                  check=non_empty),
         ParamSpec('baud', 57600, "Serial baud rate (the firmware's BAUDRATE)", 'baud',
                   choices=BAUDS),
         ParamSpec('ticks_per_rev', 1320,

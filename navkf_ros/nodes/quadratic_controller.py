@@ -38,7 +38,7 @@ from navkf_ros.core.controller import (
     MotionLimits, PathTracker, TrackerConfig, TrackerStatus)
 from navkf_ros.core.controller.path import PathError
 from navkf_ros.core.controller.tracker import LAWS
-from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
+from navkf_ros.core.kinematics import inverse_kinematics, Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, OK,
     ParameterError, ParamSpec, run_node, WARN)
@@ -103,23 +103,12 @@ class GoalRejected(ValueError):
     """A goal message the controller will not execute (the reason is the message)."""
 
 
-def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """
-    Yaw of a quaternion, normalising it first.
-
-    Raises
-    ------
-    GoalRejected
-        A component is not finite, or the quaternion is (nearly) zero.
-
-    """
-    if not all(math.isfinite(v) for v in (x, y, z, w)):
-        raise GoalRejected('orientation is not finite')
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if norm < 1e-6:
-        raise GoalRejected('orientation quaternion cannot be normalised (zero length)')
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+def _goal_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Yaw of a goal's quaternion; a bad quaternion rejects the goal."""
+    try:
+        return yaw_from_quaternion(x, y, z, w)
+    except ValueError as exc:
+        raise GoalRejected(str(exc)) from exc
 
 
 def _pose_from_msg(pose: Any) -> Pose2D:
@@ -127,7 +116,7 @@ def _pose_from_msg(pose: Any) -> Pose2D:
     if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
         raise GoalRejected('position is not finite')
     o = pose.orientation
-    return Pose2D(p.x, p.y, yaw_from_quaternion(o.x, o.y, o.z, o.w))
+    return Pose2D(p.x, p.y, _goal_yaw(o.x, o.y, o.z, o.w))
 
 
 def _planar(pose: Pose2D, tx: float, ty: float, yaw: float) -> Pose2D:
@@ -231,7 +220,7 @@ class QuadraticController(Node):
             raise GoalRejected(
                 f"no transform from '{frame_id}' to '{self._odom_frame}': {exc}") from exc
         t, q = tf.transform.translation, tf.transform.rotation
-        return _planar(pose, t.x, t.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+        return _planar(pose, t.x, t.y, _goal_yaw(q.x, q.y, q.z, q.w))
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
@@ -261,7 +250,7 @@ class QuadraticController(Node):
             if not all(math.isfinite(v) for v in (o.x, o.y, o.z, o.w)):
                 raise GoalRejected('the last orientation is not finite')
             if math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) > 1e-6:
-                goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, yaw_from_quaternion(
+                goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, _goal_yaw(
                     o.x, o.y, o.z, o.w))).yaw
         except GoalRejected as exc:
             self.get_logger().warning(f'plan rejected: {exc}')

@@ -25,7 +25,7 @@ from typing import Dict, List, Optional, Tuple
 
 from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Odometry
-from navkf_ros.core.kinematics import wrap_angle
+from navkf_ros.core.kinematics import wrap_angle, yaw_from_quaternion
 from navkf_ros.tools.send_goal import goal_message
 import rclpy
 from rclpy.node import Node
@@ -39,7 +39,7 @@ Sample = Tuple[float, float, float]  # x [m], y [m], yaw [rad]
 def yaw_of(msg: Odometry) -> float:
     """Return the yaw of an Odometry message's orientation [rad]."""
     q = msg.pose.pose.orientation
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return yaw_from_quaternion(q.x, q.y, q.z, q.w)
 
 
 def sample_of(msg: Odometry) -> Sample:
