@@ -21,6 +21,7 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
+from navkf_ros.core.estimators import EstimatorConfig
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.exceptions import (
@@ -29,6 +30,9 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+
+#: the one source of the encoder defaults shared by the nodes (see encoder_specs)
+ENCODER_DEFAULTS = EstimatorConfig()
 
 EXIT_OK = 0
 EXIT_BAD_PARAMETER = 2
@@ -187,6 +191,20 @@ def geometry_specs() -> List[ParamSpec]:
         ParamSpec('wheel_separation', 0.16,
                   "Distance between the wheels' contact points", 'm',
                   min_value=0.0, max_value=5.0, exclusive_min=True),
+    ]
+
+
+def encoder_specs() -> List[ParamSpec]:
+    """Return the encoder parameters that motor_bridge, ekf_node and fake_hardware read."""
+    return [
+        ParamSpec('ticks_per_rev', ENCODER_DEFAULTS.ticks_per_rev,
+                  'Encoder counts per wheel revolution (CPR x 4 x gear ratio); must match '
+                  'the wheels and the firmware', 'counts', min_value=1,
+                  max_value=10_000_000),
+        ParamSpec('wheel_speed_limit', ENCODER_DEFAULTS.wheel_speed_limit_rad_s,
+                  'An encoder reading implying a faster wheel is dropped as damaged '
+                  '(must exceed max_wheel_speed)', 'rad/s', min_value=0.0,
+                  max_value=10000.0, exclusive_min=True),
     ]
 
 

@@ -36,8 +36,8 @@ from navkf_ros.core.estimators.stamps import (
     ACCEPT, DUPLICATE, JUMP_BACK, NOT_FINITE, OUT_OF_ORDER, StampGuard)
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, OK,
-    ParameterError, ParamSpec, planar_odometry, run_node, WARN)
+    declare_parameters, DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs,
+    OK, ParameterError, ParamSpec, planar_odometry, run_node, WARN)
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu, JointState
@@ -54,7 +54,7 @@ RATE_WINDOW_S = 2.0
 
 _D = EstimatorConfig()   # the estimators' defaults are the node's defaults
 
-SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
+SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + encoder_specs() + [
     ParamSpec('mode', 'ekf', 'Estimator published on odom', choices=list(ESTIMATORS)),
     ParamSpec('gyro_input', _D.gyro_input,
               "Gyro output used: 'angle' = device yaw from imu/data, "
@@ -65,12 +65,6 @@ SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + [
     ParamSpec('publish_on_gyro', True,
               'Also publish odom at every gyro sample (pose extrapolated from the last '
               'wheel reading to the sample time), not only at every wheel reading'),
-    ParamSpec('ticks_per_rev', _D.ticks_per_rev,
-              'Encoder counts per wheel revolution (as motor_bridge)', 'counts/rev',
-              min_value=1, max_value=10 ** 7),
-    ParamSpec('wheel_speed_limit', _D.wheel_speed_limit_rad_s,
-              'A joint_states reading implying a faster wheel is dropped as corrupted',
-              'rad/s', min_value=0.0, max_value=1e4, exclusive_min=True),
     ParamSpec('gyro_timeout', _D.gyro_timeout_s,
               'Gyro silent this long (stamp time): fall back to the encoders heading', 's',
               min_value=0.0, max_value=10.0, exclusive_min=True),

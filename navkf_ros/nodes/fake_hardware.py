@@ -30,8 +30,8 @@ from navkf_ros.devices.faults import ByteCorrupter
 from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.io.pty_device import PtyDevice, PtyDeviceError
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, non_empty,
-    OK, ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
+    declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
+    non_empty, OK, ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -39,7 +39,6 @@ from std_msgs.msg import Header
 _DEFAULT_ODOM = OdometryErrorModel()
 _DEFAULT_GYRO = GyroErrorModel()
 _DEFAULT_MOTOR = MotorModel()
-
 
 
 RUNTIME_SPECS = [
@@ -60,14 +59,13 @@ RUNTIME_SPECS = [
 ]
 
 SPECS = geometry_specs() + frame_specs() + [
+    s for s in encoder_specs() if s.name == 'ticks_per_rev'] + [
     ParamSpec('gyro_port', '/tmp/navkf/gyro', 'Symlink created to the gyro pty',
               check=non_empty),
     ParamSpec('motor_port', '/tmp/navkf/motor', 'Symlink created to the motor-board pty',
               check=non_empty),
     ParamSpec('seed', 1, 'Seed of every random process (same seed, same errors)',
               min_value=0),
-    ParamSpec('ticks_per_rev', 1320, 'Encoder counts per wheel revolution', 'counts',
-              min_value=1, max_value=10_000_000),
     ParamSpec('pid_rate', 30.0, "Board firmware's PID rate", 'Hz',
               min_value=1.0, max_value=1000.0),
     ParamSpec('motor_baud', 57600, 'Baud the board reports for `b`', 'baud', min_value=1),

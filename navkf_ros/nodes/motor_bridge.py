@@ -38,8 +38,8 @@ from navkf_ros.devices.motor_link import (
     ImplausibleEncoderReading, LinkEvent, LOST_SILENT, MOTOR, MotorBoardLink,
     WheelEncoderTracker, WheelSpeedLimiter)
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, frame_specs, geometry_specs, non_empty,
-    OK, ParameterError, ParamSpec, run_node, WARN)
+    declare_parameters, DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs,
+    non_empty, OK, ParameterError, ParamSpec, run_node, WARN)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 import serial
@@ -59,28 +59,19 @@ BAUDS = (9600, 19200, 38400, 57600, 74880, 115200, 230400, 250000, 460800, 50000
          921600, 1000000)
 
 
-
 def parameter_specs():
     """Return the parameters of the motor bridge, with units and ranges."""
     joints = [s for s in frame_specs() if s.name in ('left_wheel_joint', 'right_wheel_joint')]
-    return geometry_specs() + joints + [
+    return geometry_specs() + joints + encoder_specs() + [
         ParamSpec('port', '/dev/ttyACM0', 'Serial device of the motor board',
                   check=non_empty),
         ParamSpec('baud', 57600, "Serial baud rate (the firmware's BAUDRATE)", 'baud',
                   choices=BAUDS),
-        ParamSpec('ticks_per_rev', 1320,
-                  'Encoder counts per wheel revolution (CPR x 4 x gear ratio); must match '
-                  'the wheels and the firmware', 'counts', min_value=1,
-                  max_value=10_000_000),
         ParamSpec('pid_rate', 30.0,
                   "The firmware's PID_RATE: m arguments are counts per 1/pid_rate s", 'Hz',
                   min_value=0.0, max_value=1000.0, exclusive_min=True),
         ParamSpec('max_wheel_speed', 15.0, 'Largest wheel speed sent to the board', 'rad/s',
                   min_value=0.0, max_value=1000.0, exclusive_min=True),
-        ParamSpec('wheel_speed_limit', 30.0,
-                  'Encoder readings implying a faster wheel are dropped as damaged replies '
-                  '(must exceed max_wheel_speed)', 'rad/s', min_value=0.0,
-                  max_value=10000.0, exclusive_min=True),
         ParamSpec('max_wheel_accel', 30.0, 'Largest change of commanded wheel speed',
                   'rad/s^2', min_value=0.0, max_value=10000.0, exclusive_min=True),
         ParamSpec('command_timeout', 0.5,

@@ -131,7 +131,7 @@ class EstimatorConfig:
     ticks_per_rev: int = 1320
     gyro_input: str = 'angle'
     gyro_timeout_s: float = 0.2
-    wheel_speed_limit_rad_s: float = 40.0
+    wheel_speed_limit_rad_s: float = 30.0
     slip_variance_m2_per_m: float = 1e-8
     radius_scale_std: float = 0.003
     wheel_diameter_ratio_std: float = 0.005
