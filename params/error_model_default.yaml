@@ -1,6 +1,6 @@
 # Error model of the simulated world for `navkf_bench table2 --error-model FILE`.
-# Sections: odometry (navkf_ros.core.simulator.OdometryErrorModel) and gyro
-# (navkf_ros.devices.cruizcore_emulator.GyroErrorModel); keys are their fields, SI units.
+# Sections: odometry (navkf_ros.sim.simulator.OdometryErrorModel) and gyro
+# (navkf_ros.sim.gyro_model.GyroErrorModel); keys are their fields, SI units.
 # This file spells out the built-in defaults (what table2 uses without --error-model).
 odometry:
   e_d: 1.003                     # right/left wheel diameter ratio (UMBmark E_d)

@@ -5,8 +5,8 @@ import statistics
 
 from navkf_ros.devices.cruizcore import (
     build_command, build_config, build_reset, CruizCoreParser, PACKET_SIZE)
-from navkf_ros.devices.cruizcore_emulator import (
-    CruizCoreEmulator, GyroErrorModel, GyroSensorModel)
+from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
+from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel
 import pytest
 
 DEG = math.pi / 180.0

@@ -5,9 +5,10 @@ import os
 from navkf_ros.bench import cli
 from navkf_ros.bench.filter_cost import measure
 from navkf_ros.bench.table2 import (
-    calibrate, check_targets, ErrorModel, format_tables, run_benchmark, SCENARIOS,
-    simulate_run, spin_test, SPIN_WHEELBASE_STD, summarise)
-from navkf_ros.core.simulator import OdometryErrorModel, RobotGeometry
+    calibrate, check_targets, format_tables, run_benchmark, SCENARIOS, simulate_run,
+    spin_test, SPIN_WHEELBASE_STD, summarise)
+from navkf_ros.sim.error_models import ErrorModel
+from navkf_ros.sim.simulator import OdometryErrorModel, RobotGeometry
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -16,7 +16,7 @@ import math
 from navkf_ros.bench.tracking import ClosedLoop, EstimatedPose, scenarios
 from navkf_ros.core.controller import PathTracker, TrackerConfig, TrackerStatus
 from navkf_ros.core.kinematics import angle_diff, inverse_kinematics
-from navkf_ros.core.simulator import RobotGeometry, RobotSimulator
+from navkf_ros.sim.simulator import RobotGeometry, RobotSimulator
 import pytest
 
 DEG = math.pi / 180.0

@@ -4,8 +4,8 @@ import math
 
 from navkf_ros.core.estimators import EstimatorConfig, make_estimator
 from navkf_ros.core.kinematics import inverse_kinematics, ticks_to_angle
-from navkf_ros.core.simulator import OdometryErrorModel, RobotGeometry, RobotSimulator
-from navkf_ros.devices.cruizcore_emulator import GyroErrorModel, GyroSensorModel
+from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel
+from navkf_ros.sim.simulator import OdometryErrorModel, RobotGeometry, RobotSimulator
 import numpy as np
 import pytest
 

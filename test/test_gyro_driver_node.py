@@ -14,8 +14,9 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from navkf_ros.devices.cruizcore import build_config
-from navkf_ros.devices.cruizcore_emulator import CruizCoreEmulator, GyroErrorModel
-from navkf_ros.io.pty_device import PtyDevice
+from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
+from navkf_ros.sim.gyro_model import GyroErrorModel
+from navkf_ros.sim.pty_device import PtyDevice
 import pytest
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger

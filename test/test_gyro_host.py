@@ -3,8 +3,9 @@
 import math
 
 from navkf_ros.devices.cruizcore import encode_packet
-from navkf_ros.devices.cruizcore_emulator import CruizCoreEmulator, GyroErrorModel
 from navkf_ros.devices.cruizcore_host import Backoff, CruizCoreHost
+from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
+from navkf_ros.sim.gyro_model import GyroErrorModel
 import pytest
 
 DEG = math.pi / 180.0

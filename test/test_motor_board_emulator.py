@@ -3,10 +3,10 @@
 import math
 
 from hypothesis import given, settings, strategies as st
-from navkf_ros.core.simulator import (
-    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 from navkf_ros.devices.motor_board import MalformedReply, ROSArduinoBridgeProtocol
-from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.sim.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.sim.simulator import (
+    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 import pytest
 
 TPR = 1320

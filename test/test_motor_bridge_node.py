@@ -11,11 +11,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from harness import (
     NodeProcess, ros_args, RosTestContext, run_to_exit, unique_domain_id, wait_until)
-from navkf_ros.core.simulator import (
+from navkf_ros.sim.faults import ByteCorrupter
+from navkf_ros.sim.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.sim.pty_device import PtyDevice
+from navkf_ros.sim.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
-from navkf_ros.devices.faults import ByteCorrupter
-from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
-from navkf_ros.io.pty_device import PtyDevice
 from navkf_ros.tools.launcher import write_params
 import pytest
 from sensor_msgs.msg import JointState

@@ -3,15 +3,15 @@
 import math
 
 from hypothesis import given, strategies as st
-from navkf_ros.core.simulator import (
-    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
-from navkf_ros.devices.faults import ByteCorrupter
 from navkf_ros.devices.motor_board import (
     InvalidCommandReply, MalformedReply, ROSArduinoBridgeProtocol)
-from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.devices.motor_link import (
     ImplausibleEncoderReading, LOST_GARBLED, LOST_SILENT, MOTOR, MotorBoardLink,
     READ_ENCODERS, WheelEncoderTracker, WheelSpeedLimiter)
+from navkf_ros.sim.faults import ByteCorrupter
+from navkf_ros.sim.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.sim.simulator import (
+    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 import pytest
 
 TPR = 1320

@@ -1,4 +1,4 @@
-"""Tests of navkf_ros.core.simulator: agreement with kinematics, motors, UMBmark errors, noise."""
+"""Tests of navkf_ros.sim.simulator: agreement with kinematics, motors, UMBmark errors, noise."""
 
 import math
 
@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from navkf_ros.core.kinematics import (
     angle_to_ticks, integrate_arc, inverse_kinematics, Pose2D, ticks_to_angle,
     wheel_travel_to_body)
-from navkf_ros.core.simulator import (
+from navkf_ros.sim.simulator import (
     GyroTruth, MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 import numpy as np
 import pytest

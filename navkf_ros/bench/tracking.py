@@ -38,9 +38,11 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from navkf_ros.core.controller.path import ReferencePath
 from navkf_ros.core.controller.tracker import (
     PathTracker, Phase, TrackerConfig, TrackerStatus)
-from navkf_ros.core.kinematics import (
-    angle_diff, forward_kinematics, inverse_kinematics, Pose2D, ticks_to_angle)
-from navkf_ros.core.simulator import RobotGeometry, RobotSimulator
+from navkf_ros.core.estimators import make_estimator
+from navkf_ros.core.kinematics import angle_diff, forward_kinematics, inverse_kinematics, Pose2D
+from navkf_ros.sim.gyro_model import GyroSensorModel
+from navkf_ros.sim.sensor_feed import SensorFeed
+from navkf_ros.sim.simulator import RobotGeometry, RobotSimulator
 
 POSE_SOURCES = ('truth', 'ekf', 'kf', 'gyrodometry', 'gyro', 'encoder')
 LAW_NAMES = ('quadratic_curve', 'pure_pursuit')
@@ -91,39 +93,24 @@ def scenarios(scale: float = 1.0) -> Dict[str, Scenario]:
 
 
 class EstimatedPose:
-    """An estimator (``ekf`` by default) fed with the simulator's encoders and a gyro."""
+    """
+    An estimator (``ekf`` by default) fed with the simulator's encoders and a gyro.
+
+    Call :meth:`tick` after each :data:`SENSOR_TICK_S` of simulation: the gyro is read
+    every tick, the encoders every second one (the robot's 100 Hz and 50 Hz).
+    """
 
     def __init__(self, sim: RobotSimulator, seed: int, mode: str = 'ekf') -> None:
-        from navkf_ros.core.estimators import make_estimator
-        from navkf_ros.devices.cruizcore_emulator import GyroSensorModel
         self._sim = sim
-        self._geometry = sim.geometry if hasattr(sim, 'geometry') else RobotGeometry()
-        self._gyro = GyroSensorModel(seed=seed + 1)
         self.estimator = make_estimator(mode)
         self.estimator.reset(sim.pose, sim.time_s)
-        self._ticks = 0
-        self._yaw_prev = sim.gyro_truth.yaw_rad
-        self._t_prev = sim.time_s
+        self._feed = SensorFeed(sim, [self.estimator], GyroSensorModel(seed=seed + 1),
+                                gyro_period_s=SENSOR_TICK_S, wheel_period_s=2 * SENSOR_TICK_S)
         self.tick()
 
     def tick(self) -> None:
-        """Feed one 100 Hz gyro sample, and the encoders every second tick."""
-        sim = self._sim
-        t = sim.time_s
-        yaw = sim.gyro_truth.yaw_rad
-        if self._ticks > 0 and t > self._t_prev:
-            # The mean rate over the tick: the last internal step's rate carries the
-            # slip jitter of that one step, far above the gyro's own noise.
-            rate = (yaw - self._yaw_prev) / (t - self._t_prev)
-            reading = self._gyro.sample(t - self._t_prev, rate)
-            # The device is clockwise positive; REP 103 is the negated angle.
-            self.estimator.update_gyro(t, yaw_rad=-reading.angle_rad)
-        self._yaw_prev, self._t_prev = yaw, t
-        if self._ticks % 2 == 0:
-            tpr = self._geometry.ticks_per_rev
-            left, right = sim.encoder_counts
-            self.estimator.update_wheels(t, ticks_to_angle(left, tpr), ticks_to_angle(right, tpr))
-        self._ticks += 1
+        """Feed the samples due at the simulator's time."""
+        self._feed.run_until(self._sim.time_s)
 
     @property
     def pose(self) -> Pose2D:
@@ -325,7 +312,6 @@ def run_scenario(scenario: Scenario, law: str = 'quadratic_curve',
 def ekf_available() -> bool:
     """Whether ``make_estimator('ekf')`` exists yet."""
     try:
-        from navkf_ros.core.estimators import make_estimator
         make_estimator('ekf')
     except (ImportError, ValueError, KeyError):
         return False

@@ -1,1 +1,1 @@
-"""Pure algorithm core of navkf_ros: kinematics, simulator, estimators, controller (no rclpy)."""
+"""Pure algorithm core of navkf_ros: kinematics, estimators, controller, calibration (no rclpy)."""

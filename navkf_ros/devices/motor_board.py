@@ -6,7 +6,7 @@ Pure code on bytes: no serial I/O, no rclpy. The node talks to a board only thro
 ASCII, ...) is one more subclass and no change to the node.
 
 The default protocol is the one of the ROSArduinoBridge firmware
-(``/work/shared/specs/motor_board.md``): ASCII commands terminated by ``\r``, one reply
+(``doc/protocols/motor_board.md``): ASCII commands terminated by ``\r``, one reply
 line per command terminated by ``\r\n``, speed targets in encoder counts per PID frame,
 32-bit signed cumulative encoder counters.
 """

@@ -23,15 +23,16 @@ import time
 from typing import Any, Dict, List, Optional
 
 from nav_msgs.msg import Odometry
-from navkf_ros.core.simulator import (
-    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
-from navkf_ros.devices.cruizcore_emulator import CruizCoreEmulator, GyroErrorModel
-from navkf_ros.devices.faults import ByteCorrupter
-from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
-from navkf_ros.io.pty_device import PtyDevice, PtyDeviceError
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
     non_empty, OK, ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
+from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
+from navkf_ros.sim.faults import ByteCorrupter
+from navkf_ros.sim.gyro_model import GyroErrorModel
+from navkf_ros.sim.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.sim.pty_device import PtyDevice, PtyDeviceError
+from navkf_ros.sim.simulator import (
+    MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -82,7 +83,7 @@ SPECS = geometry_specs() + frame_specs() + [
     ParamSpec('publish_packet_times', False,
               'Publish the wall time of every gyro packet written on ~/gyro_packet_times '
               '(std_msgs/Header; for navkf_bench latency)'),
-    # Odometry error model (navkf_ros.core.simulator.OdometryErrorModel).
+    # Odometry error model (navkf_ros.sim.simulator.OdometryErrorModel).
     ParamSpec('e_d', _DEFAULT_ODOM.e_d, 'True right/left wheel diameter ratio (UMBmark E_d)',
               min_value=0.5, max_value=2.0),
     ParamSpec('e_b', _DEFAULT_ODOM.e_b, 'True/nominal wheelbase ratio (UMBmark E_b)',
@@ -98,7 +99,7 @@ SPECS = geometry_specs() + frame_specs() + [
     ParamSpec('motor_max_accel', _DEFAULT_MOTOR.max_accel_rad_s2,
               'Wheel acceleration limit of the motors', 'rad/s^2', min_value=0.0,
               max_value=1e6, exclusive_min=True),
-    # Gyro error model (navkf_ros.devices.cruizcore_emulator.GyroErrorModel).
+    # Gyro error model (navkf_ros.sim.gyro_model.GyroErrorModel).
     ParamSpec('gyro_bias', _DEFAULT_GYRO.bias_rad_s, 'Gyro turn-on bias', 'rad/s',
               min_value=-1.0, max_value=1.0),
     ParamSpec('gyro_bias_drift', _DEFAULT_GYRO.bias_drift_rad_s_per_sqrt_s,

@@ -2,12 +2,12 @@
 A ROSArduinoBridge motor board, emulated on bytes, driving a simulated robot.
 
 Pure code: bytes in, bytes out, time passed in by the caller. The emulator does not
-advance its plant (a :class:`navkf_ros.core.simulator.RobotSimulator`): its owner calls
+advance its plant (a :class:`navkf_ros.sim.simulator.RobotSimulator`): its owner calls
 ``plant.advance(dt)`` and :meth:`MotorBoardEmulator.tick` in its own loop, and moves bytes
 between the emulator and a serial port (a pseudo-terminal in the tests and in
 ``fake_hardware``).
 
-What it reproduces of the firmware (``/work/shared/specs/motor_board.md``):
+What it reproduces of the firmware (``doc/protocols/motor_board.md``):
 
 - ``m L R`` sets the wheel speed targets, in counts per PID frame, from the next PID frame
   on; ``m 0 0`` stops at once. The plant's motor model (first-order lag + acceleration
@@ -27,7 +27,7 @@ Fault injection: :attr:`no_reply` (commands run, nothing is answered: a dead TX 
 bytes), :attr:`drop_reply_rate` (a reply lost), :meth:`power_cycle` (the board resets:
 counts zero, motors stopped, deaf for ``boot_s``; what an Arduino does when its USB port
 is re-opened). Losing the port itself is the pseudo-terminal's business
-(``navkf_ros.io.pty_device``).
+(``navkf_ros.sim.pty_device``).
 """
 
 from __future__ import annotations
