@@ -5,6 +5,7 @@ import math
 from navkf_ros.core.estimators import EstimatorConfig, make_estimator
 from navkf_ros.core.kinematics import inverse_kinematics, ticks_to_angle
 from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel
+from navkf_ros.sim.sensor_feed import SensorFeed
 from navkf_ros.sim.simulator import OdometryErrorModel, RobotGeometry, RobotSimulator
 import numpy as np
 import pytest
@@ -22,26 +23,15 @@ def run(est, segments, gyro_errors, odometry=OdometryErrorModel.ideal(), seed=3,
     """Drive ``segments`` of (seconds, v, w) through the simulator; 50/100 Hz inputs."""
     sim = RobotSimulator(GEOMETRY, errors=odometry, seed=seed)
     sensor = GyroSensorModel(gyro_errors, seed=seed + 1)
-    r, sep, tpr = GEOMETRY.wheel_radius_m, GEOMETRY.wheel_separation_m, GEOMETRY.ticks_per_rev
+    # Wheel stamps 3 ms late: a misalignment of the two sensors the filter must live with.
+    feed = SensorFeed(sim, [est], sensor, gyro_input, wheel_offset_s=0.02,
+                      wheel_stamp_delay_s=0.003, wheel_disturbance=disturb)
+    r, sep = GEOMETRY.wheel_radius_m, GEOMETRY.wheel_separation_m
     t_ms = 0
-    yaw_prev = 0.0
     for seconds, v, w in segments:
         sim.set_wheel_targets(*inverse_kinematics(v, w, r, sep))
-        for _ in range(int(round(seconds * 100))):
-            sim.advance_steps(10)
-            t_ms += 10
-            yaw = sim.pose.yaw
-            reading = sensor.sample(0.01, (yaw - yaw_prev) / 0.01)
-            yaw_prev = yaw
-            if gyro_input == 'angle':
-                est.update_gyro(t_ms / 1000.0, yaw_rad=-reading.angle_rad)
-            else:
-                est.update_gyro(t_ms / 1000.0, yaw_rate_rad_s=-reading.rate_rad_s)
-            if t_ms % 20 == 0:
-                left, right = (ticks_to_angle(c, tpr) for c in sim.encoder_counts)
-                if disturb is not None:
-                    left, right = disturb(t_ms / 1000.0, left, right)
-                est.update_wheels(t_ms / 1000.0 + 0.003, left, right)
+        t_ms += 10 * int(round(seconds * 100))
+        feed.run_until(t_ms / 1000.0)
     return sim
 
 
@@ -126,27 +116,20 @@ def test_covariance_stays_symmetric_positive_and_consistent():
 def turn_in_place(est, turn_rad, odometry, gyro_errors, seed):
     """Stand 2 s, turn with a trapezoidal rate (1 rad/s, 2 rad/s^2), stand 1 s."""
     sim = RobotSimulator(GEOMETRY, errors=odometry, seed=seed)
-    sensor = GyroSensorModel(gyro_errors, seed=seed + 1)
-    r, sep, tpr = GEOMETRY.wheel_radius_m, GEOMETRY.wheel_separation_m, GEOMETRY.ticks_per_rev
+    # Wheels stamped when read: a wheel stamp later than the counts would be a real
+    # misalignment of the two sensors, which a turn shows.
+    feed = SensorFeed(sim, [est], GyroSensorModel(gyro_errors, seed=seed + 1),
+                      wheel_offset_s=0.02)
+    r, sep = GEOMETRY.wheel_radius_m, GEOMETRY.wheel_separation_m
     w_max, alpha, t_start = 1.0, 2.0, 2.0
     ramp_s = w_max / alpha
     turn_s = turn_rad / w_max + ramp_s
-    yaw_prev = 0.0
     for k in range(1, int(round((t_start + turn_s + 1.0) * 100)) + 1):
         t_s = k / 100.0
         tau = t_s - t_start
         w = w_max * min(1.0, tau / ramp_s, (turn_s - tau) / ramp_s) if 0 < tau < turn_s else 0.0
         sim.set_wheel_targets(*inverse_kinematics(0.0, w, r, sep))
-        sim.advance_steps(10)
-        yaw = sim.pose.yaw
-        reading = sensor.sample(0.01, (yaw - yaw_prev) / 0.01)
-        yaw_prev = yaw
-        est.update_gyro(t_s, yaw_rad=-reading.angle_rad)
-        if k % 2 == 0:
-            # Stamped when read: a wheel stamp later than the counts would be a real
-            # misalignment of the two sensors, which a turn shows.
-            left, right = (ticks_to_angle(c, tpr) for c in sim.encoder_counts)
-            est.update_wheels(t_s, left, right)
+        feed.run_until(t_s)
     return sim
 
 

@@ -17,7 +17,13 @@ MODES = list(ESTIMATORS)
 
 
 class Feeder:
-    """Feed an estimator constant twists: wheels at 50 Hz, a perfect gyro at 100 Hz."""
+    """
+    Feed an estimator constant twists: wheels at 50 Hz, a perfect gyro at 100 Hz.
+
+    Exact kinematics, not :class:`navkf_ros.sim.sensor_feed.SensorFeed`: these cases
+    compare with the closed-form truth to 1e-6, which the simulator's integer encoder
+    counts, motor lag and quantised gyro would not allow.
+    """
 
     def __init__(self, est, gyro='angle', start=Pose2D(0.0, 0.0, 0.0)):
         self.est = est

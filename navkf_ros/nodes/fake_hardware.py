@@ -145,8 +145,8 @@ class FakeHardware(Node):
 
     def __init__(self) -> None:
         super().__init__('fake_hardware')
-        self.p = declare_parameters(self, SPECS)
-        p = self.p
+        self._params = declare_parameters(self, SPECS)
+        p = self._params
         self._lock = threading.Lock()
         try:
             geometry = RobotGeometry(p['wheel_radius'], p['wheel_separation'],
@@ -229,7 +229,7 @@ class FakeHardware(Node):
 
     # -- the device loop ------------------------------------------------------------
     def _device_loop(self) -> None:
-        period = 1.0 / self.p['loop_rate']
+        period = 1.0 / self._params['loop_rate']
         t0 = time.monotonic()
         try:
             while self._running:
@@ -277,8 +277,8 @@ class FakeHardware(Node):
         with self._lock:
             pose = self.sim.pose
             v, w = self.sim.twist
-        msg = planar_odometry(self.get_clock().now().to_msg(), self.p['odom_frame'],
-                              self.p['base_frame'], pose.x, pose.y, pose.yaw, v, w)
+        msg = planar_odometry(self.get_clock().now().to_msg(), self._params['odom_frame'],
+                              self._params['base_frame'], pose.x, pose.y, pose.yaw, v, w)
         self._gt_pub.publish(msg)
 
     def _diag_status(self):
