@@ -25,6 +25,13 @@ def positions(yaml_path, runs=4, seed=1):
     return {key: {c: v[0] for c, v in t['position_cm'].items()} for key, t in summary.items()}
 
 
+def assert_ekf_within(pos, **factors):
+    """Assert, per scenario, EKF error <= factor x the named column's error."""
+    for key, p in pos.items():
+        for column, factor in factors.items():
+            assert p['ekf'] <= factor * p[column], (key, column, p['ekf'], p[column])
+
+
 @pytest.mark.timeout(120)
 def test_ranking_under_the_default_model():
     """
@@ -35,28 +42,18 @@ def test_ranking_under_the_default_model():
     a tie, so that comparison has a 10 % margin.
     """
     pos = positions(DEFAULT_YAML)
+    # The spin-calibrated wheelbase tells the gyro's scale: near the floor everywhere.
+    assert_ekf_within(pos, encoder=0.25, kf=0.2, gyrodometry=0.2, gyro=1.1, perfect=1.2)
     for key, p in pos.items():
-        assert p['ekf'] <= 0.25 * p['encoder'], key
-        assert p['ekf'] <= 0.2 * p['kf'], key
-        assert p['ekf'] <= 0.2 * p['gyrodometry'], key
-        assert p['ekf'] <= 1.1 * p['gyro'], key
         assert p['perfect'] < p['gyro'] * 1.01, key
-        # The spin-calibrated wheelbase tells the gyro's scale: near the floor everywhere.
-        assert p['ekf'] <= 1.2 * p['perfect'], key
 
 
 @pytest.mark.timeout(120)
 def test_ranking_under_the_harsh_model():
     """A worse gyro: its bias ruins gyro substitution, the EKF learns it at the start."""
     pos = positions(HARSH_YAML)
-    for key, p in pos.items():
-        assert p['ekf'] <= 0.25 * p['encoder'], key
-        assert p['ekf'] <= 0.2 * p['gyro'], key
-        assert p['ekf'] <= 1.1 * p['kf'], key
-        assert p['ekf'] <= 1.1 * p['gyrodometry'], key
-        assert p['ekf'] <= 0.5 * p['kf'], key
-        # A 2 % scale error learned in one 45 deg turn; the bias from 30 s standing.
-        assert p['ekf'] <= 1.3 * p['perfect'], key
+    # A 2 % scale error learned in one 45 deg turn; the bias from 30 s standing.
+    assert_ekf_within(pos, encoder=0.25, gyro=0.2, kf=0.5, gyrodometry=1.1, perfect=1.3)
 
 
 def test_spin_test_finds_the_wheelbase_the_encoders_heading_needs():

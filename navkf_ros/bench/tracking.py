@@ -407,18 +407,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--poses', nargs='+', default=None, choices=POSE_SOURCES,
                         help='pose given to the controller (default: truth, and ekf when '
                              'the estimator exists)')
+    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
     parser.add_argument('--scale', type=float, default=1.0,
                         help="multiply the scenarios' lengths (default 1; e.g. 0.1 for a "
                              'quick run)')
-    parser.add_argument('--control-rate', type=float, default=20.0,
-                        help='control rate [Hz], a divisor of 100 (default 20)')
-    parser.add_argument('--step', type=float, default=0.002,
-                        help='simulator step [s] (default 0.002)')
-    parser.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
     parser.add_argument('--stand', type=float, default=STAND_S,
                         help='seconds the robot stands still, the estimator fed, before '
                              f'the goal (estimated poses only; default {STAND_S:g}, as on '
                              'the robot; 0: the goal with the first reading)')
+    parser.add_argument('--control-rate', type=float, default=20.0,
+                        help='control rate [Hz], a divisor of 100 (default 20)')
+    parser.add_argument('--step', type=float, default=0.002,
+                        help='simulator step [s] (default 0.002)')
     parser.add_argument('--plot', metavar='FILE.png', default=None,
                         help='draw the paths into this PNG')
     parser.add_argument('--check', action='store_true',

@@ -346,29 +346,17 @@ class RobotSimulator:
         # integrate_arc() written out (same formula and threshold; a test checks they agree).
         if n <= 0:
             return
-        dt = self._step_s
-        alpha = self._alpha
-        max_change = self._max_change_rad_s
-        radius_left = self._radius_left_m
-        radius_right = self._radius_right_m
+        dt, alpha, max_change = self._step_s, self._alpha, self._max_change_rad_s
+        radius_left, radius_right = self._radius_left_m, self._radius_right_m
         inv_separation = 1.0 / self._separation_m
         slip_k = self._errors.slip_variance_m2_per_m
-        target_left = self._target_left
-        target_right = self._target_right
-        speed_left = self._speed_left
-        speed_right = self._speed_right
-        angle_left = self._angle_left
-        angle_right = self._angle_right
-        x = self._x
-        y = self._y
-        yaw = self._yaw
-        distance = self._distance_m
-        noise = self._noise
-        index = self._noise_index
+        target_left, target_right = self._target_left, self._target_right
+        speed_left, speed_right = self._speed_left, self._speed_right
+        angle_left, angle_right = self._angle_left, self._angle_right
+        x, y, yaw, distance = self._x, self._y, self._yaw, self._distance_m
+        noise, index = self._noise, self._noise_index
         n_noise = len(noise)
-        sqrt = math.sqrt
-        sin = math.sin
-        cos = math.cos
+        sqrt, sin, cos = math.sqrt, math.sin, math.cos
         ds = 0.0
         dyaw = 0.0
         for _ in range(n):
@@ -410,14 +398,9 @@ class RobotSimulator:
             y += chord * sin(mid)
             yaw += dyaw
             distance += abs(ds)
-        self._speed_left = speed_left
-        self._speed_right = speed_right
-        self._angle_left = angle_left
-        self._angle_right = angle_right
-        self._x = x
-        self._y = y
-        self._yaw = yaw
-        self._distance_m = distance
+        self._speed_left, self._speed_right = speed_left, speed_right
+        self._angle_left, self._angle_right = angle_left, angle_right
+        self._x, self._y, self._yaw, self._distance_m = x, y, yaw, distance
         self._noise_index = index
         self._v = ds / dt
         self._w = dyaw / dt
