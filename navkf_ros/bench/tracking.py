@@ -19,13 +19,8 @@ nominal geometry, differenced over a control period).
 
 An estimated pose starts the way it does on the robot, where ``ekf_node`` runs from
 bring-up and the first goal comes later: the robot stands still for ``--stand`` seconds
-(default :data:`STAND_S`, as ``table2``) with the estimator fed before the goal is sent.
-The EKF learns the gyro bias from that stop (zero-velocity update). Without it (``--stand
-0``) the bias is only known to its prior (0.5 deg/s) and, on a straight run at constant
-speed, it is the same observable as the wheel diameter ratio (both are a constant
-heading rate between gyro and encoders): the EKF then splits the encoders' E_d drift
-between the two, its heading wanders by degrees, and it is corrected at once when the
-speed changes near the goal.
+(default :data:`STAND_S`) with the estimator fed before the goal is sent. Why that
+matters: doc/benchmarks.md.
 """
 
 from __future__ import annotations
