@@ -46,6 +46,17 @@ def markdown_files():
     return files
 
 
+def anchors(path):
+    """Return the anchors GitHub makes of a Markdown file's headings."""
+    with open(path, encoding='utf-8') as f:
+        text = re.sub(r'```.*?```', '', f.read(), flags=re.S)
+    slugs = set()
+    for heading in re.findall(r'^#{1,6}\s+(.*?)\s*#*$', text, flags=re.M):
+        slug = re.sub(r'[^\w\- ]', '', heading.strip().lower()).replace(' ', '-')
+        slugs.add(slug)
+    return slugs
+
+
 def code_free(text):
     """Return the text with fenced code blocks and inline code spans blanked out."""
     text = re.sub(r'```.*?```', '', text, flags=re.S)
@@ -74,25 +85,31 @@ def test_the_spec_finder_finds_a_known_parameter():
 
 
 def test_relative_links_point_at_files():
-    """Every relative link in README.md and doc/**/*.md names a file or folder that exists."""
+    """Every relative link in README.md and doc/**/*.md names an existing file and heading."""
     broken = []
     for path in markdown_files():
         with open(path, encoding='utf-8') as f:
             text = code_free(f.read())
         for target in LINK.findall(text):
-            if re.match(r'[a-z][a-z0-9+.-]*:', target) or target.startswith('#'):
-                continue  # http:, https:, mailto: or an anchor on the same page
-            file_part = target.split('#', 1)[0]
-            resolved = os.path.normpath(os.path.join(os.path.dirname(path), file_part))
+            if re.match(r'[a-z][a-z0-9+.-]*:', target):
+                continue  # http:, https:, mailto:
+            file_part, _, anchor = target.partition('#')
+            resolved = os.path.normpath(os.path.join(os.path.dirname(path), file_part)) \
+                if file_part else path
             if not os.path.exists(resolved):
                 broken.append(f'{os.path.relpath(path, REPO)}: {target}')
+            elif anchor and resolved.endswith('.md') and anchor not in anchors(resolved):
+                broken.append(f'{os.path.relpath(path, REPO)}: {target} (no such heading)')
     assert not broken, 'broken links:\n' + '\n'.join(broken)
 
 
-def test_the_link_pattern_sees_links():
+def test_the_link_pattern_sees_links(tmp_path):
     """The link pattern finds a plain and an anchored link and ignores code spans."""
     text = 'see [a](x/a.md) and [b](b.md#part) but not `[c](c.md)`'
     assert LINK.findall(code_free(text)) == ['x/a.md', 'b.md#part']
+    page = tmp_path / 'page.md'
+    page.write_text('# A `title`: here\n\n## The spin test (once, for it)\n')
+    assert anchors(str(page)) == {'a-title-here', 'the-spin-test-once-for-it'}
 
 
 def test_nothing_points_outside_the_repository():
