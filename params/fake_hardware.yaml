@@ -112,14 +112,14 @@ fake_hardware:
     sim_step: 0.001              # [s] simulator integration step
     ground_truth_rate: 50.0      # [Hz] ground_truth/odom
     publish_packet_times: false  # ~/gyro_packet_times for navkf_bench latency
-    # Odometry error model (navkf_ros/core/simulator.py documents each one):
+    # Odometry error model (navkf_ros/sim/simulator.py documents each one):
     e_d: 1.003                   # true right/left wheel diameter ratio (UMBmark E_d)
     e_b: 1.01                    # true/nominal wheelbase (UMBmark E_b)
     radius_scale: 0.998          # mean true wheel radius / nominal
     slip_variance: 1.0e-08       # [m^2/m] wheel ground-travel noise variance per metre
     motor_time_constant: 0.05    # [s] wheel speed loop lag
     motor_max_accel: 60.0        # [rad/s^2] wheel acceleration limit
-    # Gyro error model (navkf_ros/devices/cruizcore_emulator.py documents each one):
+    # Gyro error model (navkf_ros/sim/gyro_model.py documents each one):
     gyro_bias: 2.424e-05         # [rad/s] turn-on bias (5 deg/h)
     gyro_bias_drift: 8.1e-07     # [rad/s/sqrt(s)] bias random walk (~10 deg/h after 1 h)
     gyro_noise: 8.727e-04        # [rad/s] white rate noise per sample (0.05 deg/s)
