@@ -16,11 +16,12 @@ from __future__ import annotations
 
 from typing import Dict, Optional, Type
 
-from navkf_ros.core.estimators.base import (
-    Estimator, EstimatorConfig, EstimatorError, EstimatorInputError, GYRO_INPUTS,
-    OutOfOrderError)
+from navkf_ros.core.estimators.base import Estimator
+from navkf_ros.core.estimators.config import EstimatorConfig, GYRO_INPUTS
 from navkf_ros.core.estimators.ekf import ExtendedKalmanFilter
 from navkf_ros.core.estimators.encoder import EncoderEstimator
+from navkf_ros.core.estimators.errors import (
+    EstimatorError, EstimatorInputError, OutOfOrderError)
 from navkf_ros.core.estimators.gyro import GyroEstimator
 from navkf_ros.core.estimators.gyrodometry import GyrodometryEstimator
 from navkf_ros.core.estimators.kf import PaperKalmanFilter

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Any, Dict, Tuple
 
-from navkf_ros.core.estimators.base import OdometryEstimator, WheelStep
+from navkf_ros.core.estimators.base import WheelStep
+from navkf_ros.core.estimators.odometry import OdometryEstimator
 
 
 class GyrodometryEstimator(OdometryEstimator):

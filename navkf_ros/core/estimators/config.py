@@ -1,0 +1,167 @@
+"""
+The estimators' configuration: geometry and noise figures, validated once.
+
+Every estimator is built from one :class:`EstimatorConfig`; ``ekf_node`` declares one
+ROS parameter per field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+import math
+from typing import Any, Mapping
+
+from navkf_ros.core.kinematics import TWO_PI
+
+_DEG = math.pi / 180.0
+#: The gyro outputs an estimator can take: the device's integrated angle, or its rate.
+GYRO_INPUTS = ('angle', 'rate')
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """
+    Geometry and noise figures the estimators are built from (SI units, REP 103).
+
+    The noise defaults describe the default error model of the simulator and of the
+    CruizCore emulator (``params/error_model_default.yaml``): the filters are tuned for
+    the sensors, not for a particular run.
+
+    Attributes
+    ----------
+    wheel_radius_m, wheel_separation_m
+        Nominal geometry (what the robot's software believes).
+    ticks_per_rev
+        Encoder counts per wheel revolution: sets the encoder quantisation noise and
+        the "wheel did not move" threshold (half a count).
+    gyro_input
+        ``'angle'``: use the device's integrated angle (increments of it); ``'rate'``:
+        integrate the device's rate output.
+    gyro_timeout_s
+        A gyro silent for longer than this (in stamp time) counts as lost: the
+        estimators fall back to the encoders' heading and take the gyro back from its
+        next sample on.
+    wheel_speed_limit_rad_s
+        A reading that would mean a wheel turned faster than this is dropped as
+        corrupted (the motor board's text protocol has no checksum: one wrong digit is a
+        metre-long jump, and a jump there and back does not cancel while turning).
+        Three consecutive readings that agree with each other are taken as a real jump
+        of the counters (a board reset): the estimators continue from there.
+    slip_variance_m2_per_m
+        Variance of each wheel's ground travel per metre it rolls (random slip).
+    radius_scale_std
+        Uncertainty of the mean wheel radius (a pure distance scale, unobservable here:
+        it only widens the position covariance along the track).
+    wheel_diameter_ratio_std
+        Prior uncertainty of the right/left wheel diameter ratio (UMBmark ``E_d - 1``).
+    wheelbase_scale_std
+        Prior uncertainty of the wheelbase the encoders' heading is computed with: the
+        true wheelbase over the true mean wheel radius, relative to ``wheel_separation_m``
+        over ``wheel_radius_m`` (UMBmark's ``E_b - 1`` less the radius scale error).
+        About 1 - 2 % on an uncalibrated robot; 0.05 % after a 10-turn spin test read
+        to 1 deg (:func:`navkf_ros.core.calibration.spin_test_wheel_separation`), and
+        then the EKF can learn the gyro's scale factor from the turns.
+    gyro_arw_rad_per_sqrt_s
+        Angle random walk of the gyro (0.05 deg/s white noise per 100 Hz sample).
+    gyro_bias_std_rad_s
+        Prior uncertainty of the gyro's turn-on bias.
+    gyro_bias_walk_rad_s_per_sqrt_s
+        Random walk of the gyro bias (instability; default 3 x 10 deg/h per sqrt(h)).
+    gyro_scale_std
+        Prior uncertainty of the gyro scale factor (0.5 % typical for the family).
+    gyro_angle_lsb_rad, gyro_rate_lsb_rad_s
+        Output resolution of the device (0.01 deg and 0.01 deg/s).
+    zupt_hold_s
+        The wheels must have been still this long before the EKF treats the robot as
+        standing (zero-velocity update: the gyro's whole output is then bias). Long
+        enough for a stopping robot's last creep below one encoder count to end.
+    ekf_window_s
+        The EKF compares the encoders' and the gyro's heading change over windows this
+        long: per 20 ms step the encoders' one-count quantisation is as large as the
+        scale errors the comparison is there to find.
+    ekf_max_window_s
+        A window that is due while the robot turns in place or stands stays open until
+        the turn or the stop ends, at most this long (see ``ekf``).
+    gate_chi2
+        Mahalanobis gate of the EKF's scalar updates (chi-square, 1 degree of freedom;
+        10.83 rejects 0.1 % of good measurements).
+    gyrodometry_threshold_rad_s
+        Borenstein and Feng's switching threshold on the difference of the gyro's and
+        the odometry's yaw rates over one wheel interval.
+    kf_max_accel_m_s2, kf_max_yaw_rate_rad_s
+        ``a_max`` and ``W_max`` of the paper's process noise matrix G (eq. 9).
+    kf_heading_noise_rad
+        Standard deviation of the paper's measurement (encoder minus gyro heading).
+
+    """
+
+    wheel_radius_m: float = 0.033
+    wheel_separation_m: float = 0.16
+    ticks_per_rev: int = 1320
+    gyro_input: str = 'angle'
+    gyro_timeout_s: float = 0.2
+    wheel_speed_limit_rad_s: float = 30.0
+    slip_variance_m2_per_m: float = 1e-8
+    radius_scale_std: float = 0.003
+    wheel_diameter_ratio_std: float = 0.005
+    wheelbase_scale_std: float = 0.02
+    gyro_arw_rad_per_sqrt_s: float = 8.727e-5     # 0.05 deg/s per 100 Hz sample
+    gyro_bias_std_rad_s: float = 8.727e-3         # 0.5 deg/s
+    gyro_bias_walk_rad_s_per_sqrt_s: float = 2.424e-6   # 3 x 10 deg/h per sqrt(h)
+    gyro_scale_std: float = 0.005
+    gyro_angle_lsb_rad: float = 0.01 * _DEG
+    gyro_rate_lsb_rad_s: float = 0.01 * _DEG
+    zupt_hold_s: float = 0.5
+    ekf_window_s: float = 0.25
+    ekf_max_window_s: float = 5.0
+    gate_chi2: float = 10.83
+    gyrodometry_threshold_rad_s: float = 0.05
+    kf_max_accel_m_s2: float = 0.5
+    kf_max_yaw_rate_rad_s: float = 2.0
+    kf_heading_noise_rad: float = 8.727e-3        # 0.5 deg
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ValueError naming the bad one."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == 'gyro_input':
+                if value not in GYRO_INPUTS:
+                    raise ValueError(f'gyro_input must be one of {GYRO_INPUTS}, got {value!r}')
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f'{f.name} must be a number, got {value!r}')
+            if not math.isfinite(value):
+                raise ValueError(f'{f.name} must be finite, got {value!r}')
+            positive = f.name in ('wheel_radius_m', 'wheel_separation_m', 'ticks_per_rev',
+                                  'gyro_timeout_s', 'gate_chi2', 'kf_heading_noise_rad',
+                                  'ekf_window_s', 'ekf_max_window_s',
+                                  'wheel_speed_limit_rad_s')
+            if positive and value <= 0.0:
+                raise ValueError(f'{f.name} must be > 0, got {value!r}')
+            if value < 0.0:
+                raise ValueError(f'{f.name} must be >= 0, got {value!r}')
+        if self.ekf_max_window_s < self.ekf_window_s:
+            raise ValueError(f'ekf_max_window_s ({self.ekf_max_window_s!r}) must be >= '
+                             f'ekf_window_s ({self.ekf_window_s!r})')
+
+    @classmethod
+    def from_mapping(cls, d: Mapping[str, Any]) -> 'EstimatorConfig':
+        """
+        Build from a mapping of field names (missing keys keep their default).
+
+        Raises
+        ------
+        ValueError
+            On an unknown key or a bad value.
+
+        """
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f'unknown estimator parameter(s) {unknown}; known: {sorted(names)}')
+        return cls(**dict(d))
+
+    @property
+    def tick_rad(self) -> float:
+        """One encoder count as a wheel angle [rad]."""
+        return TWO_PI / self.ticks_per_rev
