@@ -1,88 +1,27 @@
 """
 ``ekf``: an extended Kalman filter that calibrates the gyro and the wheels as it goes.
 
-State (9)::
+Wheel-clocked (see :mod:`navkf_ros.core.estimators.base`): every wheel interval is a
+prediction driven by the measured increments (the gyro's heading change, the encoders'
+distance); every ``ekf_window_s`` the encoders' heading change summed over the window is
+a scalar update against the heading change the state predicts (Mahalanobis gate, Joseph
+form), with a zero-velocity update when the wheels stand still.
 
-    x, y, theta     pose [m, m, rad]
-    b               gyro bias [rad/s]                     (random walk)
-    s               gyro scale factor error [-]           (random constant)
-    eps             wheel diameter ratio error, E_d - 1   (random constant)
-    eta             encoder heading scale error [-]       (random constant)
-    rho             mean wheel radius scale error [-]     (random constant)
-    A               true heading change since the current comparison window began [rad]
+State (``STATE_SIZE`` = 9), with the symbols of doc/estimators.md::
 
-Sensor models (``d_L``, ``d_R``: nominal wheel travel from the encoders over one wheel
-interval, ``ds_e = (d_L + d_R) / 2``, ``z = (d_R - d_L) / L``; ``delta``: the TRUE
-heading change over the interval)::
+    index                       symbol  meaning                                  model
+    STATE_X, STATE_Y            x, y    position [m]
+    STATE_YAW                   theta   heading [rad], continuous
+    STATE_GYRO_BIAS             b       gyro bias [rad/s]                        random walk
+    STATE_GYRO_SCALE            s       gyro scale factor error [-]              constant
+    STATE_WHEEL_DIAMETER_RATIO  eps     right/left diameter ratio - 1 (E_d - 1)  constant
+    STATE_WHEELBASE_SCALE       eta     encoder heading scale error [-]          constant
+    STATE_RADIUS_SCALE          rho     mean wheel radius scale error [-]        constant
+    STATE_WINDOW_HEADING        A       true heading change since the current
+                                        comparison window began [rad]
 
-    gyro:      dpsi = (1 + s) delta + b dt + n_g            (w_m = (1 + s) w + b + n)
-    encoders:  z    = (1 + eta) delta - eps ds_e / L + n_e
-    distance:  ds   = (1 + rho) ds_e + n_slip
-
-``1 + eta`` is the true wheelbase over the mean true wheel radius, relative to the
-nominal ones, ``(b / r) / (b_nom / r_nom)``: UMBmark's E_b over the radius scale, the one
-number a turn in place tells the encoders' heading by, and what a spin test (see
-:func:`navkf_ros.core.calibration.spin_test_wheel_separation`) calibrates. Its prior is
-``wheelbase_scale_std``; ``rho`` only scales distance.
-
-Every wheel interval (the estimators are wheel-clocked, see ``base``) is a prediction:
-``delta = (dpsi - b dt) / (1 + s)`` from the gyro (angle random walk as its noise) turns
-the heading, ``ds`` moves the pose along the midpoint heading (paper eq. 2-4), ``delta``
-is added to ``A``; ``b`` takes its random-walk step.
-
-Every ``ekf_window_s`` the encoders' heading change summed over the window, ``Z``,
-updates the state through ``Z = (1 + eta) A - eps S / L`` (``S``: distance in the
-window): a scalar update with a wrapped innovation, Mahalanobis gating
-(``gate_chi2``: a bump or a slip rejects that window's encoder heading) and the Joseph
-form. Through the correlations built up in the window, the update corrects the heading,
-the position, and the calibration states. Then ``A`` restarts at zero.
-
-Why windows: encoder counts and the device's 0.01 deg angle are quantised, and both are
-cumulative, so their quantisation errors do not add up over a window, while they are as
-large as the scale errors to be found in any single 20 ms step (and gating there would
-reject the one-count steps and bias the comparison). A window that is due while the
-robot turns in place or stands stays open until the turn or the stop ends (at most
-``ekf_max_window_s``): the quantisation errors of back-to-back windows are not
-independent (the count or the 0.01 deg step that ends one window starts the next),
-while the filter takes each window's as its own: one comparison over the whole turn or
-stop has the quantisation of its two ends only, and claims no more than that (on
-``navkf_bench table2``'s 45 deg turn, 1.13 instead of 1.19 x the perfect-heading floor
-under the harsh model).
-
-The scale Jacobians (``d delta / d s`` in the prediction, ``dZ / d eta`` in the
-update) are taken at the window's own heading change, summed over the steps that
-are turns (a heading change above ten standard deviations of the reading's noise): the
-previous window's rate would lag the start and the end of every turn and hand part of
-the disagreement to the bias and the heading; a change within the noise is taken as
-none, because a Jacobian built from noise correlates with the innovation's noise and
-pushes the scale states one way on every straight window.
-
-Zero-velocity update: a window in which the wheels have not turned for ``zupt_hold_s``
-is a stop: ``Z = 0`` is then known almost exactly, so the gyro's whole output in the
-window is bias. This is how ``b`` is learned.
-
-Without a stop since the reset, ``b`` is only known to its prior, and on a straight run
-at constant speed it is the same observable as ``eps`` (both are a constant heading rate
-between the gyro and the encoders): the filter splits the encoders' E_d drift between
-the two by their priors (with the defaults and E_d = 1.003 about 0.1 deg/s goes to the
-bias, and the heading drifts by that, inside its covariance), and resolves it when the
-speed changes, correcting the heading and, through the lever of the run behind it, the
-position at once. Stand still for ``zupt_hold_s`` plus a window after a reset before
-driving (``ekf_node`` does from bring-up; ``stats['zupt_updates']`` tells).
-
-Without a gyro, ``delta`` comes from the encoders (corrected by ``eps``, ``eta``,
-``rho``) and no window is compared; the gyro is picked up again at its next sample.
-
-Why these states: with only these sensors a gyro scale error and a wheelbase error are
-seen only as their ratio (a turn that the encoders call 90 deg and the gyro 90.45 deg
-may be either sensor's fault), so both are states with honest priors and the filter
-splits the disagreement by them; ``eps`` is observable on every straight metre once the
-bias is known from a stop; ``rho`` is not observable at all (no absolute reference) and
-only makes the along-track covariance grow with distance, as the real error does.
-Compared with a constant-velocity model with ``v``, ``w`` states, driving the prediction
-with the measured increments keeps the distance exactly the encoders' (no lag through an
-accelerating start) and the heading exactly the gyro's between updates; the twist comes
-out of the same cycle: ``v = ds / dt``, ``w = delta / dt`` with their covariances.
+The sensor models, the reasons for each state and for the windows are in
+doc/estimators.md.
 """
 
 from __future__ import annotations
@@ -94,10 +33,14 @@ from navkf_ros.core.estimators.base import Estimator, Matrix, WheelStep
 from navkf_ros.core.kinematics import Pose2D, wrap_angle
 import numpy as np
 
-X, Y, T, B, S, E, W, R, A = range(9)
-N = 9
-D = 9  # the step's heading change, a state only while a step is propagated
-_I_N = np.eye(N)
+# The state layout (robot_localization style: one named index per state member).
+(STATE_X, STATE_Y, STATE_YAW, STATE_GYRO_BIAS, STATE_GYRO_SCALE, STATE_WHEEL_DIAMETER_RATIO,
+ STATE_WHEELBASE_SCALE, STATE_RADIUS_SCALE, STATE_WINDOW_HEADING) = range(9)
+STATE_SIZE = 9
+#: Index of the step's heading change ``delta`` in the augmented covariance: a state only
+#: while one step is predicted.
+AUGMENTED_STEP_HEADING = STATE_SIZE
+_I_N = np.eye(STATE_SIZE)
 
 # A step's gyro heading change is a turn (linearisation point of the scale Jacobians)
 # when it exceeds this many standard deviations of the reading's noise (squared here).
@@ -108,11 +51,12 @@ _TURN_SIGMAS2 = 10.0 ** 2
 _ZUPT_VARIANCE = 1e-12
 
 
-def _propagation_template() -> np.ndarray:
-    f = np.zeros((N, N + 1))
-    f[:, :N] = _I_N
-    f[T, D] = 1.0
-    f[A, D] = 1.0
+def _prediction_jacobian_template() -> np.ndarray:
+    """Return F's constant part: ``STATE_SIZE x (STATE_SIZE + 1)``, over [state, delta]."""
+    f = np.zeros((STATE_SIZE, STATE_SIZE + 1))
+    f[:, :STATE_SIZE] = _I_N
+    f[STATE_YAW, AUGMENTED_STEP_HEADING] = 1.0
+    f[STATE_WINDOW_HEADING, AUGMENTED_STEP_HEADING] = 1.0
     return f
 
 
@@ -120,34 +64,41 @@ class ExtendedKalmanFilter(Estimator):
     """
     Gyro/odometry EKF with bias, scale-factor and wheel calibration states.
 
-    See the module docstring for the model. ``stats`` reports the estimated gyro bias
-    and scale factor, the wheel calibration, gating rejections and ZUPT updates.
+    filterpy's shape: :meth:`_predict` once per wheel interval, :meth:`_update` with a
+    measurement, its prediction, ``H`` and ``R`` once per comparison window; the
+    innovation ``y`` and its variance ``S`` of the last update are kept for the gate and
+    the diagnostics. State layout: the ``STATE_*`` indices of this module. ``stats``
+    reports the estimated gyro bias and scale factor, the wheel calibration, gating
+    rejections and ZUPT updates.
     """
 
     name = 'ekf'
 
     def _reset_state(self, pose: Pose2D) -> None:
         cfg = self.config
-        self._x: List[float] = [pose.x, pose.y, pose.yaw] + [0.0] * (N - 3)
-        p = np.zeros((N, N))
-        p[B, B] = cfg.gyro_bias_std_rad_s ** 2
-        p[S, S] = cfg.gyro_scale_std ** 2
-        p[E, E] = cfg.wheel_diameter_ratio_std ** 2
-        p[W, W] = cfg.wheelbase_scale_std ** 2
-        p[R, R] = cfg.radius_scale_std ** 2
+        self._x: List[float] = [pose.x, pose.y, pose.yaw] + [0.0] * (STATE_SIZE - 3)
+        p = np.zeros((STATE_SIZE, STATE_SIZE))
+        p[STATE_GYRO_BIAS, STATE_GYRO_BIAS] = cfg.gyro_bias_std_rad_s ** 2
+        p[STATE_GYRO_SCALE, STATE_GYRO_SCALE] = cfg.gyro_scale_std ** 2
+        p[STATE_WHEEL_DIAMETER_RATIO, STATE_WHEEL_DIAMETER_RATIO] = \
+            cfg.wheel_diameter_ratio_std ** 2
+        p[STATE_WHEELBASE_SCALE, STATE_WHEELBASE_SCALE] = cfg.wheelbase_scale_std ** 2
+        p[STATE_RADIUS_SCALE, STATE_RADIUS_SCALE] = cfg.radius_scale_std ** 2
         self._P = p
-        self._f_template = _propagation_template()
+        self._f_template = _prediction_jacobian_template()
         self._gated = 0
         self._zupt_updates = 0
         self._updates = 0
+        self._y = 0.0   # innovation of the last update [rad]
+        self._S = 1.0   # its variance [rad^2]
         self._nis = 0.0
         self._step_turned = False
         self._new_window()
 
     def _new_window(self) -> None:
-        self._x[A] = 0.0
-        self._P[A, :] = 0.0
-        self._P[:, A] = 0.0
+        self._x[STATE_WINDOW_HEADING] = 0.0
+        self._P[STATE_WINDOW_HEADING, :] = 0.0
+        self._P[:, STATE_WINDOW_HEADING] = 0.0
         self._win_valid = True
         self._win_zupt = False
         self._win_steps = 0
@@ -155,11 +106,11 @@ class ExtendedKalmanFilter(Estimator):
         self._win_z = 0.0
         self._win_ds = 0.0
         self._win_slip = 0.0
-        # The window's heading change from the steps linearised as turns (see _propagate).
+        # The window's heading change from the steps linearised as turns (see _predict).
         self._win_turn = 0.0
 
     def _set_pose(self, pose: Pose2D, cov: Matrix) -> None:
-        self._x[X], self._x[Y], self._x[T] = pose
+        self._x[STATE_X], self._x[STATE_Y], self._x[STATE_YAW] = pose
         # The new pose is independent of what was learned about the sensors.
         self._P[:3, :] = 0.0
         self._P[:, :3] = 0.0
@@ -169,7 +120,7 @@ class ExtendedKalmanFilter(Estimator):
     def pose(self) -> Pose2D:
         """Return the current pose estimate (yaw continuous, not wrapped)."""
         x = self._x
-        return Pose2D(x[X], x[Y], x[T])
+        return Pose2D(x[STATE_X], x[STATE_Y], x[STATE_YAW])
 
     @property
     def pose_covariance(self) -> Matrix:
@@ -178,12 +129,12 @@ class ExtendedKalmanFilter(Estimator):
 
     @property
     def state(self) -> List[float]:
-        """Return the full state vector (a copy), indexed by the X ... A constants."""
+        """Return the full state vector (a copy, ``STATE_SIZE``), indexed by ``STATE_*``."""
         return list(self._x)
 
     @property
     def covariance(self) -> np.ndarray:
-        """Return the full 9 x 9 covariance matrix (a copy)."""
+        """Return the full ``STATE_SIZE x STATE_SIZE`` covariance matrix (a copy)."""
         return self._P.copy()
 
     def _step(self, step: WheelStep) -> None:
@@ -191,48 +142,59 @@ class ExtendedKalmanFilter(Estimator):
         zupt = step.still and step.still_s >= cfg.zupt_hold_s
         if self._win_steps and zupt != self._win_zupt:
             self._close_window()
-        self._propagate(step, zupt)
+        self._predict(step, zupt)
         if not self._win_valid:
             # A step the gyro did not cover: nothing to compare this window with. Start
             # afresh now, so that a held window does not keep the gyro's return waiting.
             self._new_window()
             return
-        # A window that is due stays open through a turn or a stop (see the docstring).
+        # A window that is due stays open through a turn or a stop (doc/estimators.md).
         if self._win_s >= cfg.ekf_window_s - 1e-9 and (
                 not (self._step_turned or zupt) or self._win_s >= cfg.ekf_max_window_s - 1e-9):
             self._close_window()
 
-    def _propagate(self, step: WheelStep, zupt: bool) -> None:
+    def _predict(self, step: WheelStep, zupt: bool) -> None:
+        """
+        Predict over one wheel interval with the measured increments as inputs.
+
+        ``P`` is propagated through the augmented covariance of [state, delta]
+        (``STATE_SIZE + 1`` square): ``delta``, the step's true heading change, is a
+        function ``J`` of the state plus its own noise ``q_delta``.
+        """
         cfg = self.config
         x = self._x
         p = self._P
         dt = step.dt_s
         ds_e = step.ds_m
         z = step.dyaw_enc_rad
-        b, s, eps, eta, rho = x[B], x[S], x[E], x[W], x[R]
+        b = x[STATE_GYRO_BIAS]
+        s = x[STATE_GYRO_SCALE]
+        eps = x[STATE_WHEEL_DIAMETER_RATIO]
+        eta = x[STATE_WHEELBASE_SCALE]
+        rho = x[STATE_RADIUS_SCALE]
         inv_l = self._inv_sep
         slip = cfg.slip_variance_m2_per_m
         var_l = slip * abs(step.left_m)
         var_r = slip * abs(step.right_m)
         slip_dyaw = (var_l + var_r) * inv_l * inv_l
 
-        j = np.zeros(N)
+        j = np.zeros(STATE_SIZE)   # d delta / d state
         self._step_turned = False
         dpsi = step.dyaw_gyro_rad
         if dpsi is not None:
             inv_1s = 1.0 / (1.0 + s)
             delta = (dpsi - b * dt) * inv_1s
-            j[B] = -dt * inv_1s
+            j[STATE_GYRO_BIAS] = -dt * inv_1s
             q_delta = cfg.gyro_arw_rad_per_sqrt_s ** 2 * dt * inv_1s * inv_1s
             if cfg.gyro_input == 'rate':
                 q_delta += cfg.gyro_rate_lsb_rad_s ** 2 / 12.0 * dt * dt
                 q_read = q_delta
             else:
                 q_read = q_delta + 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
-            # d delta / d s at this step's own heading change where it is a turn (see the
-            # module docstring: not at noise, not at the previous window's rate).
+            # d delta / d s at this step's own heading change where it is a turn (not at
+            # noise, not at the previous window's rate: doc/estimators.md).
             if not step.still and delta * delta > _TURN_SIGMAS2 * q_read:
-                j[S] = -delta * inv_1s
+                j[STATE_GYRO_SCALE] = -delta * inv_1s
                 self._win_turn += delta
                 # A turn in place (a turning radius under a quarter of the wheelbase)
                 # holds the window open; a curve driven along does not (its windows
@@ -242,41 +204,43 @@ class ExtendedKalmanFilter(Estimator):
             # Heading change from the encoders, corrected with the calibration states.
             gain = 1.0 / (1.0 + eta)
             delta = gain * (z + eps * ds_e * inv_l)
-            j[E] = gain * ds_e * inv_l
-            j[W] = -delta * gain
+            j[STATE_WHEEL_DIAMETER_RATIO] = gain * ds_e * inv_l
+            j[STATE_WHEELBASE_SCALE] = -delta * gain
             q_delta = gain * gain * slip_dyaw
             self._win_valid = False
         # Augmented covariance [state, delta]; c = cov(state, delta) = P J^T.
+        i_delta = AUGMENTED_STEP_HEADING
         c = p @ j
-        pa = np.empty((N + 1, N + 1))
-        pa[:N, :N] = p
-        pa[:N, D] = c
-        pa[D, :N] = c
-        pa[D, D] = float(j @ c) + q_delta
+        pa = np.empty((STATE_SIZE + 1, STATE_SIZE + 1))
+        pa[:STATE_SIZE, :STATE_SIZE] = p
+        pa[:STATE_SIZE, i_delta] = c
+        pa[i_delta, :STATE_SIZE] = c
+        pa[i_delta, i_delta] = float(j @ c) + q_delta
 
-        mid = x[T] + 0.5 * delta
+        mid = x[STATE_YAW] + 0.5 * delta
         cm = math.cos(mid)
         sm = math.sin(mid)
         ds = (1.0 + rho) * ds_e
         x_new = list(x)
-        x_new[X] += ds * cm
-        x_new[Y] += ds * sm
-        x_new[T] += delta
-        x_new[A] += delta
+        x_new[STATE_X] += ds * cm
+        x_new[STATE_Y] += ds * sm
+        x_new[STATE_YAW] += delta
+        x_new[STATE_WINDOW_HEADING] += delta
         f = self._f_template.copy()
-        f[X, T] = -ds * sm
-        f[X, D] = -0.5 * ds * sm
-        f[X, R] = ds_e * cm
-        f[Y, T] = ds * cm
-        f[Y, D] = 0.5 * ds * cm
-        f[Y, R] = ds_e * sm
+        f[STATE_X, STATE_YAW] = -ds * sm
+        f[STATE_X, i_delta] = -0.5 * ds * sm
+        f[STATE_X, STATE_RADIUS_SCALE] = ds_e * cm
+        f[STATE_Y, STATE_YAW] = ds * cm
+        f[STATE_Y, i_delta] = 0.5 * ds * cm
+        f[STATE_Y, STATE_RADIUS_SCALE] = ds_e * sm
         p_new = f @ pa @ f.T
         var_ds = 0.25 * (var_l + var_r)
-        p_new[X, X] += var_ds * cm * cm
-        p_new[X, Y] += var_ds * cm * sm
-        p_new[Y, X] += var_ds * cm * sm
-        p_new[Y, Y] += var_ds * sm * sm
-        p_new[B, B] += cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * dt
+        p_new[STATE_X, STATE_X] += var_ds * cm * cm
+        p_new[STATE_X, STATE_Y] += var_ds * cm * sm
+        p_new[STATE_Y, STATE_X] += var_ds * cm * sm
+        p_new[STATE_Y, STATE_Y] += var_ds * sm * sm
+        p_new[STATE_GYRO_BIAS, STATE_GYRO_BIAS] += \
+            cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * dt
         self._x = x_new
         self._P = p_new
 
@@ -292,24 +256,24 @@ class ExtendedKalmanFilter(Estimator):
         inv_dt = 1.0 / dt
         inv2 = inv_dt * inv_dt
         tick_m = self._r * cfg.tick_rad
-        var_v = (var_ds + tick_m * tick_m / 12.0 + ds_e * ds_e * float(p[R, R])) * inv2
-        var_w = float(pa[D, D])
+        var_v = (var_ds + tick_m * tick_m / 12.0
+                 + ds_e * ds_e * float(p[STATE_RADIUS_SCALE, STATE_RADIUS_SCALE])) * inv2
+        var_w = float(pa[i_delta, i_delta])
         if cfg.gyro_input == 'angle' and dpsi is not None:
             var_w += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
-        cov_vw = ds_e * float(c[R]) * inv2
+        cov_vw = ds_e * float(c[STATE_RADIUS_SCALE]) * inv2
         self._twist = (ds * inv_dt, delta * inv_dt)
         self._twist_cov = ((var_v, cov_vw), (cov_vw, var_w * inv2))
 
     def _close_window(self) -> None:
-        """Compare the window's encoder heading change with ``A``; start a new window."""
+        """Compare the window's encoder heading change with its prediction; start anew."""
         if not (self._win_valid and self._win_steps):
             self._new_window()
             return
         cfg = self.config
         x = self._x
-        p = self._P
         inv_l = self._inv_sep
-        g = 1.0 + x[W]
+        g = 1.0 + x[STATE_WHEELBASE_SCALE]
         if self._win_zupt:
             r_var = _ZUPT_VARIANCE
             a_lin = 0.0
@@ -321,30 +285,44 @@ class ExtendedKalmanFilter(Estimator):
             a_lin = self._win_turn
         if cfg.gyro_input == 'angle':
             r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
-        h = np.zeros(N)
-        h[A] = g
-        h[W] = a_lin
-        h[E] = -self._win_ds * inv_l
-        z_hat = g * x[A] - x[E] * self._win_ds * inv_l
-        ph = p @ h
-        s_var = float(h @ ph) + r_var
-        innovation = wrap_angle(self._win_z - z_hat)
-        nis = innovation * innovation / s_var
-        self._nis = nis
-        if nis > cfg.gate_chi2:
-            self._gated += 1
-        else:
-            k = ph / s_var
-            self._x = [xi + ki * innovation for xi, ki in zip(x, k.tolist())]
-            # Joseph form (I - K H) P (I - K H)^T + K R K^T: stays symmetric positive
-            # semi-definite under rounding, which the short form P - K H P does not
-            # guarantee once the calibration variances are tiny after a long run.
-            a = _I_N - np.outer(k, h)
-            self._P = a @ p @ a.T + r_var * np.outer(k, k)
-            self._updates += 1
-            if self._win_zupt:
-                self._zupt_updates += 1
+        # Z = (1 + eta) A - eps S / L, linearised (H) at the window's turn for eta.
+        h = np.zeros(STATE_SIZE)
+        h[STATE_WINDOW_HEADING] = g
+        h[STATE_WHEELBASE_SCALE] = a_lin
+        h[STATE_WHEEL_DIAMETER_RATIO] = -self._win_ds * inv_l
+        z_hat = (g * x[STATE_WINDOW_HEADING]
+                 - x[STATE_WHEEL_DIAMETER_RATIO] * self._win_ds * inv_l)
+        if self._update(self._win_z, z_hat, h, r_var) and self._win_zupt:
+            self._zupt_updates += 1
         self._new_window()
+
+    def _update(self, z: float, z_hat: float, h: np.ndarray, r_var: float) -> bool:
+        """
+        Scalar update with measurement ``z`` [rad], its prediction, ``H`` and ``R``.
+
+        ``h`` has shape ``(STATE_SIZE,)``. The innovation is wrapped; an update whose
+        normalised innovation squared exceeds ``gate_chi2`` is rejected (counted).
+        Returns whether the state was updated.
+        """
+        x = self._x
+        p = self._P
+        ph = p @ h
+        self._S = float(h @ ph) + r_var
+        self._y = wrap_angle(z - z_hat)
+        nis = self._y * self._y / self._S
+        self._nis = nis
+        if nis > self.config.gate_chi2:
+            self._gated += 1
+            return False
+        k = ph / self._S
+        self._x = [xi + ki * self._y for xi, ki in zip(x, k.tolist())]
+        # Joseph form (I - K H) P (I - K H)^T + K R K^T: stays symmetric positive
+        # semi-definite under rounding, which the short form P - K H P does not
+        # guarantee once the calibration variances are tiny after a long run.
+        a = _I_N - np.outer(k, h)
+        self._P = a @ p @ a.T + r_var * np.outer(k, k)
+        self._updates += 1
+        return True
 
     def _extra_stats(self) -> Dict[str, Any]:
         x = self._x
@@ -354,11 +332,13 @@ class ExtendedKalmanFilter(Estimator):
             'gated': self._gated,
             'zupt_updates': self._zupt_updates,
             'last_nis': self._nis,
-            'gyro_bias_rad_s': x[B],
-            'gyro_bias_std_rad_s': math.sqrt(max(float(p[B, B]), 0.0)),
-            'gyro_scale': 1.0 + x[S],
-            'gyro_scale_std': math.sqrt(max(float(p[S, S]), 0.0)),
-            'wheel_diameter_ratio': 1.0 + x[E],
-            'wheelbase_scale': 1.0 + x[W],
-            'radius_scale': 1.0 + x[R],
+            'gyro_bias_rad_s': x[STATE_GYRO_BIAS],
+            'gyro_bias_std_rad_s': math.sqrt(max(float(p[STATE_GYRO_BIAS, STATE_GYRO_BIAS]),
+                                                 0.0)),
+            'gyro_scale': 1.0 + x[STATE_GYRO_SCALE],
+            'gyro_scale_std': math.sqrt(max(float(p[STATE_GYRO_SCALE, STATE_GYRO_SCALE]),
+                                            0.0)),
+            'wheel_diameter_ratio': 1.0 + x[STATE_WHEEL_DIAMETER_RATIO],
+            'wheelbase_scale': 1.0 + x[STATE_WHEELBASE_SCALE],
+            'radius_scale': 1.0 + x[STATE_RADIUS_SCALE],
         }
