@@ -9,8 +9,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry
+from navkf_ros.core.estimators import EstimatorConfig
 from navkf_ros.nodes.common import validate_value
-from navkf_ros.nodes.ekf_node import SPECS
+from navkf_ros.nodes.ekf_parameters import (
+    CONFIG_PARAMETERS, CONFIG_TABLE, estimator_config, parse_config_table, SPECS)
 import pytest
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
@@ -277,12 +279,66 @@ def test_gyro_dropout_falls_back_and_recovers_rate_input(ros):
     ({'gyro_timeout': -1.0}, "'gyro_timeout'"),
     ({'wheelbase_scale_std': float('nan')}, "'wheelbase_scale_std'"),
     ({'gyro_input': 'both'}, "'gyro_input' must be one of"),
+    ({'compare_window': 2.0, 'compare_window_max': 1.0}, 'compare_window_max ('),
 ])
 def test_bad_parameter_exits_non_zero(domain_id, params, fragment):
     """A bad parameter ends the node at once with exit code 2 and a clear message."""
     proc = run_to_exit('ekf_node', ros_args(params), domain_id, timeout=30.0)
     assert proc.returncode == 2
     assert fragment in proc.stderr + proc.stdout
+
+
+def test_each_estimator_parameter_sets_its_own_config_field():
+    """The table maps every parameter to a distinct field; defaults are the config's."""
+    fields = [row.field for row in CONFIG_PARAMETERS]
+    assert len(fields) == len(set(fields))
+    defaults = {spec.name: spec.default for spec in SPECS}
+    assert estimator_config(defaults) == EstimatorConfig()
+    for row in CONFIG_PARAMETERS:
+        assert row.spec in SPECS
+        assert row.spec.default == getattr(EstimatorConfig(), row.field), row.spec.name
+        if isinstance(row.spec.default, str):
+            continue
+        value = row.spec.default + 1 if isinstance(row.spec.default, int) else \
+            min(row.spec.default * 1.5 + 0.001, row.spec.max_value)
+        config = estimator_config(dict(defaults, **{row.spec.name: value}))
+        assert getattr(config, row.field) == value, row.spec.name
+
+
+def test_config_table_rows_parse_to_their_specs():
+    """A row's unit, range and description lines become the declared parameter's."""
+    specs = {row.spec.name: (row.field, row.spec) for row in CONFIG_PARAMETERS}
+    field, spec = specs['compare_window_max']
+    assert field == 'ekf_max_window_s' and spec.unit == 's'
+    assert (spec.min_value, spec.max_value, spec.exclusive_min) == (0.0, 60.0, True)
+    assert spec.description.endswith('at most this long (>= compare_window)')
+    assert specs['gyro_input'][1].choices == ['angle', 'rate']
+    assert specs['slip_variance'][1].exclusive_min is False
+    assert specs['gate_chi2'][1].unit == ''
+    assert len(specs) == len(CONFIG_TABLE.strip().splitlines()[1:]) - sum(
+        line.startswith(' ') for line in CONFIG_TABLE.splitlines())
+
+
+@pytest.mark.parametrize('table, fragment', [
+    ('h\nzupt_hold  zupt_hold_s  s  [0, 60]\n', 'no description'),
+    ('h\nzupt_hold  no_such_field  s  [0, 60]\n    x\n', 'no EstimatorConfig field'),
+    ('h\nzupt_hold  zupt_hold_s  s  0..60\n    x\n', 'not understood'),
+    ('h\n    x\n', 'description without a row'),
+    ('h\nwheel_radius  wheel_radius_m  s\n', 'malformed'),
+])
+def test_config_table_rejects_a_malformed_row(table, fragment):
+    """A typo in the table fails at import with the row, not as a wrong parameter."""
+    with pytest.raises(ValueError, match=fragment):
+        parse_config_table(table)
+
+
+def test_config_errors_name_the_parameters():
+    """A combination EstimatorConfig rejects is reported by the parameters' names."""
+    params = dict({spec.name: spec.default for spec in SPECS}, compare_window=2.0,
+                  compare_window_max=1.0)
+    with pytest.raises(ValueError, match='compare_window_max') as info:
+        estimator_config(params)
+    assert 'ekf_' not in str(info.value)
 
 
 @pytest.mark.parametrize('name, overrides', [

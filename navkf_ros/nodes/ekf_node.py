@@ -21,6 +21,8 @@ out-of-order messages are dropped and counted, a stamp that jumps back by more t
 ``time_jump_threshold`` resets with a warning, NaN/inf inputs are dropped and counted. A
 gyro silent for ``gyro_timeout`` (stamp time) makes the estimators fall back to the
 encoders' heading (diagnostics WARN); they take the gyro back at its next samples.
+
+Parameters: :mod:`navkf_ros.nodes.ekf_parameters` (one table: parameter, config field).
 """
 
 from __future__ import annotations
@@ -30,14 +32,14 @@ from typing import Any, Dict, List, Optional, Tuple
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
-from navkf_ros.core.estimators import (
-    Estimator, EstimatorConfig, EstimatorError, ESTIMATORS, GYRO_INPUTS, make_estimator)
+from navkf_ros.core.estimators import Estimator, EstimatorError, ESTIMATORS, make_estimator
 from navkf_ros.core.estimators.stamps import (
     ACCEPT, DUPLICATE, JUMP_BACK, NOT_FINITE, OUT_OF_ORDER, StampGuard)
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs,
-    OK, ParameterError, ParamSpec, planar_odometry, run_node, WARN)
+    declare_parameters, DiagnosticsPublisher, ERROR, OK, ParameterError, planar_odometry,
+    run_node, WARN)
+from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu, JointState
@@ -50,93 +52,6 @@ UNESTIMATED_VARIANCE = 1e6
 WHEELS_STALE_S = 1.0
 #: Input rates are measured over this many seconds of arrivals.
 RATE_WINDOW_S = 2.0
-
-
-_D = EstimatorConfig()   # the estimators' defaults are the node's defaults
-
-SPECS: List[ParamSpec] = geometry_specs() + frame_specs() + encoder_specs() + [
-    ParamSpec('mode', 'ekf', 'Estimator published on odom', choices=list(ESTIMATORS)),
-    ParamSpec('gyro_input', _D.gyro_input,
-              "Gyro output used: 'angle' = device yaw from imu/data, "
-              "'rate' = angular_velocity.z from imu/data_raw", choices=list(GYRO_INPUTS)),
-    ParamSpec('publish_tf', True, 'Broadcast odom_frame -> base_frame (needs tf2_ros)'),
-    ParamSpec('publish_comparison', False,
-              'Also publish every other estimator on odom/<mode> from the same inputs'),
-    ParamSpec('publish_on_gyro', True,
-              'Also publish odom at every gyro sample (pose extrapolated from the last '
-              'wheel reading to the sample time), not only at every wheel reading'),
-    ParamSpec('gyro_timeout', _D.gyro_timeout_s,
-              'Gyro silent this long (stamp time): fall back to the encoders heading', 's',
-              min_value=0.0, max_value=10.0, exclusive_min=True),
-    ParamSpec('time_jump_threshold', 1.0,
-              'A stamp this much older than the previous one resets the estimators', 's',
-              min_value=0.0, max_value=3600.0, exclusive_min=True),
-    ParamSpec('slip_variance', _D.slip_variance_m2_per_m,
-              'Wheel slip variance per metre rolled', 'm^2/m', min_value=0.0, max_value=1.0),
-    ParamSpec('radius_scale_std', _D.radius_scale_std,
-              'Uncertainty of the mean wheel radius (relative)', min_value=0.0, max_value=0.5),
-    ParamSpec('wheel_diameter_ratio_std', _D.wheel_diameter_ratio_std,
-              'Prior uncertainty of the right/left wheel diameter ratio (UMBmark E_d - 1)',
-              min_value=0.0, max_value=0.5),
-    ParamSpec('wheelbase_scale_std', _D.wheelbase_scale_std,
-              'Prior uncertainty of the wheelbase over the wheel radius (0.02 uncalibrated; '
-              '0.0005 after a 10-turn spin test, see README "Calibration")',
-              min_value=0.0, max_value=0.5),
-    ParamSpec('gyro_noise_density', _D.gyro_arw_rad_per_sqrt_s,
-              'Gyro angle random walk (rate noise x sqrt(sample period))', 'rad/sqrt(s)',
-              min_value=0.0, max_value=1.0),
-    ParamSpec('gyro_bias_std', _D.gyro_bias_std_rad_s, 'Prior uncertainty of the gyro bias',
-              'rad/s', min_value=0.0, max_value=1.0),
-    ParamSpec('gyro_bias_walk', _D.gyro_bias_walk_rad_s_per_sqrt_s,
-              'Random walk of the gyro bias', 'rad/s/sqrt(s)', min_value=0.0, max_value=1.0),
-    ParamSpec('gyro_scale_std', _D.gyro_scale_std, 'Prior uncertainty of the gyro scale factor',
-              min_value=0.0, max_value=0.5),
-    ParamSpec('zupt_hold', _D.zupt_hold_s, 'Wheels still this long: zero-velocity update',
-              's', min_value=0.0, max_value=60.0),
-    ParamSpec('compare_window', _D.ekf_window_s,
-              'EKF compares encoder and gyro heading change over windows this long', 's',
-              min_value=0.0, max_value=10.0, exclusive_min=True),
-    ParamSpec('compare_window_max', _D.ekf_max_window_s,
-              'A comparison window due in a turn in place or a stop stays open until it ends, '
-              'at most this long (>= compare_window)', 's',
-              min_value=0.0, max_value=60.0, exclusive_min=True),
-    ParamSpec('gate_chi2', _D.gate_chi2,
-              'Mahalanobis gate of the EKF updates (chi-square, 1 dof; 10.83 = 0.1 %)',
-              min_value=0.0, max_value=1e6, exclusive_min=True),
-    ParamSpec('gyrodometry_threshold', _D.gyrodometry_threshold_rad_s,
-              'Gyrodometry: use the gyro when the two yaw rates differ by more', 'rad/s',
-              min_value=0.0, max_value=100.0),
-    ParamSpec('kf_max_accel', _D.kf_max_accel_m_s2, 'Paper KF: a_max of the process noise G',
-              'm/s^2', min_value=0.0, max_value=100.0),
-    ParamSpec('kf_max_yaw_rate', _D.kf_max_yaw_rate_rad_s,
-              'Paper KF: W_max of the process noise G', 'rad/s', min_value=0.0, max_value=100.0),
-    ParamSpec('kf_heading_noise', _D.kf_heading_noise_rad,
-              'Paper KF: std of the encoder-minus-gyro heading measurement', 'rad',
-              min_value=0.0, max_value=10.0, exclusive_min=True),
-    ParamSpec('diagnostics_period', 1.0, 'Period of the /diagnostics status', 's',
-              min_value=0.0, max_value=60.0, exclusive_min=True),
-]
-
-
-def estimator_config(p: Dict[str, Any]) -> EstimatorConfig:
-    """Build the estimators' configuration from the node's parameter values."""
-    return EstimatorConfig(
-        wheel_radius_m=p['wheel_radius'], wheel_separation_m=p['wheel_separation'],
-        ticks_per_rev=p['ticks_per_rev'], gyro_input=p['gyro_input'],
-        gyro_timeout_s=p['gyro_timeout'], wheel_speed_limit_rad_s=p['wheel_speed_limit'],
-        slip_variance_m2_per_m=p['slip_variance'],
-        radius_scale_std=p['radius_scale_std'],
-        wheel_diameter_ratio_std=p['wheel_diameter_ratio_std'],
-        wheelbase_scale_std=p['wheelbase_scale_std'],
-        gyro_arw_rad_per_sqrt_s=p['gyro_noise_density'],
-        gyro_bias_std_rad_s=p['gyro_bias_std'],
-        gyro_bias_walk_rad_s_per_sqrt_s=p['gyro_bias_walk'],
-        gyro_scale_std=p['gyro_scale_std'], zupt_hold_s=p['zupt_hold'],
-        ekf_window_s=p['compare_window'], ekf_max_window_s=p['compare_window_max'],
-        gate_chi2=p['gate_chi2'],
-        gyrodometry_threshold_rad_s=p['gyrodometry_threshold'],
-        kf_max_accel_m_s2=p['kf_max_accel'], kf_max_yaw_rate_rad_s=p['kf_max_yaw_rate'],
-        kf_heading_noise_rad=p['kf_heading_noise'])
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -193,7 +108,7 @@ class EkfNode(Node):
     def __init__(self) -> None:
         super().__init__('ekf_node')
         p = declare_parameters(self, SPECS)
-        self._p = p
+        self._params = p
         try:
             self._config = estimator_config(p)
         except ValueError as exc:   # the specs' ranges make this unlikely, not impossible
@@ -280,7 +195,7 @@ class EkfNode(Node):
     def _on_joints(self, msg: JointState) -> None:
         self._wheel_rate.tick(self._now_s())
         self._counts['wheel_messages'] += 1
-        p = self._p
+        p = self._params
         try:
             i_left = msg.name.index(p['left_wheel_joint'])
             i_right = msg.name.index(p['right_wheel_joint'])
@@ -309,7 +224,7 @@ class EkfNode(Node):
             return
         if not advanced[self._mode] and self._primary.stats['wheel_outliers']:
             self._warn_once('outlier', f'joint_states implying a wheel faster than '
-                            f"wheel_speed_limit {self._p['wheel_speed_limit']} rad/s "
+                            f"wheel_speed_limit {self._params['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
         self._watch_gyro()
         self._publish(msg.header.stamp, advanced, t_s)
@@ -318,7 +233,7 @@ class EkfNode(Node):
         self._gyro_rate.tick(self._now_s())
         self._counts['gyro_messages'] += 1
         t_s = stamp_seconds(msg.header.stamp)
-        if self._p['gyro_input'] == 'angle':
+        if self._params['gyro_input'] == 'angle':
             if msg.orientation_covariance[0] == -1.0:
                 self._counts['gyro_without_orientation'] += 1
                 self._warn_once('orientation', 'imu/data carries no orientation '
@@ -347,7 +262,7 @@ class EkfNode(Node):
             self._counts['not_finite'] += 1
             self.get_logger().warning(f'gyro sample rejected: {exc}')
             return
-        if self._p['publish_on_gyro'] and self._primary.uses_gyro \
+        if self._params['publish_on_gyro'] and self._primary.uses_gyro \
                 and self._primary.t_s is not None and t_s > self._last_pub_s:
             # Odometry at the gyro's time, so the heading reaches the controller without
             # waiting up to a whole wheel poll period (only the primary estimator: the
@@ -364,16 +279,16 @@ class EkfNode(Node):
                 self.get_logger().info('gyro back: heading from the gyro again')
             else:
                 self.get_logger().warning(
-                    f"gyro lost (no sample within gyro_timeout {self._p['gyro_timeout']} s"
+                    f"gyro lost (no sample within gyro_timeout {self._params['gyro_timeout']} s"
                     ' of the wheels): heading from the encoders until it returns')
         self._gyro_was_in_use = in_use
 
     def _on_set_pose(self, msg: PoseWithCovarianceStamped) -> None:
         frame = msg.header.frame_id
-        if frame not in ('', self._p['odom_frame']):
+        if frame not in ('', self._params['odom_frame']):
             self._counts['set_pose_rejected'] += 1
             self.get_logger().warning(
-                f"set_pose in frame '{frame}' ignored: it must be '{self._p['odom_frame']}'")
+                f"set_pose in frame '{frame}' ignored: it must be '{self._params['odom_frame']}'")
             return
         q = msg.pose.pose.orientation
         try:
@@ -427,7 +342,7 @@ class EkfNode(Node):
             self._publish_one(mode, est.pose, stamp, t_s)
 
     def _publish_one(self, mode: str, pose: Pose2D, stamp: Any, t_s: float) -> None:
-        p = self._p
+        p = self._params
         est = self._estimators[mode]
         v, w = est.twist
         msg = planar_odometry(stamp, p['odom_frame'], p['base_frame'], pose.x, pose.y,
@@ -457,7 +372,7 @@ class EkfNode(Node):
             'gyro_rate_hz': self._gyro_rate.rate(now),
             'wheel_age_s': 'never' if wheel_age is None else wheel_age,
             'gyro_age_s': 'never' if gyro_age is None else gyro_age,
-            'gyro_input': self._p['gyro_input'],
+            'gyro_input': self._params['gyro_input'],
         }
         values.update(self._counts)
         uses_gyro = [e for e in self._estimators.values() if e.uses_gyro]
@@ -482,9 +397,6 @@ class EkfNode(Node):
         values['position_std_m'] = math.sqrt(max(cov[0][0] + cov[1][1], 0.0))
         values['yaw_std_rad'] = math.sqrt(max(cov[2][2], 0.0))
         return OK, f"{self._mode}: {stats.get('gated', 0)} gated updates", values
-
-    def close(self) -> None:
-        """Nothing to release (run_node calls it on the way out)."""
 
 
 def main(args: Optional[List[str]] = None) -> int:
