@@ -26,6 +26,7 @@ doc/estimators.md.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 from typing import Any, Dict, List
 
@@ -49,6 +50,20 @@ _TURN_SIGMAS2 = 10.0 ** 2
 # The ZUPT's measurement noise: the wheels stand still, so the heading change is zero to
 # within this (a wheel may creep by less than a count).
 _ZUPT_VARIANCE = 1e-12
+
+
+@dataclass
+class _ComparisonWindow:
+    """What the steps of one comparison window add up to (see doc/estimators.md)."""
+
+    valid: bool = True          # every step was covered by the gyro
+    zupt: bool = False          # the wheels stand still (zero-velocity update)
+    steps: int = 0
+    duration_s: float = 0.0
+    encoder_heading_rad: float = 0.0   # the measurement Z: encoder heading change
+    distance_m: float = 0.0            # nominal distance S, the lever of eps
+    slip_variance: float = 0.0         # slip variance of Z [rad^2]
+    turn_rad: float = 0.0       # heading change of the steps linearised as turns
 
 
 def _prediction_jacobian_template() -> np.ndarray:
@@ -99,15 +114,7 @@ class ExtendedKalmanFilter(Estimator):
         self._x[STATE_WINDOW_HEADING] = 0.0
         self._P[STATE_WINDOW_HEADING, :] = 0.0
         self._P[:, STATE_WINDOW_HEADING] = 0.0
-        self._win_valid = True
-        self._win_zupt = False
-        self._win_steps = 0
-        self._win_s = 0.0
-        self._win_z = 0.0
-        self._win_ds = 0.0
-        self._win_slip = 0.0
-        # The window's heading change from the steps linearised as turns (see _predict).
-        self._win_turn = 0.0
+        self._win = _ComparisonWindow()
 
     def _set_pose(self, pose: Pose2D, cov: Matrix) -> None:
         self._x[STATE_X], self._x[STATE_Y], self._x[STATE_YAW] = pose
@@ -140,17 +147,18 @@ class ExtendedKalmanFilter(Estimator):
     def _step(self, step: WheelStep) -> None:
         cfg = self.config
         zupt = step.still and step.still_s >= cfg.zupt_hold_s
-        if self._win_steps and zupt != self._win_zupt:
+        if self._win.steps and zupt != self._win.zupt:
             self._close_window()
         self._predict(step, zupt)
-        if not self._win_valid:
+        win = self._win
+        if not win.valid:
             # A step the gyro did not cover: nothing to compare this window with. Start
             # afresh now, so that a held window does not keep the gyro's return waiting.
             self._new_window()
             return
         # A window that is due stays open through a turn or a stop (doc/estimators.md).
-        if self._win_s >= cfg.ekf_window_s - 1e-9 and (
-                not (self._step_turned or zupt) or self._win_s >= cfg.ekf_max_window_s - 1e-9):
+        if win.duration_s >= cfg.ekf_window_s - 1e-9 and (
+                not (self._step_turned or zupt) or win.duration_s >= cfg.ekf_max_window_s - 1e-9):
             self._close_window()
 
     def _predict(self, step: WheelStep, zupt: bool) -> None:
@@ -164,14 +172,10 @@ class ExtendedKalmanFilter(Estimator):
         cfg = self.config
         x = self._x
         p = self._P
-        dt = step.dt_s
-        ds_e = step.ds_m
-        z = step.dyaw_enc_rad
-        b = x[STATE_GYRO_BIAS]
-        s = x[STATE_GYRO_SCALE]
-        eps = x[STATE_WHEEL_DIAMETER_RATIO]
-        eta = x[STATE_WHEELBASE_SCALE]
-        rho = x[STATE_RADIUS_SCALE]
+        win = self._win
+        dt, ds_e, z = step.dt_s, step.ds_m, step.dyaw_enc_rad
+        # The calibration states are contiguous: bias, scale, eps, eta, rho.
+        b, s, eps, eta, rho = x[STATE_GYRO_BIAS:STATE_WINDOW_HEADING]
         inv_l = self._inv_sep
         slip = cfg.slip_variance_m2_per_m
         var_l = slip * abs(step.left_m)
@@ -195,7 +199,7 @@ class ExtendedKalmanFilter(Estimator):
             # noise, not at the previous window's rate: doc/estimators.md).
             if not step.still and delta * delta > _TURN_SIGMAS2 * q_read:
                 j[STATE_GYRO_SCALE] = -delta * inv_1s
-                self._win_turn += delta
+                win.turn_rad += delta
                 # A turn in place (a turning radius under a quarter of the wheelbase)
                 # holds the window open; a curve driven along does not (its windows
                 # also teach the wheel diameter ratio, and are not lost to a gyro gap).
@@ -207,7 +211,7 @@ class ExtendedKalmanFilter(Estimator):
             j[STATE_WHEEL_DIAMETER_RATIO] = gain * ds_e * inv_l
             j[STATE_WHEELBASE_SCALE] = -delta * gain
             q_delta = gain * gain * slip_dyaw
-            self._win_valid = False
+            win.valid = False
         # Augmented covariance [state, delta]; c = cov(state, delta) = P J^T.
         i_delta = AUGMENTED_STEP_HEADING
         c = p @ j
@@ -244,12 +248,12 @@ class ExtendedKalmanFilter(Estimator):
         self._x = x_new
         self._P = p_new
 
-        self._win_zupt = zupt
-        self._win_steps += 1
-        self._win_s += dt
-        self._win_z += z
-        self._win_ds += ds_e
-        self._win_slip += slip_dyaw
+        win.zupt = zupt
+        win.steps += 1
+        win.duration_s += dt
+        win.encoder_heading_rad += z
+        win.distance_m += ds_e
+        win.slip_variance += slip_dyaw
 
         # The twist is one step's increments over dt: here the counts' and the device
         # angle's quantisation do count (they only cancel over many steps).
@@ -267,32 +271,33 @@ class ExtendedKalmanFilter(Estimator):
 
     def _close_window(self) -> None:
         """Compare the window's encoder heading change with its prediction; start anew."""
-        if not (self._win_valid and self._win_steps):
+        win = self._win
+        if not (win.valid and win.steps):
             self._new_window()
             return
         cfg = self.config
         x = self._x
         inv_l = self._inv_sep
         g = 1.0 + x[STATE_WHEELBASE_SCALE]
-        if self._win_zupt:
+        if win.zupt:
             r_var = _ZUPT_VARIANCE
             a_lin = 0.0
         else:
             # Slip adds up over the window; the counts' quantisation does not (it is the
             # first and last count's), taken as if both wheels' errors were opposed.
             tick_m = self._r * cfg.tick_rad
-            r_var = self._win_slip + 8.0 * tick_m * tick_m / 12.0 * inv_l * inv_l
-            a_lin = self._win_turn
+            r_var = win.slip_variance + 8.0 * tick_m * tick_m / 12.0 * inv_l * inv_l
+            a_lin = win.turn_rad
         if cfg.gyro_input == 'angle':
             r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
         # Z = (1 + eta) A - eps S / L, linearised (H) at the window's turn for eta.
         h = np.zeros(STATE_SIZE)
         h[STATE_WINDOW_HEADING] = g
         h[STATE_WHEELBASE_SCALE] = a_lin
-        h[STATE_WHEEL_DIAMETER_RATIO] = -self._win_ds * inv_l
+        h[STATE_WHEEL_DIAMETER_RATIO] = -win.distance_m * inv_l
         z_hat = (g * x[STATE_WINDOW_HEADING]
-                 - x[STATE_WHEEL_DIAMETER_RATIO] * self._win_ds * inv_l)
-        if self._update(self._win_z, z_hat, h, r_var) and self._win_zupt:
+                 - x[STATE_WHEEL_DIAMETER_RATIO] * win.distance_m * inv_l)
+        if self._update(win.encoder_heading_rad, z_hat, h, r_var) and win.zupt:
             self._zupt_updates += 1
         self._new_window()
 
