@@ -140,14 +140,6 @@ class ReferencePath:
         return (float(self._xy[i, 0] + f * self._seg[i, 0]),
                 float(self._xy[i, 1] + f * self._seg[i, 1]))
 
-    def tangent_at(self, s_m: float) -> float:
-        """Direction of increasing arc length at ``s_m`` [rad]."""
-        if self.is_point:
-            return 0.0
-        i = int(np.clip(np.searchsorted(self._s, s_m, side='right') - 1,
-                        0, len(self._seg) - 1))
-        return math.atan2(self._seg[i, 1], self._seg[i, 0])
-
     def project(self, x_m: float, y_m: float, s_min_m: float = 0.0,
                 s_max_m: float = math.inf) -> Projection:
         """

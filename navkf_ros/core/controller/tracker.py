@@ -234,10 +234,6 @@ class PathTracker:
         self._finish(TrackerStatus.ABORTED, reason)
         return True
 
-    def reset_motion(self) -> None:
-        """Restart the rate limiter from rest (the wheels were stopped from outside)."""
-        self._profile.reset(0.0, 0.0)
-
     def hold(self, t_s: float) -> Tuple[float, float]:
         """
         Pause the executing goal at ``t_s``: the wheels are stopped from outside.

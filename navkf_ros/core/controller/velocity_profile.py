@@ -112,14 +112,11 @@ class VelocityProfile:
                  limits.max_angular_speed_rad_s)):
             if isinstance(value, bool) or not (math.isfinite(value) and 0.0 <= value <= top):
                 raise ValueError(f'{name} must be in [0, {top}], got {value!r}')
-        self._v_min = min_linear_speed_m_s
-        self._w_min = min_angular_speed_rad_s
         self.limits = limits
-        self._k_lin = approach_gain_1_s
-        self._k_ang = rotate_gain_1_s
+        self._v_min, self._w_min = min_linear_speed_m_s, min_angular_speed_rad_s
+        self._k_lin, self._k_ang = approach_gain_1_s, rotate_gain_1_s
         self._margin = decel_margin
-        self._v = 0.0
-        self._w = 0.0
+        self.reset()
 
     @property
     def command(self) -> Tuple[float, float]:

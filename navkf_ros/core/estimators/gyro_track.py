@@ -40,17 +40,11 @@ class GyroTrack:
         self._unwrap = AngleUnwrapper()
         self._rate = 0.0
         self.segment = 0
-        self.count = 0
 
     @property
     def mode(self) -> str:
         """``'angle'`` or ``'rate'``."""
         return self._mode
-
-    @property
-    def last_t_s(self) -> Optional[float]:
-        """Stamp of the newest sample (None when empty)."""
-        return self._samples[-1][0] if self._samples else None
 
     @property
     def rate_rad_s(self) -> float:
@@ -102,7 +96,6 @@ class GyroTrack:
             yaw = samples[-1][1] + value * (t_s - samples[-1][0]) if samples else 0.0
             self._rate = value
         samples.append((t_s, yaw))
-        self.count += 1
 
     def yaw_at(self, t_s: float, max_extrapolation_s: float) -> Optional[float]:
         """
