@@ -33,8 +33,7 @@ from typing import Any, Dict, List, Optional, Tuple
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import Estimator, EstimatorError, ESTIMATORS, make_estimator
-from navkf_ros.core.estimators.stamps import (
-    ACCEPT, DUPLICATE, JUMP_BACK, NOT_FINITE, OUT_OF_ORDER, StampGuard)
+from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, ERROR, OK, ParameterError, planar_odometry,
@@ -175,15 +174,15 @@ class EkfNode(Node):
 
     def _check_stamp(self, guard: StampGuard, t_s: float) -> bool:
         verdict = guard.classify(t_s)
-        if verdict == ACCEPT:
+        if verdict is StampVerdict.ACCEPT:
             return True
-        if verdict == DUPLICATE:
+        if verdict is StampVerdict.DUPLICATE:
             self._counts['duplicates'] += 1
-        elif verdict == OUT_OF_ORDER:
+        elif verdict is StampVerdict.OUT_OF_ORDER:
             self._counts['out_of_order'] += 1
-        elif verdict == NOT_FINITE:
+        elif verdict is StampVerdict.NOT_FINITE:
             self._counts['not_finite'] += 1
-        elif verdict == JUMP_BACK:
+        elif verdict is StampVerdict.JUMP_BACK:
             self._counts['time_jumps'] += 1
             self.get_logger().warning(
                 f'time jumped back from {guard.last_s:.3f} s to {t_s:.3f} s (restarted '

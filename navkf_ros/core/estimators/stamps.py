@@ -10,14 +10,19 @@ rosbag loop): the node resets and starts over on the new time line.
 
 from __future__ import annotations
 
+import enum
 import math
 from typing import Optional
 
-ACCEPT = 'accept'
-DUPLICATE = 'duplicate'
-OUT_OF_ORDER = 'out_of_order'
-JUMP_BACK = 'jump_back'
-NOT_FINITE = 'not_finite'
+
+class StampVerdict(enum.Enum):
+    """What :meth:`StampGuard.classify` says of a stamp."""
+
+    ACCEPT = 'accept'
+    DUPLICATE = 'duplicate'
+    OUT_OF_ORDER = 'out_of_order'
+    JUMP_BACK = 'jump_back'
+    NOT_FINITE = 'not_finite'
 
 
 class StampGuard:
@@ -46,18 +51,18 @@ class StampGuard:
         """Forget the last stamp: the next one is accepted whatever it is."""
         self._last = None
 
-    def classify(self, t_s: float) -> str:
-        """Return ACCEPT, DUPLICATE, OUT_OF_ORDER, JUMP_BACK or NOT_FINITE (no side effect)."""
+    def classify(self, t_s: float) -> StampVerdict:
+        """Return the :class:`StampVerdict` of ``t_s`` (no side effect)."""
         if not math.isfinite(t_s):
-            return NOT_FINITE
+            return StampVerdict.NOT_FINITE
         last = self._last
         if last is None or t_s > last:
-            return ACCEPT
+            return StampVerdict.ACCEPT
         if t_s == last:
-            return DUPLICATE
+            return StampVerdict.DUPLICATE
         if last - t_s > self._jump_back_s:
-            return JUMP_BACK
-        return OUT_OF_ORDER
+            return StampVerdict.JUMP_BACK
+        return StampVerdict.OUT_OF_ORDER
 
     def accept(self, t_s: float) -> None:
         """Record ``t_s`` as the last accepted stamp."""
