@@ -2,21 +2,17 @@
 Odometry calibration a robot builder does once: the spin test for the wheelbase.
 
 With only wheel encoders and a gyro, a gyro scale-factor error and a wheelbase error are
-seen only as their ratio: a turn the encoders call 90 deg and the gyro 90.45 deg may be
-either sensor's fault. One of the two must be known from outside for the EKF to learn
-the other. The wheelbase is the one to calibrate: it is mechanical and stays put, while
-a MEMS gyro's scale factor moves with temperature (the EKF tracks it online).
+seen only as their ratio, so one of the two must be known from outside for the EKF to
+learn the other. The wheelbase is the one to calibrate: it is mechanical and stays put,
+while a MEMS gyro's scale factor moves with temperature (the EKF tracks it online).
 
-The spin test: mark the robot's heading on the floor, turn it in place ``N`` full turns
-by its own odometry (``N = 10``: command a slow turn and stop when the odometry's yaw
-has grown by ``N * 2 pi``), then read how far past (or short of) the mark the robot
-really is. The encoders' heading is ``r_nom (phi_R - phi_L) / b``, so the wheelbase that
-makes it right is ``b * odometry turn / true turn``. A 10-turn test read to 1 deg leaves
-the encoders' heading scale right to about 0.03 %: set ``wheel_separation`` to the
-result and ``wheelbase_scale_std`` to 0.0005. The result is the wheelbase over the true
-mean wheel radius, relative to the nominal radius (a tyre's rolling radius is part of it),
-which is exactly what the encoders' heading needs; the wheel diameter ratio (UMBmark's
-E_d) does not enter a turn in place, and the EKF learns it from the gyro on the straights.
+The spin test: turn the robot in place ``N`` full turns by its own odometry and read off
+a floor mark how far it really turned. The encoders' heading is
+``r_nom (phi_R - phi_L) / b``, so the wheelbase that makes it right is
+``b * odometry turn / true turn`` (:func:`spin_test_wheel_separation`): the wheelbase over
+the true mean wheel radius, relative to the nominal radius, which is what the encoders'
+heading needs. The procedure, its accuracy and what to set afterwards are in
+doc/estimators.md ("Calibration").
 """
 
 from __future__ import annotations

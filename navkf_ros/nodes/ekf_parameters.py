@@ -37,7 +37,7 @@ wheel_diameter_ratio_std  wheel_diameter_ratio_std         -              [0, 0.
     Prior uncertainty of the right/left wheel diameter ratio (UMBmark E_d - 1)
 wheelbase_scale_std       wheelbase_scale_std              -              [0, 0.5]
     Prior uncertainty of the wheelbase over the wheel radius (0.02 uncalibrated; 0.0005
-    after a 10-turn spin test, see README "Calibration")
+    after a 10-turn spin test, see doc/estimators.md "Calibration")
 gyro_noise_density        gyro_arw_rad_per_sqrt_s          rad/sqrt(s)    [0, 1]
     Gyro angle random walk (rate noise x sqrt(sample period))
 gyro_bias_std             gyro_bias_std_rad_s              rad/s          [0, 1]

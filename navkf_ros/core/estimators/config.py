@@ -25,7 +25,8 @@ class EstimatorConfig:
 
     The noise defaults describe the default error model of the simulator and of the
     CruizCore emulator (``params/error_model_default.yaml``): the filters are tuned for
-    the sensors, not for a particular run.
+    the sensors, not for a particular run. The fields, their ``ekf_node`` parameters and
+    their defaults: doc/estimators.md.
 
     Attributes
     ----------
@@ -58,33 +59,33 @@ class EstimatorConfig:
         Prior uncertainty of the wheelbase the encoders' heading is computed with: the
         true wheelbase over the true mean wheel radius, relative to ``wheel_separation_m``
         over ``wheel_radius_m`` (UMBmark's ``E_b - 1`` less the radius scale error).
-        About 1 - 2 % on an uncalibrated robot; 0.05 % after a 10-turn spin test read
-        to 1 deg (:func:`navkf_ros.core.calibration.spin_test_wheel_separation`), and
-        then the EKF can learn the gyro's scale factor from the turns.
+        Small after a spin test
+        (:func:`navkf_ros.core.calibration.spin_test_wheel_separation`): the EKF can
+        then learn the gyro's scale factor from the turns (doc/estimators.md).
     gyro_arw_rad_per_sqrt_s
-        Angle random walk of the gyro (0.05 deg/s white noise per 100 Hz sample).
+        Angle random walk of the gyro (white rate noise x sqrt(sample period)).
     gyro_bias_std_rad_s
         Prior uncertainty of the gyro's turn-on bias.
     gyro_bias_walk_rad_s_per_sqrt_s
-        Random walk of the gyro bias (instability; default 3 x 10 deg/h per sqrt(h)).
+        Random walk of the gyro bias (its instability).
     gyro_scale_std
-        Prior uncertainty of the gyro scale factor (0.5 % typical for the family).
+        Prior uncertainty of the gyro scale factor.
     gyro_angle_lsb_rad, gyro_rate_lsb_rad_s
-        Output resolution of the device (0.01 deg and 0.01 deg/s).
+        Output resolution of the device (one LSB of its angle and of its rate).
     zupt_hold_s
         The wheels must have been still this long before the EKF treats the robot as
         standing (zero-velocity update: the gyro's whole output is then bias). Long
         enough for a stopping robot's last creep below one encoder count to end.
     ekf_window_s
         The EKF compares the encoders' and the gyro's heading change over windows this
-        long: per 20 ms step the encoders' one-count quantisation is as large as the
-        scale errors the comparison is there to find.
+        long: over a single wheel step the encoders' one-count quantisation is as large
+        as the scale errors the comparison is there to find (doc/estimators.md).
     ekf_max_window_s
         A window that is due while the robot turns in place or stands stays open until
         the turn or the stop ends, at most this long (see ``ekf``).
     gate_chi2
-        Mahalanobis gate of the EKF's scalar updates (chi-square, 1 degree of freedom;
-        10.83 rejects 0.1 % of good measurements).
+        Mahalanobis gate of the EKF's scalar updates: the chi-square quantile (1 degree
+        of freedom) of the fraction of good measurements the gate may reject.
     gyrodometry_threshold_rad_s
         Borenstein and Feng's switching threshold on the difference of the gyro's and
         the odometry's yaw rates over one wheel interval.
