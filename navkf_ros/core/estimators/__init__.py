@@ -9,7 +9,8 @@ Dead-reckoning estimators behind one interface, and a registry by mode name.
 * ``kf`` - the paper's indirect error-state Kalman filter (eq. 9-10);
 * ``ekf`` - an EKF with gyro bias, gyro scale and wheel calibration states.
 
-The interface is :class:`~navkf_ros.core.estimators.base.Estimator`.
+The interface is :class:`~navkf_ros.core.estimators.base.Estimator`; the models and the
+reasons for them are in doc/estimators.md.
 """
 
 from __future__ import annotations

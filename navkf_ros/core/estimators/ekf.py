@@ -35,9 +35,9 @@ from navkf_ros.core.kinematics import Pose2D, wrap_angle
 import numpy as np
 
 # The state layout (robot_localization style: one named index per state member).
-(STATE_X, STATE_Y, STATE_YAW, STATE_GYRO_BIAS, STATE_GYRO_SCALE, STATE_WHEEL_DIAMETER_RATIO,
- STATE_WHEELBASE_SCALE, STATE_RADIUS_SCALE, STATE_WINDOW_HEADING) = range(9)
 STATE_SIZE = 9
+(STATE_X, STATE_Y, STATE_YAW, STATE_GYRO_BIAS, STATE_GYRO_SCALE, STATE_WHEEL_DIAMETER_RATIO,
+ STATE_WHEELBASE_SCALE, STATE_RADIUS_SCALE, STATE_WINDOW_HEADING) = range(STATE_SIZE)
 #: Index of the step's heading change ``delta`` in the augmented covariance: a state only
 #: while one step is predicted.
 AUGMENTED_STEP_HEADING = STATE_SIZE
@@ -56,14 +56,14 @@ _ZUPT_VARIANCE = 1e-12
 class _ComparisonWindow:
     """What the steps of one comparison window add up to (see doc/estimators.md)."""
 
-    valid: bool = True          # every step was covered by the gyro
-    zupt: bool = False          # the wheels stand still (zero-velocity update)
+    valid: bool = True                 # every step was covered by the gyro
+    zupt: bool = False                 # the wheels stand still (zero-velocity update)
     steps: int = 0
     duration_s: float = 0.0
-    encoder_heading_rad: float = 0.0   # the measurement Z: encoder heading change
-    distance_m: float = 0.0            # nominal distance S, the lever of eps
-    slip_variance: float = 0.0         # slip variance of Z [rad^2]
-    turn_rad: float = 0.0       # heading change of the steps linearised as turns
+    encoder_heading_rad: float = 0.0   # the measurement Z: the encoders' heading change
+    distance_m: float = 0.0            # the nominal distance S, the lever of eps
+    slip_variance: float = 0.0         # the slip's variance of Z [rad^2]
+    turn_rad: float = 0.0              # heading change of the steps linearised as turns
 
 
 def _prediction_jacobian_template() -> np.ndarray:
