@@ -9,18 +9,20 @@ Dead-reckoning estimators behind one interface, and a registry by mode name.
 * ``kf`` - the paper's indirect error-state Kalman filter (eq. 9-10);
 * ``ekf`` - an EKF with gyro bias, gyro scale and wheel calibration states.
 
-The interface is :class:`~navkf_ros.core.estimators.base.Estimator`.
+The interface is :class:`~navkf_ros.core.estimators.base.Estimator`; the models and the
+reasons for them are in doc/estimators.md.
 """
 
 from __future__ import annotations
 
 from typing import Dict, Optional, Type
 
-from navkf_ros.core.estimators.base import (
-    Estimator, EstimatorConfig, EstimatorError, EstimatorInputError, GYRO_INPUTS,
-    OutOfOrderError)
+from navkf_ros.core.estimators.base import Estimator
+from navkf_ros.core.estimators.config import EstimatorConfig, GYRO_INPUTS
 from navkf_ros.core.estimators.ekf import ExtendedKalmanFilter
 from navkf_ros.core.estimators.encoder import EncoderEstimator
+from navkf_ros.core.estimators.errors import (
+    EstimatorError, EstimatorInputError, OutOfOrderError)
 from navkf_ros.core.estimators.gyro import GyroEstimator
 from navkf_ros.core.estimators.gyrodometry import GyrodometryEstimator
 from navkf_ros.core.estimators.kf import PaperKalmanFilter
