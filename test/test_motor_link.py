@@ -619,6 +619,21 @@ def test_tracker_repairs_after_a_damaged_reading_that_passed():
     assert state.left_rad_s * K == pytest.approx(230 / 0.13)
 
 
+def test_tracker_rejects_an_overshoot_after_a_good_reading():
+    """A reading past the last one, within reach of the one before: it is the damaged one."""
+    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)
+    tracker.update(0.0, 1000, 1000, sent_s=0.0)
+    tracker.update(0.034, 950, 950, sent_s=0.03)
+    tracker.update(0.074, 900, 900, sent_s=0.07)
+    # 300 counts from 900 in 0.03 s is too fast, 350 from 950 in 0.07 s is not: but the
+    # wheels passed 900 on their way, so 600 overshot (a damaged digit), 900 was right
+    with pytest.raises(ImplausibleEncoderReading):
+        tracker.update(0.1, 600, 880, sent_s=0.096)
+    assert tracker.stats.repaired == 0
+    state = tracker.update(0.134, 860, 860, sent_s=0.13)
+    assert (state.left_rad * K, state.right_rad * K) == pytest.approx((860, 860))
+
+
 def test_tracker_relatches_after_a_real_jump():
     """Three agreeing readings far from the last good one: the counts did jump."""
     tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)

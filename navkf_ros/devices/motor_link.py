@@ -501,7 +501,10 @@ class WheelEncoderTracker:
     ``margin_counts``, is rejected with :class:`ImplausibleEncoderReading` and leaves the
     state alone: a damaged reply in which a digit became another digit still parses. A
     damaged reading small enough to pass is shown up by the next one, which is then taken
-    against the reading before it, so the angles never keep its error. If
+    against the reading before it, so the angles never keep its error. Which of the two
+    is the damaged one: a reading that does not follow the last one, but does follow the
+    one before it, is itself rejected when the last one lies on the way between the two
+    (on both wheels): the wheels were there, the new reading overshot. If
     ``relatch_after`` rejected readings in a row agree with each other, the counts did
     jump (the board restarted): the tracker starts afresh there, the angles carrying on
     (a ``'jump'`` :class:`CounterDiscontinuity`).
@@ -577,6 +580,14 @@ class WheelEncoderTracker:
     def _follows(self, raw: Tuple[int, int], t_s: float, since: _Reading) -> bool:
         """Tell whether counts ``raw`` replied at ``t_s`` can follow reading ``since``."""
         return self._plausible(self._delta(raw, since), t_s - since.sent_s)
+
+    def _on_the_way(self, last: _Reading, confirmed: _Reading, raw: Tuple[int, int]) -> bool:
+        """Tell whether ``last`` lies between ``confirmed`` and ``raw`` on both wheels."""
+        to_last = self._delta(last.raw, confirmed)
+        to_raw = self._delta(raw, confirmed)
+        margin = self.margin_counts
+        return all(min(0, d_raw) - margin <= d_last <= max(0, d_raw) + margin
+                   for d_last, d_raw in zip(to_last, to_raw))
 
     def _restart(self, t_s: float, sent_s: float, raw: Tuple[int, int], kind: str,
                  counts: Tuple[int, int], turned: Tuple[int, int] = (0, 0)) -> None:
@@ -662,7 +673,9 @@ class WheelEncoderTracker:
                 return None
         elif not self._follows(raw, t_s, last):
             confirmed = self._confirmed
-            if confirmed is None or confirmed is last or not self._follows(raw, t_s, confirmed):
+            if confirmed is None or confirmed is last \
+                    or not self._follows(raw, t_s, confirmed) \
+                    or self._on_the_way(last, confirmed, raw):
                 self._reject(t_s, sent_s, raw)
                 return None
             # the last reading was the damaged one: count from the one before it
