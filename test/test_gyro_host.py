@@ -1,10 +1,10 @@
-"""The driver's host-side processing (no ROS): sign, scale, unwrapping, stamps, backoff."""
+"""The driver's host-side processing (no ROS): sign, scale, unwrapping, stamps."""
 
 import math
 
 from navkf_ros.devices.cruizcore import encode_packet
 from navkf_ros.devices.cruizcore_emulator import CruizCoreEmulator, GyroErrorModel
-from navkf_ros.devices.cruizcore_host import Backoff, CruizCoreHost
+from navkf_ros.devices.cruizcore_host import CruizCoreHost
 import pytest
 
 DEG = math.pi / 180.0
@@ -75,16 +75,6 @@ def test_reset_yaw_restarts_from_the_next_angle_and_partial_packets_are_dropped(
     host.reset_link()
     assert host.process(encode_packet(0, 300)[5:], 3 * MS) == []
     assert host.process(encode_packet(0, 300), 4 * MS)[0].yaw_rad == pytest.approx(3.0 * DEG)
-
-
-def test_backoff_doubles_to_the_cap_and_resets():
-    b = Backoff(0.1, 1.0)
-    assert [b.next_delay() for _ in range(6)] == pytest.approx([0.1, 0.2, 0.4, 0.8, 1.0, 1.0])
-    assert b.failures == 6
-    b.reset()
-    assert b.next_delay() == 0.1 and b.failures == 1
-    with pytest.raises(ValueError):
-        Backoff(0.0, 1.0)
 
 
 def test_host_rejects_bad_configuration():

@@ -4,8 +4,8 @@ Host side of the CruizCore link, without I/O: bytes in, published-convention sam
 :class:`CruizCoreHost` is what the ``gyro_driver`` node does between reading the port and
 building messages: parse, apply the sign convention and scale, unwrap the device's
 angle into a continuous yaw, and stamp each sample with its arrival time. It is pure,
-so it is tested with the emulator's bytes and no ROS. :class:`Backoff` is the retry
-schedule the node uses when the port is missing or silent.
+so it is tested with the emulator's bytes and no ROS. The port itself and its retry
+schedule are :mod:`navkf_ros.devices.serial_port`.
 """
 
 from __future__ import annotations
@@ -106,34 +106,3 @@ class CruizCoreHost:
             out.append(HostSample(stamp, gain * r.rate_rad_s, gain * update(r.angle_rad), r))
         self._last_stamp_ns = last
         return out
-
-
-class Backoff:
-    """
-    Retry delays that double from ``initial_s`` up to ``max_s``; :meth:`reset` on success.
-
-    ``max_s`` bounds how long a recovered device waits to be noticed.
-    """
-
-    def __init__(self, initial_s: float = 0.1, max_s: float = 1.0, factor: float = 2.0) -> None:
-        if not (0.0 < initial_s <= max_s and factor >= 1.0):
-            raise ValueError(
-                f'need 0 < initial_s <= max_s and factor >= 1, got {initial_s}, {max_s}, '
-                f'{factor}')
-        self._initial_s = initial_s
-        self._max_s = max_s
-        self._factor = factor
-        self._next_s = initial_s
-        self.failures = 0
-
-    def next_delay(self) -> float:
-        """Count a failure and return how long to wait before the next attempt [s]."""
-        delay = self._next_s
-        self._next_s = min(self._max_s, self._next_s * self._factor)
-        self.failures += 1
-        return delay
-
-    def reset(self) -> None:
-        """Start again from ``initial_s`` (after a success)."""
-        self._next_s = self._initial_s
-        self.failures = 0

@@ -16,8 +16,9 @@ reopens a lost port. It publishes
 
 Service ``~/reset`` (std_srvs/Trigger) sends ``$MIB,RESET*87``. When the port cannot be
 opened, vanishes or goes silent, the node says so once, retries with a backoff capped at
-1 s and resumes by itself. The protocol and its sign are documented in
-``navkf_ros/devices/cruizcore.py`` and the README.
+1 s and resumes by itself. The port is a :class:`~navkf_ros.devices.serial_port.SerialPort`,
+opened and read as motor_bridge reads its own. The protocol and its sign are documented in
+``navkf_ros/devices/cruizcore.py`` and ``doc/protocols/cruizcore.md``.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ from typing import Any, Dict, List, Optional, Tuple
 
 from navkf_ros.devices.cruizcore import (
     build_config, build_reset, SUPPORTED_BAUDS, SUPPORTED_RATES_HZ, TERMINATORS)
-from navkf_ros.devices.cruizcore_host import Backoff, CruizCoreHost, HostSample
+from navkf_ros.devices.cruizcore_host import CruizCoreHost, HostSample
+from navkf_ros.devices.serial_port import Backoff, PortFailed, PortUnavailable, SerialPort
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, ERROR, non_empty, OK, ParamSpec, run_node,
     WARN)
@@ -39,7 +41,6 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.time import Time
 from sensor_msgs.msg import Imu
-import serial
 from std_srvs.srv import Trigger
 
 #: Variance put on the axes a yaw-only gyro does not measure (x/y rate, roll/pitch).
@@ -53,8 +54,6 @@ RESET_GRACE_S = 1.5
 #: Retry schedule when the port is missing or silent (the cap bounds recovery time).
 BACKOFF_INITIAL_S = 0.1
 BACKOFF_MAX_S = 1.0
-#: At most this many bytes are read per tick (a full pty/USB buffer is ~4 KiB).
-MAX_READ_BYTES = 16384
 
 
 PARAMS = [
@@ -106,8 +105,8 @@ class GyroDriver(Node):
 
     def __init__(self) -> None:
         super().__init__('gyro_driver')
-        p = declare_parameters(self, PARAMS)
-        self._p = p
+        self._params = declare_parameters(self, PARAMS)
+        p = self._params
         self._check_rate_vs_baud(p['rate_hz'], p['baud'])
         self._port_name: str = p['port']
         self._terminator = TERMINATORS[p['command_terminator']]
@@ -120,7 +119,7 @@ class GyroDriver(Node):
         self._pub_data = self.create_publisher(Imu, 'imu/data', qos)
         self._srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
 
-        self._serial: Optional[serial.Serial] = None
+        self._port = SerialPort(p['port'], p['baud'])
         self._backoff = Backoff(BACKOFF_INITIAL_S, BACKOFF_MAX_S)
         self._next_open_s = 0.0
         self._opened_once = False
@@ -161,14 +160,14 @@ class GyroDriver(Node):
 
     def _make_template(self, orientation: bool) -> Imu:
         msg = Imu()
-        msg.header.frame_id = self._p['frame_id']
+        msg.header.frame_id = self._params['frame_id']
         big = UNMEASURED_VARIANCE
         msg.angular_velocity_covariance = [big, 0.0, 0.0, 0.0, big, 0.0,
-                                           0.0, 0.0, self._p['yaw_rate_variance']]
+                                           0.0, 0.0, self._params['yaw_rate_variance']]
         msg.linear_acceleration_covariance = [-1.0] + [0.0] * 8
         if orientation:
             msg.orientation_covariance = [big, 0.0, 0.0, 0.0, big, 0.0,
-                                          0.0, 0.0, self._p['yaw_variance']]
+                                          0.0, 0.0, self._params['yaw_variance']]
         else:
             msg.orientation_covariance = [-1.0] + [0.0] * 8
         return msg
@@ -209,40 +208,28 @@ class GyroDriver(Node):
         if now_s < self._next_open_s:
             return
         try:
-            ser = serial.Serial(
-                port=self._port_name, baudrate=self._p['baud'], bytesize=serial.EIGHTBITS,
-                parity=serial.PARITY_NONE, stopbits=serial.STOPBITS_ONE, timeout=0,
-                write_timeout=0, xonxoff=False, rtscts=False, dsrdtr=False, exclusive=True)
-        except (serial.SerialException, OSError, ValueError) as exc:
-            self._report(f'cannot open {self._port_name}: {exc}')
+            self._port.connect()
+        except PortUnavailable as exc:
+            self._report(str(exc))
             self._next_open_s = now_s + self._backoff.next_delay()
             return
-        try:
-            # Bytes queued before we opened are stale: stamping them now would lie.
-            ser.reset_input_buffer()
-        except (serial.SerialException, OSError):
-            pass
-        self._serial = ser
+        # Bytes queued before we opened are stale: stamping them now would lie.
+        self._port.discard_input()
         self._host.reset_link()
         self._last_byte_s = now_s
         if self._problem is None:
             self.get_logger().info(f'opened {self._port_name}')
         else:
             self.get_logger().debug(f'opened {self._port_name}')
-        if self._p['configure_device']:
-            self._write(build_config('I', self._p['baud'], self._p['rate_hz'], 'D', True, False,
-                                     self._terminator), 'configuration')
-        if self._p['reset_on_start'] and not self._opened_once:
+        if self._params['configure_device']:
+            self._write(build_config('I', self._params['baud'], self._params['rate_hz'], 'D',
+                                     True, False, self._terminator), 'configuration')
+        if self._params['reset_on_start'] and not self._opened_once:
             self._send_reset()
         self._opened_once = True
 
     def _close(self) -> None:
-        if self._serial is not None:
-            try:
-                self._serial.close()
-            except (serial.SerialException, OSError):
-                pass
-            self._serial = None
+        self._port.close()
 
     def _lost(self, text: str, now_s: float) -> None:
         self._close()
@@ -250,11 +237,11 @@ class GyroDriver(Node):
         self._next_open_s = now_s + self._backoff.next_delay()
 
     def _write(self, data: bytes, what: str) -> bool:
-        if self._serial is None:
+        if not self._port.is_open:
             return False
         try:
-            written = self._serial.write(data)
-        except (serial.SerialException, OSError) as exc:
+            written = self._port.write(data)
+        except PortFailed as exc:
             self.get_logger().warn(f'writing the {what} command failed: {exc}')
             return False
         if written != len(data):
@@ -280,11 +267,7 @@ class GyroDriver(Node):
         callback has run, so unread bytes cannot make this loop spin.
         """
         while not self._wake_stop.is_set():
-            ser = self._serial
-            try:
-                fd = ser.fileno() if ser is not None else None
-            except (serial.SerialException, OSError, ValueError):
-                fd = None
+            fd = self._port.fileno()
             if fd is None:
                 self._wake_stop.wait(0.05)
                 continue
@@ -307,21 +290,18 @@ class GyroDriver(Node):
 
     def _tick(self) -> None:
         now_s = time.monotonic()
-        if self._serial is None:
+        if not self._port.is_open:
             self._try_open(now_s)
-            if self._serial is None:
+            if not self._port.is_open:
                 return
         try:
-            waiting = self._serial.in_waiting
-            # read() with timeout=0 never blocks; asking for >= 1 byte also surfaces a
-            # hang-up (EIO) when nothing is waiting.
-            data = self._serial.read(min(max(waiting, 1), MAX_READ_BYTES))
-        except (serial.SerialException, OSError) as exc:
+            data = self._port.read()
+        except PortFailed as exc:
             self._lost(f'{self._port_name} failed: {exc}', now_s)
             return
         if not data:
             silent_s = now_s - self._last_byte_s
-            if silent_s > self._p['reopen_timeout'] and now_s >= self._reset_until_s:
+            if silent_s > self._params['reopen_timeout'] and now_s >= self._reset_until_s:
                 self._lost(f'no data from {self._port_name} for {silent_s:.1f} s', now_s)
             return
         self._last_byte_s = now_s
@@ -343,7 +323,7 @@ class GyroDriver(Node):
     # -- service and diagnostics ---------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
-        if self._serial is None:
+        if not self._port.is_open:
             response.success = False
             response.message = f'{self._port_name} is not open'
         elif self._send_reset():
@@ -362,9 +342,9 @@ class GyroDriver(Node):
         rate = (counters['packets'] - packets_prev) / dt if dt > 0 else 0.0
         self._diag_last = (now, counters['packets'])
         age = None if self._last_packet_s is None else now - self._last_packet_s
-        expected = float(self._p['rate_hz'])
+        expected = float(self._params['rate_hz'])
         values: Dict[str, Any] = {
-            'port': self._port_name, 'port_open': self._serial is not None,
+            'port': self._port_name, 'port_open': self._port.is_open,
             'packet_rate_hz': rate, 'expected_rate_hz': expected,
             'packets': counters['packets'], 'checksum_failures': counters['checksum_failures'],
             'bytes_skipped': counters['bytes_skipped'], 'resyncs': counters['resyncs'],
@@ -372,7 +352,7 @@ class GyroDriver(Node):
             'last_packet_age_s': math.inf if age is None else age,
         }
         resetting = now < self._reset_until_s
-        if self._serial is None:
+        if not self._port.is_open:
             level, message = ERROR, self._problem or f'{self._port_name} not open'
         elif age is None or age > NO_PACKET_ERROR_S:
             level = WARN if resetting else ERROR
