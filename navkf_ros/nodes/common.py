@@ -208,6 +208,13 @@ def encoder_specs() -> List[ParamSpec]:
     ]
 
 
+def pid_rate_spec() -> ParamSpec:
+    """Return the motor board firmware's PID rate, read by motor_bridge and fake_hardware."""
+    return ParamSpec('pid_rate', 30.0,
+                     "The firmware's PID_RATE: m arguments are counts per 1/pid_rate s", 'Hz',
+                     min_value=0.0, max_value=1000.0, exclusive_min=True)
+
+
 def frame_specs() -> List[ParamSpec]:
     """Frame and joint names shared by the nodes (REP 105)."""
     return [

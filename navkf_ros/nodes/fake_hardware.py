@@ -31,7 +31,8 @@ from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.io.pty_device import PtyDevice, PtyDeviceError
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
-    non_empty, OK, ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
+    non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, planar_odometry, run_node,
+    validate_value, WARN)
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -66,8 +67,7 @@ SPECS = geometry_specs() + frame_specs() + [
               check=non_empty),
     ParamSpec('seed', 1, 'Seed of every random process (same seed, same errors)',
               min_value=0),
-    ParamSpec('pid_rate', 30.0, "Board firmware's PID rate", 'Hz',
-              min_value=1.0, max_value=1000.0),
+    pid_rate_spec(),
     ParamSpec('motor_baud', 57600, 'Baud the board reports for `b`', 'baud', min_value=1),
     ParamSpec('motor_reply_latency', 0.002, 'Board reply latency', 's',
               min_value=0.0, max_value=1.0),

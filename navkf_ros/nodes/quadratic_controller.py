@@ -148,8 +148,8 @@ class QuadraticController(Node):
 
     def __init__(self) -> None:
         super().__init__('quadratic_controller')
-        self.p = declare_parameters(self, SPECS)
-        p = self.p
+        self._params = declare_parameters(self, SPECS)
+        p = self._params
         try:
             limits = MotionLimits(p['max_linear_speed'], p['max_angular_speed'],
                                   p['max_linear_accel'], p['max_angular_accel'])
@@ -379,8 +379,8 @@ class QuadraticController(Node):
     # --- outputs -----------------------------------------------------------------------
 
     def _send(self, v: float, w: float) -> None:
-        left, right = inverse_kinematics(v, w, self.p['wheel_radius'],
-                                         self.p['wheel_separation'])
+        left, right = inverse_kinematics(v, w, self._params['wheel_radius'],
+                                         self._params['wheel_separation'])
         self._wheel_pub.publish(Float64MultiArray(data=[left, right]))
         if self._cmd_vel_pub is not None:
             msg = Twist()
