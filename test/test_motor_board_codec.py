@@ -4,7 +4,7 @@ import math
 
 from hypothesis import given, strategies as st
 from navkf_ros.devices.motor_board import (
-    CommandOutOfRange, CounterUnwrapper, InvalidCommandReply, MalformedReply,
+    CommandOutOfRange, InvalidCommandReply, MalformedReply,
     MotorBoardError, MotorBoardProtocol, ReplyFramer, ROSArduinoBridgeProtocol,
     round_half_away, wrap_counter)
 import pytest
@@ -214,27 +214,3 @@ def test_wrap_counter():
     assert wrap_counter(2**31) == -2**31
     assert wrap_counter(-2**31 - 1) == 2**31 - 1
     assert wrap_counter(12345) == 12345
-
-
-@given(st.integers(min_value=-2**40, max_value=2**40),
-       st.lists(st.integers(min_value=-2**30, max_value=2**30), max_size=30))
-def test_counter_unwrapper_recovers_true_count(start, steps):
-    """Wrapped 32-bit samples unwrap to the true count's changes across any wrap."""
-    unwrap = CounterUnwrapper(bits=32)
-    first = unwrap.update(wrap_counter(start))
-    true = start
-    for step in steps:
-        true += step
-        assert unwrap.update(wrap_counter(true)) - first == true - start
-
-
-def test_counter_unwrapper_across_the_wrap():
-    """Counting up through 2**31 - 1 continues to 2**31 instead of jumping negative."""
-    unwrap = CounterUnwrapper()
-    assert unwrap.update(2**31 - 10) == 2**31 - 10
-    assert unwrap.update(-2**31 + 5) == 2**31 + 5
-    assert unwrap.update(2**31 - 3) == 2**31 - 3
-    unwrap.reset()
-    assert unwrap.update(7) == 7
-    with pytest.raises(ValueError):
-        unwrap.update(2**31)

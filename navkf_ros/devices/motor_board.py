@@ -6,7 +6,7 @@ Pure code on bytes: no serial I/O, no rclpy. The node talks to a board only thro
 ASCII, ...) is one more subclass and no change to the node.
 
 The default protocol is the one of the ROSArduinoBridge firmware
-(``/work/shared/specs/motor_board.md``): ASCII commands terminated by ``\r``, one reply
+(``doc/protocols/motor_board.md``): ASCII commands terminated by ``\r``, one reply
 line per command terminated by ``\r\n``, speed targets in encoder counts per PID frame,
 32-bit signed cumulative encoder counters.
 """
@@ -49,47 +49,6 @@ def round_half_away(value: float) -> int:
     if not math.isfinite(value):
         raise CommandOutOfRange(f'cannot round a non-finite value {value!r}')
     return int(math.copysign(math.floor(abs(value) + 0.5), value))
-
-
-class CounterUnwrapper:
-    """
-    Turn a wrapping two's-complement hardware counter into an unbounded integer.
-
-    The board's counters are C ``long`` (32 bit) and wrap from ``2**31 - 1`` to
-    ``-2**31``. Consecutive samples are assumed to differ by less than half the counter
-    range (``2**31`` counts: hours of driving at any realistic speed). The first sample
-    is taken as is, so the output equals the board's value until the first wrap.
-    """
-
-    def __init__(self, bits: int = 32) -> None:
-        if not (isinstance(bits, int) and bits >= 2):
-            raise ValueError(f'bits must be an integer >= 2, got {bits!r}')
-        self._modulus = 1 << bits
-        self._half = 1 << (bits - 1)
-        self._last_raw: int | None = None
-        self._value = 0
-
-    def reset(self) -> None:
-        """Forget the history: the next sample starts the output afresh."""
-        self._last_raw = None
-        self._value = 0
-
-    def update(self, raw: int) -> int:
-        """Feed one raw (wrapped) counter value, return the unwrapped count."""
-        if not -self._half <= raw < self._half:
-            raise ValueError(f'raw counter value {raw} outside the signed counter range')
-        if self._last_raw is None:
-            self._value = raw
-        else:
-            delta = (raw - self._last_raw + self._half) % self._modulus - self._half
-            self._value += delta
-        self._last_raw = raw
-        return self._value
-
-    @property
-    def value(self) -> int:
-        """Return the last unwrapped count (0 before any sample)."""
-        return self._value
 
 
 def wrap_counter(count: int, bits: int = 32) -> int:
@@ -173,7 +132,7 @@ class MotorBoardProtocol(abc.ABC):
     :class:`MalformedReply` on anything it does not accept.
     """
 
-    #: width of the board's encoder counters, for :class:`CounterUnwrapper`
+    #: width of the board's encoder counters (they wrap as signed integers of this width)
     counter_bits: int = 32
 
     @abc.abstractmethod
