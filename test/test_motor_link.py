@@ -1,4 +1,4 @@
-"""The bridge's pure board logic against the emulator: transactions, wheel state, limits."""
+"""The bridge's pure board logic against the emulator: link, wheel state, limits, decisions."""
 
 import math
 
@@ -7,11 +7,15 @@ from navkf_ros.core.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 from navkf_ros.devices.faults import ByteCorrupter
 from navkf_ros.devices.motor_board import (
-    InvalidCommandReply, MalformedReply, ROSArduinoBridgeProtocol)
+    InvalidCommandReply, MalformedReply, ROSArduinoBridgeProtocol, wrap_counter)
 from navkf_ros.devices.motor_board_emulator import MotorBoardEmulator
+from navkf_ros.devices.motor_bridge_logic import (
+    BridgeSettings, Health, LogLevel, MotorBridgeLogic)
 from navkf_ros.devices.motor_link import (
-    ImplausibleEncoderReading, LOST_GARBLED, LOST_SILENT, MOTOR, MotorBoardLink,
-    READ_ENCODERS, WheelEncoderTracker, WheelSpeedLimiter)
+    LinkEventKind, LinkRequest, LostReason, MotorBoardLink)
+from navkf_ros.devices.wheel_encoders import (
+    DiscontinuityKind, ImplausibleEncoderReading, WheelEncoderTracker)
+from navkf_ros.devices.wheel_speed_limiter import WheelSpeedLimiter
 import pytest
 
 TPR = 1320
@@ -35,6 +39,9 @@ class Bench:
         # line noise on the board's replies, as fake_hardware's motor_corrupt_rate
         self.corrupter = ByteCorrupter(corrupt_rate, seed)
         self.connected = True
+        #: the motor bridge's decisions, when a Bridge drives this bench
+        self.logic = None
+        self.last_step = None
         self.t = 0.0
         self.events = []
         self.sent = []
@@ -50,7 +57,11 @@ class Bench:
         if not self.connected:
             self.board.tick(self.t)
             return []
-        out, events = self.link.step(self.t, self._received)
+        if self.logic is None:
+            out, events = self.link.step(self.t, self._received)
+        else:
+            self.last_step = self.logic.step(self.t, self._received)
+            out, events = self.last_step.write, self.last_step.events
         self.events += events
         if out:
             self.sent.append(out)
@@ -78,7 +89,7 @@ def test_handshake_waits_for_startup_delay():
     bench.run(0.05)
     assert bench.sent == [b'b\r']
     assert bench.link.ready
-    (ready,) = bench.kinds('ready')
+    (ready,) = bench.kinds(LinkEventKind.READY)
     assert ready.value == 57600
 
 
@@ -88,7 +99,7 @@ def test_handshake_retries_a_silent_board():
     bench.board.no_reply = True
     bench.run(0.26)
     assert not bench.link.ready
-    assert len(bench.kinds('timeout')) >= 4
+    assert len(bench.kinds(LinkEventKind.TIMEOUT)) >= 4
     bench.board.no_reply = False
     bench.run(0.1)
     assert bench.link.ready
@@ -104,7 +115,7 @@ def test_one_request_in_flight_and_encoders():
     assert not bench.link.request_encoders()    # already queued
     bench.run(0.1)
     assert bench.sent[-2:] == [b'm 44 -22\r', b'e\r']
-    (enc,) = bench.kinds('encoders')
+    (enc,) = bench.kinds(LinkEventKind.ENCODERS)
     assert enc.value == (0, 0)
     assert enc.rtt_s == pytest.approx(0.01, abs=2 * DT)
     assert bench.link.stats.requests == bench.link.stats.replies == 3
@@ -130,12 +141,13 @@ def test_timeout_then_recovery():
     bench.board.no_reply = True
     bench.link.request_encoders()
     bench.run(0.1)
-    assert [e.request for e in bench.kinds('timeout')] == [READ_ENCODERS]
+    timeouts = bench.kinds(LinkEventKind.TIMEOUT)
+    assert [e.request for e in timeouts] == [LinkRequest.READ_ENCODERS]
     assert bench.link.stats.consecutive_failures == 1
     bench.board.no_reply = False
     bench.link.request_encoders()
     bench.run(0.05)
-    assert len(bench.kinds('encoders')) == 1
+    assert len(bench.kinds(LinkEventKind.ENCODERS)) == 1
     assert bench.link.stats.consecutive_failures == 0
     assert bench.link.stats.timeouts == 1
 
@@ -147,12 +159,12 @@ def test_garbage_reply_is_counted_and_retried():
     bench.board.inject_garbage(1)
     bench.link.request_encoders()
     bench.run(0.05)
-    (err,) = bench.kinds('error')
-    assert isinstance(err.error, MalformedReply) and err.request == READ_ENCODERS
+    (err,) = bench.kinds(LinkEventKind.ERROR)
+    assert isinstance(err.error, MalformedReply) and err.request == LinkRequest.READ_ENCODERS
     assert err.retrying
     assert bench.link.stats.malformed_replies == 1 and bench.link.stats.retries == 1
     assert bench.sent[-2:] == [b'e\r', b'e\r']
-    (enc,) = bench.kinds('encoders')
+    (enc,) = bench.kinds(LinkEventKind.ENCODERS)
     assert enc.value == (0, 0)
     assert bench.link.stats.consecutive_failures == 0
 
@@ -164,9 +176,9 @@ def test_retries_are_bounded_and_do_not_lose_the_board():
     bench.board.inject_garbage(5)
     bench.link.request_encoders()
     bench.run(0.1)
-    errors = bench.kinds('error')
+    errors = bench.kinds(LinkEventKind.ERROR)
     assert [e.retrying for e in errors] == [True, True, False]
-    assert bench.kinds('encoders') == [] and bench.kinds('lost') == []
+    assert bench.kinds(LinkEventKind.ENCODERS) == [] and bench.kinds(LinkEventKind.LOST) == []
     assert bench.link.ready and bench.link.stats.consecutive_timeouts == 0
 
 
@@ -185,7 +197,7 @@ def test_a_motor_command_with_a_garbled_ok_is_repeated_unless_a_newer_one_waits(
     assert link.step(0.02)[0] == b'm 14 14\r'
     link.command_speeds(3.0, 3.0)
     out, events = link.step(0.025, b'O\xcb\r\n')
-    assert events[0].kind == 'error' and not events[0].retrying
+    assert events[0].kind == LinkEventKind.ERROR and not events[0].retrying
     assert out == b'm 21 21\r'
     assert link.ready and link.stats.consecutive_timeouts == 0
 
@@ -222,7 +234,7 @@ def test_late_reply_and_stray_bytes():
     link.request_encoders()
     link.step(0.02)
     _, events = link.step(0.1)
-    assert events[0].kind == 'timeout'
+    assert events[0].kind == LinkEventKind.TIMEOUT
     link.step(0.101, b'1 2')                   # too late and partial
     link.request_encoders()
     out, _ = link.step(0.11)                   # the partial line is dropped here
@@ -230,7 +242,7 @@ def test_late_reply_and_stray_bytes():
     _, events = link.step(0.12, b'5 6\r\n')
     assert events[0].value == (5, 6)
     _, events = link.step(0.13, b'7 8\r\n')    # nobody asked
-    assert events[0].kind == 'error' and link.stats.unexpected_replies == 1
+    assert events[0].kind == LinkEventKind.ERROR and link.stats.unexpected_replies == 1
 
 
 def test_partial_reply_fails_soon_and_is_not_silence():
@@ -241,7 +253,7 @@ def test_partial_reply_fails_soon_and_is_not_silence():
     assert link.step(0.025, b'12 3')[1] == []
     assert link.step(0.04, b'4\xf3')[1] == []     # the \r\n came out damaged
     out, events = link.step(0.061)
-    assert [e.kind for e in events] == ['error'] and events[0].retrying
+    assert [e.kind for e in events] == [LinkEventKind.ERROR] and events[0].retrying
     assert isinstance(events[0].error, MalformedReply)
     assert out == b'e\r'                          # the retry, well before reply_timeout
     stats = link.stats
@@ -261,7 +273,7 @@ def test_silent_board_is_stopped_and_pinged_after_max_silent_requests():
         t += 0.06
         out, events = link.step(t)
         kinds += [e.kind for e in events]
-    assert kinds == ['timeout', 'timeout', 'timeout', 'silent']
+    assert kinds == [LinkEventKind.TIMEOUT] * 3 + [LinkEventKind.SILENT]
     assert link.silent and not link.ready and not link.lost
     assert link.silent_since_s == pytest.approx(t)
     # what went out right at the silence: m 0 0 (a board that listens halts), not the
@@ -273,7 +285,7 @@ def test_silent_board_is_stopped_and_pinged_after_max_silent_requests():
     while t < 0.9:
         t += 0.01
         out, events = link.step(t)
-        assert [e.kind for e in events] in ([], ['timeout'])
+        assert [e.kind for e in events] in ([], [LinkEventKind.TIMEOUT])
         if out:
             sent.append(out)
     # only pings, one per reply_timeout, never the queued speeds or encoder read
@@ -296,7 +308,7 @@ def test_silent_board_answering_again_is_ready_at_once():
     out, _ = link.step(t)                         # its timeout, then a ping
     assert out == b'b\r'
     _, events = link.step(t + 0.003, b'57600\r\n')
-    assert [e.kind for e in events] == ['ready'] and events[0].value == 57600
+    assert [e.kind for e in events] == [LinkEventKind.READY] and events[0].value == 57600
     assert link.ready and not link.silent and link.silent_since_s is None
     link.request_encoders()
     assert link.step(t + 0.004)[0] == b'e\r'
@@ -317,8 +329,8 @@ def test_silent_board_is_lost_after_silent_timeout():
     lost = []
     while not lost:
         t += 0.01
-        lost = [e for e in link.step(t)[1] if e.kind == 'lost']
-    assert lost[0].value == LOST_SILENT
+        lost = [e for e in link.step(t)[1] if e.kind == LinkEventKind.LOST]
+    assert lost[0].value == LostReason.SILENT
     assert t - silent_s == pytest.approx(0.5, abs=0.011)
     assert link.lost and not link.silent and not link.ready
     link.request_encoders()
@@ -339,8 +351,8 @@ def test_silent_board_answering_only_garbage_is_lost_as_garbled():
     while not lost and t < 1.0:
         t += 0.01
         out, events = link.step(t, b'\x9a\x07\r\n' if link.busy else b'')
-        lost = [e for e in events if e.kind == 'lost']
-    assert lost and lost[0].value == LOST_GARBLED
+        lost = [e for e in events if e.kind == LinkEventKind.LOST]
+    assert lost and lost[0].value == LostReason.GARBLED
 
 
 def test_damaged_replies_between_timeouts_keep_the_board():
@@ -353,7 +365,7 @@ def test_damaged_replies_between_timeouts_keep_the_board():
             link.step(t)
             t += 0.06 if reply is None else 0.005
             _, events = link.step(t, reply or b'')
-            assert 'lost' not in [e.kind for e in events]
+            assert LinkEventKind.LOST not in [e.kind for e in events]
     assert link.ready and link.stats.timeouts == 10 and link.stats.malformed_replies == 5
 
 
@@ -365,8 +377,8 @@ def test_board_answering_only_garbage_is_lost_eventually():
     for _ in range(20):
         bench.link.request_encoders()
         bench.run(0.01)
-    (lost,) = bench.kinds('lost')
-    assert lost.value == LOST_GARBLED
+    (lost,) = bench.kinds(LinkEventKind.LOST)
+    assert lost.value == LostReason.GARBLED
     assert bench.link.stats.consecutive_failures == 10 and bench.link.stats.timeouts == 0
 
 
@@ -382,14 +394,14 @@ def test_no_reply_board_is_stopped_then_lost_as_silent():
         bench.link.command_speeds(5.0, 5.0)
         bench.link.request_encoders()
         bench.run(1 / 30)
-    (silent,) = bench.kinds('silent')
-    assert len([e for e in bench.kinds('timeout') if e.t_s <= silent.t_s]) == 3
+    (silent,) = bench.kinds(LinkEventKind.SILENT)
+    assert len([e for e in bench.kinds(LinkEventKind.TIMEOUT) if e.t_s <= silent.t_s]) == 3
     # the stop reached the board although it answers nothing
     assert bench.board.target_counts_per_frame == (0, 0)
-    assert bench.kinds('lost') == []
+    assert bench.kinds(LinkEventKind.LOST) == []
     bench.run(0.5)
-    (lost,) = bench.kinds('lost')
-    assert lost.value == LOST_SILENT and bench.kinds('error') == []
+    (lost,) = bench.kinds(LinkEventKind.LOST)
+    assert lost.value == LostReason.SILENT and bench.kinds(LinkEventKind.ERROR) == []
 
 
 def test_short_silence_is_ridden_out():
@@ -403,11 +415,11 @@ def test_short_silence_is_ridden_out():
         bench.link.command_speeds(5.0, 5.0)
         bench.link.request_encoders()
         bench.run(1 / 30)
-    assert bench.kinds('silent') == [] and bench.kinds('lost') == []
+    assert bench.kinds(LinkEventKind.SILENT) == [] and bench.kinds(LinkEventKind.LOST) == []
     # up to 4: the request on the wire when the silence ends got no reply either
-    assert 1 <= len(bench.kinds('timeout')) <= 4
+    assert 1 <= len(bench.kinds(LinkEventKind.TIMEOUT)) <= 4
     assert bench.board.target_counts_per_frame != (0, 0)
-    assert bench.kinds('encoders')[-1].t_s > bench.t - 0.1
+    assert bench.kinds(LinkEventKind.ENCODERS)[-1].t_s > bench.t - 0.1
 
 
 def test_closed_link_sends_nothing():
@@ -440,6 +452,19 @@ def test_tracker_across_32_bit_wrap():
     state = tracker.update(0.1, -2**31 + 32, 2**31 - 32)
     assert state.left_rad_s == pytest.approx(132 * 2 * math.pi / TPR / 0.1)
     assert state.right_rad_s == pytest.approx(-132 * 2 * math.pi / TPR / 0.1)
+
+
+@given(st.integers(min_value=-2**40, max_value=2**40),
+       st.lists(st.integers(min_value=-2**30, max_value=2**30), min_size=1, max_size=30))
+def test_tracker_recovers_the_true_count_across_any_wrap(start, steps):
+    """Wrapped 32-bit samples give the true count's changes, however often they wrap."""
+    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR))
+    tracker.update(0.0, wrap_counter(start), 0)
+    true = start
+    for i, step in enumerate(steps, start=1):
+        true += step
+        state = tracker.update(float(i), wrap_counter(true), 0)
+        assert round(state.left_rad * K) == true - start + wrap_counter(start)
 
 
 def test_tracker_rebase_keeps_angles_continuous():
@@ -499,45 +524,46 @@ def test_bad_construction():
 
 
 class Bridge:
-    """What motor_bridge does with a link and a tracker, on a bench's simulated clock."""
+    """The motor bridge's real decisions on a bench's link, driven as the node drives them."""
 
     def __init__(self, bench, poll_hz=30.0, speed_limit_rad_s=30.0):
         self.bench = bench
         self.period_s = 1.0 / poll_hz
-        self.tracker = WheelEncoderTracker(bench.proto, speed_limit_rad_s)
+        link = bench.link
+        settings = BridgeSettings(
+            port='bench', baud=57600, wheel_radius=0.033, wheel_separation=0.16,
+            wheel_speed_limit=speed_limit_rad_s, max_wheel_speed=15.0, max_wheel_accel=1e6,
+            command_timeout=1.0, poll_rate=poll_hz, startup_delay=link.startup_delay_s,
+            reply_timeout=link.reply_timeout_s,
+            silence_tolerance=link.max_silent * link.reply_timeout_s,
+            silent_timeout=link.silent_timeout_s)
+        self.logic = MotorBridgeLogic(bench.proto, settings, link=link)
+        self.tracker = self.logic.tracker
+        bench.logic = self.logic
         self.states = []
-        self.accepted = []        # (raw counts, true counts) of every reading taken
-        self.stops = 0
+        self.logs = []
+        self.accepted = []        # (published counts, true counts) of every reading taken
         self._next_s = bench.t
 
     def run(self, duration_s, left_rad_s, right_rad_s):
         """Command these wheel speeds for a while at the control rate."""
-        link = self.bench.link
-        end = self.bench.t + duration_s
-        while self.bench.t < end:
-            if link.ready and self.bench.t >= self._next_s:
+        bench = self.bench
+        end = bench.t + duration_s
+        while bench.t < end:
+            if self.logic.link.ready and bench.t >= self._next_s:
                 self._next_s += self.period_s
-                link.command_speeds(left_rad_s, right_rad_s)
-                link.request_encoders()
-            for event in self.bench.tick():
-                self._on_event(event)
-
-    def _on_event(self, event):
-        if event.kind == 'ready':
-            self.tracker.reconnected(event.t_s)
-        elif event.kind == 'encoders':
-            sent_s = event.t_s - event.rtt_s
-            try:
-                state = self.tracker.update(event.t_s, *event.value, sent_s=sent_s)
-            except ImplausibleEncoderReading:
-                self.bench.link.request_encoders()
-                return
-            self.accepted.append((event.value, self.bench.truth_at_e[sent_s]))
-            if state is not None:
-                self.states.append(state)
-        elif event.kind == 'error' and event.request == MOTOR and not event.retrying \
-                and isinstance(event.error, InvalidCommandReply):
-            self.stops += 1
+                assert self.logic.wheel_command([left_rad_s, right_rad_s], bench.t) is None
+                self.logic.control_step(bench.t)
+            bench.tick()
+            step = bench.last_step
+            assert step.drop is None
+            replies = {e.t_s: e for e in step.events if e.kind == LinkEventKind.ENCODERS}
+            for state in step.joint_states:
+                event = replies[state.t_s]
+                self.accepted.append(((round(state.left_rad * K), round(state.right_rad * K)),
+                                      bench.truth_at_e[event.t_s - event.rtt_s]))
+            self.states += step.joint_states
+            self.logs += step.logs
 
     def angle_counts(self):
         """Return the last published wheel angles in counts."""
@@ -565,9 +591,12 @@ def test_a_minute_of_one_percent_corrupted_bytes(seed):
     assert bench.corrupter.corrupted > 250
     assert link.stats.malformed_replies > 200 and link.stats.retries > 200
     # ... but the board was never lost and never stopped
-    assert bench.kinds('lost') == [] and bench.kinds('timeout') == []
-    assert link.ready and bridge.stops == 0 and tracker.stats.jumps == 0
-    assert not any(c[1:] == (0, 0) for c in bench.board.motor_commands if c[0] < 60.0)
+    assert bench.kinds(LinkEventKind.LOST) == [] and bench.kinds(LinkEventKind.TIMEOUT) == []
+    assert link.ready and bridge.logic.refused_speed_stops == 0 and tracker.stats.jumps == 0
+    # (the stop that every handshake ends with aside)
+    start_s = next(c[0] for c in bench.board.motor_commands if c[1:] != (0, 0))
+    assert not any(c[1:] == (0, 0) for c in bench.board.motor_commands
+                   if start_s < c[0] < 60.0)
     # joint states at the poll rate, never more than three periods apart
     gaps = [b.t_s - a.t_s for a, b in zip(bridge.states, bridge.states[1:])]
     assert len(bridge.states) > 0.95 * 62.0 * 30.0
@@ -644,18 +673,21 @@ def test_tracker_relatches_after_a_real_jump():
             tracker.update(t, 5, 5, sent_s=t)
     assert tracker.update(0.12, 6, 6, sent_s=0.12) is None
     jump = tracker.take_discontinuity()
-    assert jump.kind == 'jump' and jump.counts == (6 - 50010, 6 - 60010)
+    assert jump.kind == DiscontinuityKind.JUMP and jump.counts == (6 - 50010, 6 - 60010)
     state = tracker.update(0.15, 16, 26, sent_s=0.15)
     assert (state.left_rad * K, state.right_rad * K) == pytest.approx((50020, 60030))
     assert tracker.take_discontinuity() is None
 
 
+CONTINUED, RESET, JUMP = DiscontinuityKind
+
+
 @pytest.mark.parametrize('last, new, kind, angle', [
-    ((5000, 6000), (5400, 5600), 'continued', (5400, 5600)),   # turned during the break
-    ((5000, 6000), (3, -2), 'reset', (5003, 5998)),            # an Arduino reset on open
-    ((300, 200), (310, 190), 'continued', (310, 190)),         # near zero, but continuing
-    ((300, 200), (1, 0), 'reset', (301, 200)),
-    ((5000, 6000), (90000, 6000), 'jump', (5000, 6000)),       # neither: start afresh
+    ((5000, 6000), (5400, 5600), CONTINUED, (5400, 5600)),   # turned during the break
+    ((5000, 6000), (3, -2), RESET, (5003, 5998)),            # an Arduino reset on open
+    ((300, 200), (310, 190), CONTINUED, (310, 190)),         # near zero, but continuing
+    ((300, 200), (1, 0), RESET, (301, 200)),
+    ((5000, 6000), (90000, 6000), JUMP, (5000, 6000)),       # neither: start afresh
 ])
 def test_tracker_joins_a_reconnect(last, new, kind, angle):
     """After a reconnect the counts go on if they can, else the board was reset."""
@@ -666,7 +698,7 @@ def test_tracker_joins_a_reconnect(last, new, kind, angle):
     state = tracker.update(1.55, *new, sent_s=1.545)
     note = tracker.take_discontinuity()
     assert note.kind == kind and note.gap_s == pytest.approx(1.52)
-    assert (state is None) == (kind != 'continued')
+    assert (state is None) == (kind != DiscontinuityKind.CONTINUED)
     if state is None:
         state = tracker.update(1.6, new[0] + 1, new[1] + 1)
         angle = (angle[0] + 1, angle[1] + 1)
@@ -675,13 +707,13 @@ def test_tracker_joins_a_reconnect(last, new, kind, angle):
 
 def reconnect(bench, bridge, gap_s, power_cycle=False):
     """Lose the port for gap_s (the wheels run on), then open it again."""
-    bench.link.on_port_closed()
+    bridge.logic.on_port_closed()
     bench.connected = False
     bench.run(gap_s)
     if power_cycle:
         bench.board.power_cycle(bench.t)
     bench.connected = True
-    bench.link.on_port_opened(bench.t)
+    bridge.logic.on_port_opened(bench.t)
 
 
 def test_reconnect_without_a_board_reset_keeps_the_motion():
@@ -714,4 +746,61 @@ def test_reconnect_after_a_board_reset_carries_on_from_the_last_angles():
     assert bench.board.encoder_counts == (0, 0)
     assert bridge.angle_counts() == before
     assert bridge.tracker.stats.resets == 1
-    assert bridge.tracker.take_discontinuity().kind == 'reset'
+    # the bridge took the tracker's note of the reset and logged it
+    (note,) = [line for line in bridge.logs if 'encoder counts' in line.text]
+    assert note.level == LogLevel.WARNING and 'reset its encoder counts' in note.text
+
+
+def test_bridge_stops_on_bad_input_and_on_command_timeout():
+    """A malformed command stops at once; no command for command_timeout stops too."""
+    bench = Bench()
+    bridge = Bridge(bench)
+    bench.run(0.15)
+    logic = bridge.logic
+    line = logic.wheel_command([1.0], bench.t)
+    assert line.level == LogLevel.WARNING and 'expected [left, right]' in line.text
+    assert logic.twist_command(math.nan, 0.0, bench.t) is not None
+    assert logic.counters['rejected_commands'] == 2
+    assert logic.wheel_command([4.0, 4.0], bench.t) is None
+    logic.control_step(bench.t)
+    bench.run(0.05)
+    assert bench.board.target_counts_per_frame == (28, 28)
+    t_end = bench.t + 1.5
+    lines = []
+    while bench.t < t_end:
+        lines.append(logic.control_step(bench.t))
+        bench.run(1 / 30)
+    assert [x.text for x in lines if x] == ['no wheel command for 1.0 s: stopping']
+    assert logic.counters['command_timeouts'] == 1
+    assert bench.board.target_counts_per_frame == (0, 0)
+
+
+def test_bridge_drops_a_silent_board_and_says_so():
+    """Silent: diagnostics ERROR on the open port; then lost: drop the port with a stop."""
+    bench = Bench(silent_timeout_s=0.3)
+    bridge = Bridge(bench)
+    bench.run(0.15)
+    logic = bridge.logic
+    assert logic.diagnose(bench.t)[0] == Health.ERROR        # the port was never opened
+    logic.on_port_opened(bench.t)
+    bench.run(0.15)
+    level, _, values = logic.diagnose(bench.t)
+    assert level == Health.OK and values['state'] == 'ready'
+    bench.board.no_reply = True
+    drop = None
+    while drop is None and bench.t < 3.0:
+        logic.control_step(bench.t)
+        for _ in range(16):
+            bench.tick()
+            drop = drop or bench.last_step.drop
+        if logic.link.silent:
+            level, message, values = logic.diagnose(bench.t)
+            assert level == Health.ERROR and values['state'] == 'silent'
+            assert 'pinging it on the open port' in message
+    assert drop.send_stop and 'board stopped answering' in drop.problem
+    assert logic.counters['silent_board'] == 1
+    logic.on_port_closed()
+    line = logic.schedule_reopen(bench.t, drop.problem)
+    assert line.level == LogLevel.ERROR and 'retrying in 0.5 s' in line.text
+    level, message, values = logic.diagnose(bench.t)
+    assert level == Health.ERROR and message.startswith('disconnected: board stopped')

@@ -1,19 +1,16 @@
 """
-The motor bridge's board logic without I/O: transactions, wheel state, command limits.
+The motor board's request/reply link without I/O: transactions, timeouts, a lost board.
 
-Everything here is pure and driven by the caller's clock, so it is tested against the
-board emulator byte for byte without a serial port or ROS:
-
-- :class:`MotorBoardLink`: the request/reply state machine over any
-  :class:`~navkf_ros.devices.motor_board.MotorBoardProtocol`. One request on the wire at a
-  time, a reply timeout, a start-up handshake, coalescing of repeated requests, a retry
-  of a request whose reply came back damaged, counters, a re-handshake on the open port
-  when the board stops answering, and the decision that the board is lost.
-  ``step(t_s, received) -> (bytes_to_write, events)``; the node moves the bytes.
-- :class:`WheelEncoderTracker`: raw counters to wheel angles and speeds (32-bit wrap,
-  readings no wheel could produce rejected, continuity across reconnects).
-- :class:`WheelSpeedLimiter`: clamp to the maximum wheel speed and ramp at the maximum
-  wheel acceleration, keeping the ratio of the two wheels (so the path's curvature).
+:class:`MotorBoardLink` is the state machine over any
+:class:`~navkf_ros.devices.motor_board.MotorBoardProtocol`: one request on the wire at a
+time, a reply timeout, a start-up handshake, coalescing of repeated requests, a retry of
+a request whose reply came back damaged, counters (:class:`LinkStats`), a re-handshake on
+the open port when the board stops answering, and the decision that the board is lost.
+``step(t_s, received) -> (bytes_to_write, events)``; the caller moves the bytes. It is
+pure and driven by the caller's clock, so it is tested against the board emulator byte
+for byte without a serial port or ROS. What the motor bridge does with its events is
+:mod:`navkf_ros.devices.motor_bridge_logic`; the counters to wheel angles are
+:mod:`navkf_ros.devices.wheel_encoders`.
 
 A damaged reply is not a silent board. Line noise garbles replies (with 1 % of the bytes
 flipped, about one encoder reply in seven), but any byte that comes back proves the board
@@ -21,30 +18,63 @@ is there: such a request is counted as an error and retried, and only requests t
 no byte at all (or a long run of replies of which none is intelligible) lose the board.
 
 A short silence is not a lost board either. A board that stops answering is first stopped
-and pinged on the port that is still open (a glitch on the line, a busy board), and only
-declared lost when it stays silent for ``silent_timeout_s``: reopening an Arduino's port
-resets it, which loses its counts and takes seconds.
+and pinged on the open port (a glitch on the line, a busy board), and only declared lost
+when it stays silent for ``silent_timeout_s``: reopening an Arduino's port resets it,
+which loses its counts and takes seconds.
 """
 
 from __future__ import annotations
 
 import collections
 import dataclasses
+import enum
 import math
-from typing import List, NamedTuple, Optional, Tuple
+from typing import List, Optional, Tuple
 
 from navkf_ros.devices.motor_board import (
-    InvalidCommandReply, MalformedReply, MotorBoardError, MotorBoardProtocol, wrap_counter)
+    InvalidCommandReply, MalformedReply, MotorBoardError, MotorBoardProtocol)
 
-# request names, also used in events
-PING = 'ping'
-READ_ENCODERS = 'read_encoders'
-MOTOR = 'motor'
-RESET_ENCODERS = 'reset_encoders'
 
-# why a board was lost (the ``value`` of a ``'lost'`` event)
-LOST_SILENT = 'silent'
-LOST_GARBLED = 'garbled'
+class LinkRequest(enum.Enum):
+    """The requests the link sends (the ``request`` of a :class:`LinkEvent`)."""
+
+    PING = 'ping'
+    READ_ENCODERS = 'read_encoders'
+    MOTOR = 'motor'
+    RESET_ENCODERS = 'reset_encoders'
+
+    def __str__(self) -> str:
+        """Return the request's name, as log lines show it."""
+        return self.value
+
+
+class LinkEventKind(enum.Enum):
+    """What happened on the link (the ``kind`` of a :class:`LinkEvent`)."""
+
+    READY = 'ready'
+    ENCODERS = 'encoders'
+    ACK = 'ack'
+    TIMEOUT = 'timeout'
+    ERROR = 'error'
+    LOST = 'lost'
+    SILENT = 'silent'
+
+    def __str__(self) -> str:
+        """Return the kind's name."""
+        return self.value
+
+
+class LostReason(enum.Enum):
+    """Why a board was lost (the ``value`` of a :attr:`LinkEventKind.LOST` event)."""
+
+    #: no byte of reply for ``silent_timeout_s`` after the board went silent
+    SILENT = 'silent'
+    #: bytes came, but nothing that parsed
+    GARBLED = 'garbled'
+
+    def __str__(self) -> str:
+        """Return the reason's name."""
+        return self.value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,21 +82,21 @@ class LinkEvent:
     """
     Something that happened on the link during one :meth:`MotorBoardLink.step`.
 
-    ``kind`` is one of ``'ready'`` (handshake answered; ``value`` = what the ping
-    returned), ``'encoders'`` (``value`` = (left, right) raw counts), ``'ack'``,
-    ``'timeout'`` (no byte came back), ``'error'`` (``error`` = the codec exception, for a
+    ``kind`` is a :class:`LinkEventKind`: ``READY`` (handshake answered; ``value`` = what
+    the ping returned), ``ENCODERS`` (``value`` = (left, right) raw counts), ``ACK``,
+    ``TIMEOUT`` (no byte came back), ``ERROR`` (``error`` = the codec exception, for a
     damaged, partial or refused reply; ``request`` is None for a reply nobody asked for;
-    ``retrying`` tells whether the request was queued again), ``'lost'`` (the board counts
-    as lost: ``value`` is :data:`LOST_SILENT` or :data:`LOST_GARBLED`; the link sends
-    nothing more until :meth:`MotorBoardLink.on_port_opened`), ``'silent'`` (``max_silent``
-    requests in a row got no byte: the link sends a stop and pings the board on the open
-    port; the next ``'ready'`` ends it). ``t_s`` is when the reply
-    arrived (or the timeout fired), ``rtt_s`` the request's round-trip time when there was
-    a reply.
+    ``retrying`` tells whether the request was queued again), ``LOST`` (the board counts
+    as lost: ``value`` is a :class:`LostReason`; the link sends nothing more until
+    :meth:`MotorBoardLink.on_port_opened`), ``SILENT`` (``max_silent`` requests in a row
+    got no byte: the link sends a stop and pings the board on the open port; the next
+    ``READY`` ends it). ``request`` is the :class:`LinkRequest` the event answers.
+    ``t_s`` is when the reply arrived (or the timeout fired), ``rtt_s`` the request's
+    round-trip time when there was a reply.
     """
 
-    kind: str
-    request: Optional[str]
+    kind: LinkEventKind
+    request: Optional[LinkRequest]
     t_s: float
     value: object = None
     error: Optional[MotorBoardError] = None
@@ -110,7 +140,7 @@ class LinkStats:
 
 @dataclasses.dataclass
 class _InFlight:
-    name: str
+    name: LinkRequest
     sent_s: float
     data: bytes
     attempt: int
@@ -138,11 +168,11 @@ class MotorBoardLink:
     the reply timeout.
 
     Once ready, after ``max_silent`` requests in a row got no byte at all the board is
-    silent (a ``'silent'`` event): the queue is dropped, one stop goes out (a board that
+    silent (a ``SILENT`` event): the queue is dropped, one stop goes out (a board that
     still listens halts) and then pings, every ``reply_timeout_s``, on the open port. The
-    first answered ping makes it ready again (a ``'ready'`` event, with no start-up delay:
+    first answered ping makes it ready again (a ``READY`` event, with no start-up delay:
     the port was not reopened). A board still silent ``silent_timeout_s`` after it went
-    silent is lost (a ``'lost'`` event, :data:`LOST_SILENT`, or :data:`LOST_GARBLED` when
+    silent is lost (a ``LOST`` event, :attr:`LostReason.SILENT`, or ``GARBLED`` when
     bytes came but no answered ping). A ready board is lost at once after
     ``max_bad_replies`` requests in a row got no good reply (the board talks, but nothing
     it says parses: wrong baud rate, a broken line).
@@ -175,8 +205,8 @@ class MotorBoardLink:
         self.silent_timeout_s = float(silent_timeout_s)
         self.stats = LinkStats()
         self._framer = protocol.new_framer()
-        # name -> (bytes, attempt)
-        self._queue: 'collections.OrderedDict[str, Tuple[bytes, int]]' = \
+        # request -> (bytes, attempt)
+        self._queue: 'collections.OrderedDict[LinkRequest, Tuple[bytes, int]]' = \
             collections.OrderedDict()
         self._in_flight: Optional[_InFlight] = None
         self._ready = False
@@ -246,7 +276,7 @@ class MotorBoardLink:
         """Tell whether a request waits for its reply."""
         return self._in_flight is not None
 
-    def pending(self, name: str) -> bool:
+    def pending(self, name: LinkRequest) -> bool:
         """Tell whether a request of this name is queued or in flight."""
         return name in self._queue or (self._in_flight is not None
                                        and self._in_flight.name == name)
@@ -255,23 +285,24 @@ class MotorBoardLink:
 
     def command_speeds(self, left_rad_s: float, right_rad_s: float) -> None:
         """Queue wheel speed targets [rad/s] (replaces a queued motor command)."""
-        self._queue[MOTOR] = (self.protocol.encode_wheel_speeds(left_rad_s, right_rad_s), 0)
+        self._queue[LinkRequest.MOTOR] = (
+            self.protocol.encode_wheel_speeds(left_rad_s, right_rad_s), 0)
 
     def command_stop(self) -> None:
         """Queue a stop ahead of everything else (replaces a queued motor command)."""
-        self._queue[MOTOR] = (self.protocol.encode_stop(), 0)
-        self._queue.move_to_end(MOTOR, last=False)
+        self._queue[LinkRequest.MOTOR] = (self.protocol.encode_stop(), 0)
+        self._queue.move_to_end(LinkRequest.MOTOR, last=False)
 
     def request_encoders(self) -> bool:
         """Queue an encoder read unless one is queued or in flight; True if queued."""
-        if self.pending(READ_ENCODERS):
+        if self.pending(LinkRequest.READ_ENCODERS):
             return False
-        self._queue[READ_ENCODERS] = (self.protocol.encode_read_encoders(), 0)
+        self._queue[LinkRequest.READ_ENCODERS] = (self.protocol.encode_read_encoders(), 0)
         return True
 
     def request_reset_encoders(self) -> None:
         """Queue an encoder reset."""
-        self._queue[RESET_ENCODERS] = (self.protocol.encode_reset_encoders(), 0)
+        self._queue[LinkRequest.RESET_ENCODERS] = (self.protocol.encode_reset_encoders(), 0)
 
     # -- the state machine ---------------------------------------------------------
 
@@ -311,14 +342,15 @@ class MotorBoardLink:
                 self.stats.timeouts += 1
                 self.stats.consecutive_failures += 1
                 self.stats.consecutive_timeouts += 1
-                events.append(LinkEvent('timeout', flight.name, t_s))
+                events.append(LinkEvent(LinkEventKind.TIMEOUT, flight.name, t_s))
         if self._ready:
             if self.stats.consecutive_timeouts >= self.max_silent:
                 self._go_silent(t_s, events)
             elif self.stats.consecutive_failures >= self.max_bad_replies:
-                self._lose(LOST_GARBLED, t_s, events)
+                self._lose(LostReason.GARBLED, t_s, events)
         elif self._silent_s is not None and t_s - self._silent_s >= self.silent_timeout_s:
-            self._lose(LOST_GARBLED if self._got_bytes_silent else LOST_SILENT, t_s, events)
+            why = LostReason.GARBLED if self._got_bytes_silent else LostReason.SILENT
+            self._lose(why, t_s, events)
         if self._lost or self._in_flight is not None:
             return b'', events
         return self._send_next(t_s), events
@@ -330,13 +362,13 @@ class MotorBoardLink:
         self._got_bytes_silent = False
         self._stop_first = True
         self._queue.clear()
-        events.append(LinkEvent('silent', None, t_s))
+        events.append(LinkEvent(LinkEventKind.SILENT, None, t_s))
 
-    def _lose(self, why: str, t_s: float, events: List[LinkEvent]) -> None:
+    def _lose(self, why: LostReason, t_s: float, events: List[LinkEvent]) -> None:
         self._lost = True
         self._queue.clear()
         self._in_flight = None
-        events.append(LinkEvent('lost', None, t_s, value=why))
+        events.append(LinkEvent(LinkEventKind.LOST, None, t_s, value=why))
 
     def _send_next(self, t_s: float) -> bytes:
         if not self._ready:
@@ -345,9 +377,9 @@ class MotorBoardLink:
             if self._stop_first:
                 # a board that still listens (only its replies are lost) halts
                 self._stop_first = False
-                name, data, attempt = MOTOR, self.protocol.encode_stop(), 0
+                name, data, attempt = LinkRequest.MOTOR, self.protocol.encode_stop(), 0
             else:
-                name, data, attempt = PING, self.protocol.encode_ping(), 0
+                name, data, attempt = LinkRequest.PING, self.protocol.encode_ping(), 0
         elif self._queue:
             name, (data, attempt) = self._queue.popitem(last=False)
         else:
@@ -358,23 +390,24 @@ class MotorBoardLink:
         self.stats.requests += 1
         return data
 
-    def _parse(self, name: str, frame: bytes) -> object:
-        if name == READ_ENCODERS:
+    def _parse(self, name: LinkRequest, frame: bytes) -> object:
+        if name == LinkRequest.READ_ENCODERS:
             return self.protocol.parse_encoders(frame)
-        if name == PING:
+        if name == LinkRequest.PING:
             return self.protocol.parse_ping(frame)
         self.protocol.parse_ack(frame)
         return None
 
     def _retry(self, flight: _InFlight) -> bool:
         """Queue a failed request again at the front (behind a queued stop)."""
-        if flight.name == PING or flight.attempt >= self.max_retries \
+        if flight.name == LinkRequest.PING or flight.attempt >= self.max_retries \
                 or flight.name in self._queue:
             return False
         self._queue[flight.name] = (flight.data, flight.attempt + 1)
         self._queue.move_to_end(flight.name, last=False)
-        if MOTOR in self._queue and self._queue[MOTOR][0] == self.protocol.encode_stop():
-            self._queue.move_to_end(MOTOR, last=False)
+        queued_motor = self._queue.get(LinkRequest.MOTOR)
+        if queued_motor is not None and queued_motor[0] == self.protocol.encode_stop():
+            self._queue.move_to_end(LinkRequest.MOTOR, last=False)
         self.stats.retries += 1
         return True
 
@@ -390,7 +423,7 @@ class MotorBoardLink:
         else:
             stats.malformed_replies += 1
         retrying = self._ready and self._retry(flight)
-        events.append(LinkEvent('error', flight.name, t_s, error=exc, rtt_s=rtt_s,
+        events.append(LinkEvent(LinkEventKind.ERROR, flight.name, t_s, error=exc, rtt_s=rtt_s,
                                 retrying=retrying))
 
     def _on_frame(self, frame: bytes, t_s: float, events: List[LinkEvent]) -> None:
@@ -399,7 +432,8 @@ class MotorBoardLink:
             self.stats.unexpected_replies += 1
             self.stats.errors += 1
             events.append(LinkEvent(
-                'error', None, t_s, error=MalformedReply(f'unexpected reply {frame!r}')))
+                LinkEventKind.ERROR, None, t_s,
+                error=MalformedReply(f'unexpected reply {frame!r}')))
             return
         flight = self._in_flight
         self._in_flight = None
@@ -418,331 +452,12 @@ class MotorBoardLink:
         stats.max_rtt_s = max(stats.max_rtt_s, rtt_s)
         stats.sum_rtt_s += rtt_s
         stats.last_reply_s = t_s
-        if name == PING and not self._ready:
+        if name == LinkRequest.PING and not self._ready:
             self._ready = True
             self._end_silence()
-            events.append(LinkEvent('ready', name, t_s, value=value, rtt_s=rtt_s))
-        elif name == READ_ENCODERS:
-            events.append(LinkEvent('encoders', name, t_s, value=value, rtt_s=rtt_s))
+            events.append(LinkEvent(LinkEventKind.READY, name, t_s, value=value, rtt_s=rtt_s))
+        elif name == LinkRequest.READ_ENCODERS:
+            events.append(LinkEvent(LinkEventKind.ENCODERS, name, t_s, value=value,
+                                    rtt_s=rtt_s))
         else:
-            events.append(LinkEvent('ack', name, t_s, value=value, rtt_s=rtt_s))
-
-
-class ImplausibleEncoderReading(MotorBoardError):
-    """An encoder reading that implies a wheel faster than any wheel turns: a damaged reply."""
-
-
-class WheelState(NamedTuple):
-    """Both wheels at one encoder reading: angles [rad] and speeds [rad/s]."""
-
-    t_s: float
-    left_rad: float
-    right_rad: float
-    left_rad_s: float
-    right_rad_s: float
-
-
-@dataclasses.dataclass(frozen=True)
-class CounterDiscontinuity:
-    """
-    How :class:`WheelEncoderTracker` joined the counts across a break.
-
-    ``kind`` is ``'continued'`` (after a reconnect the board's counts went on: the
-    ``counts`` turned during the ``gap_s`` are kept), ``'reset'`` (after a reconnect the
-    board's counts started again from about zero; ``counts`` are the new raw counts, which
-    are added, but what the wheels turned during the gap before the reset is lost) or
-    ``'jump'`` (the counts jumped, after a reconnect or between readings, by more than any
-    wheel turns, and kept agreeing with each other at the new place; ``counts`` are the
-    jump: the angles carry on from the last good reading).
-    """
-
-    kind: str
-    t_s: float
-    gap_s: float
-    counts: Tuple[int, int]
-
-
-@dataclasses.dataclass
-class TrackerStats:
-    """
-    Counters of a :class:`WheelEncoderTracker`.
-
-    ``rejected``: readings dropped as damaged; ``repaired``: good readings that showed
-    the reading before them was damaged (it had got through the speed check); the others
-    count the kinds of :class:`CounterDiscontinuity`.
-    """
-
-    readings: int = 0
-    rejected: int = 0
-    repaired: int = 0
-    continued: int = 0
-    resets: int = 0
-    jumps: int = 0
-
-
-class _Reading(NamedTuple):
-    t_s: float
-    sent_s: float
-    raw: Tuple[int, int]
-    total: Tuple[int, int]
-
-
-class WheelEncoderTracker:
-    """
-    Raw board counters to continuous wheel angles and speeds.
-
-    Speeds are count deltas over the delta of the readings' arrival times. The first
-    reading after construction or :meth:`rebase` gives no speed and returns None; after
-    :meth:`rebase` the angle continues from the last one reported.
-
-    With ``speed_limit_rad_s``, a reading whose counts moved further from the last good
-    reading than ``speed_limit_rad_s`` allows in the longest time that can have passed
-    between the two samples (from the last good reading's request to this reply), plus
-    ``margin_counts``, is rejected with :class:`ImplausibleEncoderReading` and leaves the
-    state alone: a damaged reply in which a digit became another digit still parses. A
-    damaged reading small enough to pass is shown up by the next one, which is then taken
-    against the reading before it, so the angles never keep its error. Which of the two
-    is the damaged one: a reading that does not follow the last one, but does follow the
-    one before it, is itself rejected when the last one lies on the way between the two
-    (on both wheels): the wheels were there, the new reading overshot. If
-    ``relatch_after`` rejected readings in a row agree with each other, the counts did
-    jump (the board restarted): the tracker starts afresh there, the angles carrying on
-    (a ``'jump'`` :class:`CounterDiscontinuity`).
-
-    After :meth:`reconnected` the first reading is joined to the last one before the
-    break: if it is a plausible continuation (within the speed limit over the time that
-    passed), the counts turned during the break are kept and reported at once; if it is
-    near zero (within what the wheels can have turned since the board answered again)
-    and nearer to zero than to a continuation, the board reset its counters and the
-    motion during the break is lost (an Arduino resets when its port is opened).
-    """
-
-    def __init__(self, protocol: MotorBoardProtocol,
-                 speed_limit_rad_s: Optional[float] = None, margin_counts: int = 2,
-                 relatch_after: int = 3) -> None:
-        if speed_limit_rad_s is not None and not (
-                math.isfinite(speed_limit_rad_s) and speed_limit_rad_s > 0.0):
-            raise ValueError(f'speed limit must be positive, got {speed_limit_rad_s!r}')
-        if isinstance(margin_counts, bool) or not isinstance(margin_counts, int) \
-                or margin_counts < 0:
-            raise ValueError(f'margin_counts must be an integer >= 0, got {margin_counts!r}')
-        if isinstance(relatch_after, bool) or not isinstance(relatch_after, int) \
-                or relatch_after < 1:
-            raise ValueError(f'relatch_after must be an integer >= 1, got {relatch_after!r}')
-        self.protocol = protocol
-        self.speed_limit_rad_s = speed_limit_rad_s
-        self.margin_counts = margin_counts
-        self.relatch_after = relatch_after
-        self.stats = TrackerStats()
-        self._bits = protocol.counter_bits
-        self._half = 1 << (self._bits - 1)
-        self._counts_per_rad = 1.0 / protocol.counts_to_angle_rad(1.0)
-        # the last reading taken, and the last one a later reading agreed with
-        self._last: Optional[_Reading] = None
-        self._confirmed: Optional[_Reading] = None
-        self._rebase = False
-        self._reconnected_s: Optional[float] = None
-        self._suspects: List[_Reading] = []
-        self._discontinuity: Optional[CounterDiscontinuity] = None
-
-    # -- breaks --------------------------------------------------------------------
-
-    def rebase(self) -> None:
-        """Start over from the next reading, continuing the angles from the last ones."""
-        self._rebase = True
-        self._reconnected_s = None
-        self._suspects = []
-
-    def reconnected(self, t_s: float) -> None:
-        """Tell that the board answers again since ``t_s`` after a break (a reconnect)."""
-        if self._last is not None and not self._rebase:
-            self._reconnected_s = t_s
-        self._suspects = []
-
-    def take_discontinuity(self) -> Optional[CounterDiscontinuity]:
-        """Return how the last break was joined, once (None when nothing new)."""
-        out, self._discontinuity = self._discontinuity, None
-        return out
-
-    # -- readings ------------------------------------------------------------------
-
-    def _plausible(self, delta: Tuple[int, int], dt_s: float) -> bool:
-        if self.speed_limit_rad_s is None:
-            return True
-        allowed = self.speed_limit_rad_s * self._counts_per_rad * max(dt_s, 0.0) \
-            + self.margin_counts
-        return abs(delta[0]) <= allowed and abs(delta[1]) <= allowed
-
-    def _delta(self, raw: Tuple[int, int], since: _Reading) -> Tuple[int, int]:
-        return (wrap_counter(raw[0] - since.raw[0], self._bits),
-                wrap_counter(raw[1] - since.raw[1], self._bits))
-
-    def _follows(self, raw: Tuple[int, int], t_s: float, since: _Reading) -> bool:
-        """Tell whether counts ``raw`` replied at ``t_s`` can follow reading ``since``."""
-        return self._plausible(self._delta(raw, since), t_s - since.sent_s)
-
-    def _on_the_way(self, last: _Reading, confirmed: _Reading, raw: Tuple[int, int]) -> bool:
-        """Tell whether ``last`` lies between ``confirmed`` and ``raw`` on both wheels."""
-        to_last = self._delta(last.raw, confirmed)
-        to_raw = self._delta(raw, confirmed)
-        margin = self.margin_counts
-        return all(min(0, d_raw) - margin <= d_last <= max(0, d_raw) + margin
-                   for d_last, d_raw in zip(to_last, to_raw))
-
-    def _restart(self, t_s: float, sent_s: float, raw: Tuple[int, int], kind: str,
-                 counts: Tuple[int, int], turned: Tuple[int, int] = (0, 0)) -> None:
-        """Take this reading as the new baseline: the angles go on from the last, + turned."""
-        last = self._last
-        self._discontinuity = CounterDiscontinuity(kind, t_s, t_s - last.t_s, counts)
-        total = (last.total[0] + turned[0], last.total[1] + turned[1])
-        self._last = self._confirmed = _Reading(t_s, sent_s, raw, total)
-        self._suspects = []
-
-    def _join_reconnect(self, t_s: float, sent_s: float, raw: Tuple[int, int]) -> bool:
-        """Join the first reading after a reconnect; True if it continues the counts."""
-        last = self._last
-        delta = self._delta(raw, last)
-        continues = self._follows(raw, t_s, last)
-        near_zero = self._plausible(raw, t_s - self._reconnected_s)
-        self._reconnected_s = None
-        if continues and not (near_zero and max(map(abs, raw)) < max(map(abs, delta))):
-            self.stats.continued += 1
-            self._discontinuity = CounterDiscontinuity('continued', t_s, t_s - last.t_s,
-                                                       delta)
-            return True
-        if near_zero:
-            self.stats.resets += 1
-            # counted from zero since the reset: that much turning is known
-            self._restart(t_s, sent_s, raw, 'reset', raw, turned=raw)
-        else:
-            self.stats.jumps += 1
-            self._restart(t_s, sent_s, raw, 'jump', delta)
-        return False
-
-    def _reject(self, t_s: float, sent_s: float, raw: Tuple[int, int]) -> None:
-        """Reject a reading; after ``relatch_after`` agreeing ones, restart there."""
-        last = self._last
-        delta = self._delta(raw, last)
-        if self._suspects and not self._follows(raw, t_s, self._suspects[-1]):
-            self._suspects = []
-        self._suspects.append(_Reading(t_s, sent_s, raw, last.total))
-        if len(self._suspects) >= self.relatch_after:
-            self.stats.jumps += 1
-            self._restart(t_s, sent_s, raw, 'jump', delta)
-            return
-        self.stats.rejected += 1
-        dt_s = t_s - last.sent_s
-        speed = max(map(abs, delta)) / self._counts_per_rad / max(dt_s, 1e-9)
-        raise ImplausibleEncoderReading(
-            f'encoder reading {raw} is {delta} counts from the last good one {last.raw} '
-            f'within {dt_s:.3f} s ({speed:.1f} rad/s, limit {self.speed_limit_rad_s} rad/s)')
-
-    def update(self, t_s: float, left_raw: int, right_raw: int,
-               sent_s: Optional[float] = None) -> Optional[WheelState]:
-        """
-        Feed one reading; return the wheel state, or None when it only sets the baseline.
-
-        ``t_s`` is when the reply arrived, ``sent_s`` when its request went out (default
-        ``t_s``): the board sampled its counters in between. Raises
-        :class:`ImplausibleEncoderReading` for a reading no wheel can produce (the state
-        is left as it was).
-        """
-        for value in (left_raw, right_raw):
-            if not -self._half <= value < self._half:
-                raise ValueError(f'raw counter value {value} outside the signed counter range')
-        raw = (left_raw, right_raw)
-        sent_s = t_s if sent_s is None else min(sent_s, t_s)
-        last = self._last
-        if last is None:
-            # the first reading: the angle is the board's count
-            self._last = self._confirmed = _Reading(t_s, sent_s, raw, raw)
-            self.stats.readings += 1
-            return None
-        if t_s <= last.t_s:
-            # two replies read in the same instant: no speed from a zero time delta
-            return None
-        self.stats.readings += 1
-        if self._rebase:
-            self._rebase = False
-            self._last = self._confirmed = _Reading(t_s, sent_s, raw, last.total)
-            self._suspects = []
-            return None
-        anchor = last
-        if self._reconnected_s is not None:
-            if not self._join_reconnect(t_s, sent_s, raw):
-                return None
-        elif not self._follows(raw, t_s, last):
-            confirmed = self._confirmed
-            if confirmed is None or confirmed is last \
-                    or not self._follows(raw, t_s, confirmed) \
-                    or self._on_the_way(last, confirmed, raw):
-                self._reject(t_s, sent_s, raw)
-                return None
-            # the last reading was the damaged one: count from the one before it
-            self.stats.repaired += 1
-            anchor = confirmed
-        delta = self._delta(raw, anchor)
-        total = (anchor.total[0] + delta[0], anchor.total[1] + delta[1])
-        self._confirmed = anchor
-        self._last = _Reading(t_s, sent_s, raw, total)
-        self._suspects = []
-        dt_s = t_s - anchor.t_s
-        to_rad = self.protocol.counts_to_angle_rad
-        return WheelState(t_s, to_rad(total[0]), to_rad(total[1]),
-                          to_rad(delta[0]) / dt_s, to_rad(delta[1]) / dt_s)
-
-
-class WheelSpeedLimiter:
-    """
-    Clamp wheel speed targets to a maximum and ramp them at a maximum acceleration.
-
-    Both limits scale the two wheels together: a target over the speed limit is scaled
-    down as a pair, and the step towards the target is shortened as a pair, so the
-    ratio of the wheel speeds (the turning radius) is kept while limiting.
-    """
-
-    def __init__(self, max_speed_rad_s: float, max_accel_rad_s2: float) -> None:
-        if not (math.isfinite(max_speed_rad_s) and max_speed_rad_s > 0.0):
-            raise ValueError(f'max_wheel_speed must be positive, got {max_speed_rad_s!r}')
-        if not (math.isfinite(max_accel_rad_s2) and max_accel_rad_s2 > 0.0):
-            raise ValueError(f'max_wheel_accel must be positive, got {max_accel_rad_s2!r}')
-        self.max_speed_rad_s = float(max_speed_rad_s)
-        self.max_accel_rad_s2 = float(max_accel_rad_s2)
-        self._out = (0.0, 0.0)
-
-    @property
-    def output(self) -> Tuple[float, float]:
-        """Return the last limited (left, right) speeds [rad/s]."""
-        return self._out
-
-    def reset(self) -> None:
-        """Set the output to zero at once (a stop)."""
-        self._out = (0.0, 0.0)
-
-    def clamp(self, left_rad_s: float, right_rad_s: float) -> Tuple[float, float]:
-        """Scale a target pair down so that neither wheel exceeds the maximum speed."""
-        if not (math.isfinite(left_rad_s) and math.isfinite(right_rad_s)):
-            raise ValueError(f'wheel speeds must be finite, got {(left_rad_s, right_rad_s)!r}')
-        peak = max(abs(left_rad_s), abs(right_rad_s))
-        if peak <= self.max_speed_rad_s:
-            return left_rad_s, right_rad_s
-        scale = self.max_speed_rad_s / peak
-        return left_rad_s * scale, right_rad_s * scale
-
-    def step(self, left_rad_s: float, right_rad_s: float, dt_s: float) -> Tuple[float, float]:
-        """Move the output towards the clamped target by at most ``max_accel * dt_s``."""
-        if not (math.isfinite(dt_s) and dt_s >= 0.0):
-            raise ValueError(f'dt_s must be >= 0, got {dt_s!r}')
-        target_left, target_right = self.clamp(left_rad_s, right_rad_s)
-        d_left = target_left - self._out[0]
-        d_right = target_right - self._out[1]
-        peak = max(abs(d_left), abs(d_right))
-        max_step = self.max_accel_rad_s2 * dt_s
-        if peak > max_step:
-            scale = max_step / peak
-            d_left *= scale
-            d_right *= scale
-            self._out = (self._out[0] + d_left, self._out[1] + d_right)
-        else:
-            self._out = (target_left, target_right)
-        return self._out
+            events.append(LinkEvent(LinkEventKind.ACK, name, t_s, value=value, rtt_s=rtt_s))
