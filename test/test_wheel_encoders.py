@@ -47,19 +47,6 @@ def test_tracker_recovers_the_true_count_across_any_wrap(start, steps):
         assert round(state.left_rad * K) == true - start + wrap_counter(start)
 
 
-def test_tracker_rebase_keeps_angles_continuous():
-    """After a reconnect (board counts reset) the angle continues from the last one."""
-    tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR))
-    tracker.update(0.0, 1000, 2000)
-    last = tracker.update(0.1, 1320, 2640)
-    tracker.rebase()
-    assert tracker.update(5.0, 0, 0) is None
-    state = tracker.update(5.1, 132, -132)
-    assert state.left_rad == pytest.approx(last.left_rad + 0.2 * math.pi)
-    assert state.right_rad == pytest.approx(last.right_rad - 0.2 * math.pi)
-    assert state.left_rad_s == pytest.approx(2 * math.pi)
-
-
 def test_tracker_rejects_a_reading_no_wheel_can_produce():
     """A digit flipped into another digit: a jump beyond the speed limit is rejected."""
     tracker = WheelEncoderTracker(ROSArduinoBridgeProtocol(TPR), speed_limit_rad_s=30.0)

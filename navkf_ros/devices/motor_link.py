@@ -41,7 +41,6 @@ class LinkRequest(enum.Enum):
     PING = 'ping'
     READ_ENCODERS = 'read_encoders'
     MOTOR = 'motor'
-    RESET_ENCODERS = 'reset_encoders'
 
     def __str__(self) -> str:
         """Return the request's name, as log lines show it."""
@@ -299,10 +298,6 @@ class MotorBoardLink:
             return False
         self._queue[LinkRequest.READ_ENCODERS] = (self.protocol.encode_read_encoders(), 0)
         return True
-
-    def request_reset_encoders(self) -> None:
-        """Queue an encoder reset."""
-        self._queue[LinkRequest.RESET_ENCODERS] = (self.protocol.encode_reset_encoders(), 0)
 
     # -- the state machine ---------------------------------------------------------
 

@@ -94,8 +94,7 @@ class WheelEncoderTracker:
     Raw board counters to continuous wheel angles and speeds.
 
     Speeds are count deltas over the delta of the readings' arrival times. The first
-    reading after construction or :meth:`rebase` gives no speed and returns None; after
-    :meth:`rebase` the angle continues from the last one reported.
+    reading after construction gives no speed and returns None.
 
     With ``speed_limit_rad_s``, a reading whose counts moved further from the last good
     reading than ``speed_limit_rad_s`` allows in the longest time that can have passed
@@ -142,22 +141,15 @@ class WheelEncoderTracker:
         # the last reading taken, and the last one a later reading agreed with
         self._last: Optional[_Reading] = None
         self._confirmed: Optional[_Reading] = None
-        self._rebase = False
         self._reconnected_s: Optional[float] = None
         self._suspects: List[_Reading] = []
         self._discontinuity: Optional[CounterDiscontinuity] = None
 
     # -- breaks --------------------------------------------------------------------
 
-    def rebase(self) -> None:
-        """Start over from the next reading, continuing the angles from the last ones."""
-        self._rebase = True
-        self._reconnected_s = None
-        self._suspects = []
-
     def reconnected(self, t_s: float) -> None:
         """Tell that the board answers again since ``t_s`` after a break (a reconnect)."""
-        if self._last is not None and not self._rebase:
+        if self._last is not None:
             self._reconnected_s = t_s
         self._suspects = []
 
@@ -264,11 +256,6 @@ class WheelEncoderTracker:
             # two replies read in the same instant: no speed from a zero time delta
             return None
         self.stats.readings += 1
-        if self._rebase:
-            self._rebase = False
-            self._last = self._confirmed = _Reading(t_s, sent_s, raw, last.total)
-            self._suspects = []
-            return None
         anchor = last
         if self._reconnected_s is not None:
             if not self._join_reconnect(t_s, sent_s, raw):
