@@ -24,9 +24,11 @@ DEG = math.pi / 180.0
 
 
 class EmulatedGyro:
-    """A CruizCore emulator serving a pty in a background thread."""
+    """A CruizCore emulator serving a pty in a background thread, and the driver on it."""
 
     def __init__(self, link_path, emulator):
+        self.link_path = link_path
+        self.node = None
         self.device = PtyDevice(link_path)
         self.emulator = emulator
         self.rate_rad_s = 0.0  # true yaw rate (REP 103), may be changed at any time
@@ -53,8 +55,17 @@ class EmulatedGyro:
                     self.device.write(data)
             time.sleep(0.002)
 
+    def start_driver(self, domain_id, **params):
+        """Start gyro_driver on this device's port; return its process."""
+        base = {'port': self.link_path}
+        base.update(params)
+        self.node = NodeProcess('gyro_driver', ros_args(base), domain_id=domain_id)
+        return self.node
+
     def close(self):
-        """Stop the thread and remove the pty."""
+        """Stop the driver (if started) and the thread, and remove the pty."""
+        if self.node is not None:
+            self.node.stop()
         self._stop.set()
         self._thread.join(timeout=5.0)
         self.device.close()
@@ -64,12 +75,6 @@ class EmulatedGyro:
 def gyro_link(scratch):
     """Return the symlink path the driver opens."""
     return f'{scratch}/gyro'
-
-
-def _start(link, domain_id, **params):
-    base = {'port': link}
-    base.update(params)
-    return NodeProcess('gyro_driver', ros_args(base), domain_id=domain_id)
 
 
 def _yaw(msg):
@@ -110,11 +115,10 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
     gyro = EmulatedGyro(gyro_link, CruizCoreEmulator(GyroErrorModel.ideal(), reset_pause_s=0.3))
     raw = ros.subscribe(Imu, 'imu/data_raw')
     data = ros.subscribe(Imu, 'imu/data')
-    node = None
     try:
         gyro.rate_rad_s = 30.0 * DEG
-        node = _start(gyro_link, ros.domain_id, configure_device=True, reset_on_start=True,
-                      yaw_rate_variance=2.5e-7, yaw_variance=1e-3)
+        node = gyro.start_driver(ros.domain_id, configure_device=True, reset_on_start=True,
+                                 yaw_rate_variance=2.5e-7, yaw_variance=1e-3)
         assert data.wait_for_count(1, 20.0), node.output()
         with gyro.lock:
             bodies = [body for _, body in gyro.emulator.commands]
@@ -165,8 +169,6 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         assert r.linear_acceleration_covariance[0] == -1.0
         assert r.angular_velocity_covariance[8] == pytest.approx(2.5e-7)
     finally:
-        if node is not None:
-            node.stop()
         gyro.close()
 
 
@@ -184,11 +186,10 @@ def test_one_percent_corrupted_bytes(ros, gyro_link):
     gyro = EmulatedGyro(gyro_link, emulator)
     raw = ros.subscribe(Imu, 'imu/data_raw')
     diag = ros.subscribe(DiagnosticArray, '/diagnostics')
-    node = None
     try:
         gyro.rate_rad_s = 20.0 * DEG
         # Also covers the poll-only read path (no wake thread).
-        node = _start(gyro_link, ros.domain_id, wake_on_data=False, read_rate=200.0)
+        node = gyro.start_driver(ros.domain_id, wake_on_data=False, read_rate=200.0)
         assert raw.wait_for_count(20, 20.0), node.output()
 
         def mark():
@@ -221,8 +222,6 @@ def test_one_percent_corrupted_bytes(ros, gyro_link):
         for msg in raw.messages:  # nothing corrupt was published
             assert msg.angular_velocity.z == pytest.approx(20.0 * DEG, abs=1.0 * DEG)
     finally:
-        if node is not None:
-            node.stop()
         gyro.close()
 
 
@@ -238,9 +237,8 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
     gyro = EmulatedGyro(gyro_link, CruizCoreEmulator(GyroErrorModel.ideal()))
     raw = ros.subscribe(Imu, 'imu/data_raw')
     diag = ros.subscribe(DiagnosticArray, '/diagnostics')
-    node = None
     try:
-        node = _start(gyro_link, ros.domain_id)
+        node = gyro.start_driver(ros.domain_id)
         assert raw.wait_for_count(10, 20.0), node.output()
         status = diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.OK), 5.0)
         assert status is not None, node.output()
@@ -290,8 +288,6 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
         assert len([w for w in warnings if 'retrying' in w]) == 2, out
         assert len(re.findall(r'receiving from .* again', out)) == 2, out
     finally:
-        if node is not None:
-            node.stop()
         gyro.close()
 
 

@@ -229,6 +229,16 @@ def ready_link(reply_timeout_s=0.05, **options):
     return link
 
 
+def unanswered_reads(link, count, t=0.02):
+    """Send ``count`` encoder reads that time out (reply_timeout 0.05); return the time."""
+    for _ in range(count):
+        link.request_encoders()
+        link.step(t)
+        t += 0.06
+        link.step(t)
+    return t
+
+
 def test_late_reply_and_stray_bytes():
     """A reply after its timeout is an unexpected reply; a partial one is dropped."""
     link = ready_link()
@@ -297,12 +307,7 @@ def test_silent_board_is_stopped_and_pinged_after_max_silent_requests():
 def test_silent_board_answering_again_is_ready_at_once():
     """The first answered ping ends the silence: ready again, no start-up delay."""
     link = ready_link(max_silent=2, max_retries=0)
-    t = 0.02
-    for _ in range(2):
-        link.request_encoders()
-        link.step(t)
-        t += 0.06
-        link.step(t)
+    t = unanswered_reads(link, 2)
     assert link.silent
     link.step(t)                                  # the stop
     t += 0.06
@@ -320,12 +325,7 @@ def test_silent_board_answering_again_is_ready_at_once():
 def test_silent_board_is_lost_after_silent_timeout():
     """Still no byte silent_timeout after the silence began: lost as silent, then quiet."""
     link = ready_link(max_silent=3, max_retries=0, silent_timeout_s=0.5)
-    t = 0.02
-    for _ in range(3):
-        link.request_encoders()
-        link.step(t)
-        t += 0.06
-        link.step(t)
+    t = unanswered_reads(link, 3)
     silent_s = link.silent_since_s
     lost = []
     while not lost:
