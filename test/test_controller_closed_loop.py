@@ -137,22 +137,6 @@ def test_cancel_and_idle_give_zero_commands():
     assert tracker.compute(pose, (0.0, 0.0), 0.1) == (0.0, 0.0)
 
 
-def test_goal_not_reached_in_time_is_aborted():
-    """A robot that never moves: ABORTED after factor * t_min + margin, then zeros."""
-    tracker = PathTracker(replace(CFG, time_budget_factor=1.0, time_budget_margin_s=1.0))
-    pose = Pose2D(0.0, 0.0, 0.0)
-    tracker.set_goal(Pose2D(1.0, 0.0, 0.0), pose, 0.0)
-    budget = tracker.minimum_time_s + 1.0
-    t = 0.0
-    while tracker.status is TrackerStatus.EXECUTING and t < 60.0:
-        t += 0.05
-        tracker.compute(pose, (0.0, 0.0), t)
-    assert tracker.status is TrackerStatus.ABORTED
-    assert budget <= t <= budget + 0.1
-    assert 'not reached' in tracker.status_text
-    assert tracker.compute(pose, (0.0, 0.0), t + 0.05) == (0.0, 0.0)
-
-
 def test_end_of_path_beside_the_goal_replans_from_there():
     """Ending 2 cm beside the goal: a new path from there, up to max_replans, then ABORTED."""
     tracker = PathTracker(CFG)

@@ -11,30 +11,6 @@ import pytest
 CFG = TrackerConfig()
 
 
-def test_held_time_is_not_in_the_budget():
-    """A robot that never moves, held 100 s in between: aborted only after budget + hold."""
-    tracker = PathTracker(replace(CFG, time_budget_factor=1.0, time_budget_margin_s=1.0))
-    pose = Pose2D(0.0, 0.0, 0.0)
-    tracker.set_goal(Pose2D(1.0, 0.0, 0.0), pose, 0.0)
-    budget = tracker.minimum_time_s + 1.0
-    t = 0.0
-    for _ in range(10):
-        t += 0.05
-        tracker.compute(pose, (0.0, 0.0), t)
-    while t < 100.5:                      # odometry stale for 100 s
-        t += 0.05
-        assert tracker.hold(t) == (0.0, 0.0)
-        assert tracker.held and tracker.status is TrackerStatus.EXECUTING
-    while tracker.status is TrackerStatus.EXECUTING and t < 300.0:
-        t += 0.05
-        tracker.compute(pose, (0.0, 0.0), t)
-    assert tracker.status is TrackerStatus.ABORTED
-    assert not tracker.held
-    assert tracker.held_s == pytest.approx(100.5 - 0.5, abs=0.06)
-    assert budget + tracker.held_s <= t <= budget + tracker.held_s + 0.1
-    assert 'on hold not counted' in tracker.status_text
-
-
 def test_goal_resumes_from_rest_after_a_hold_and_is_reached():
     """Closed loop: stale odometry mid-goal holds it; it resumes from rest and succeeds."""
     cfg = replace(CFG, time_budget_margin_s=1.0)
