@@ -28,7 +28,7 @@ of the paper's 3.1, with a velocity profile, goal tolerances and a final rotate-
 from __future__ import annotations
 
 import math
-from typing import Any, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 import uuid
 
 from action_msgs.msg import GoalInfo, GoalStatus
@@ -54,39 +54,82 @@ from unique_identifier_msgs.msg import UUID
 STOP_REPEATS = 5
 REFERENCE_PATH_SPACING_M = 0.05
 
+#: the one source of the controller's defaults (the bench's closed loop uses them too)
+_DEFAULTS = TrackerConfig()
+#: parameter -> MotionLimits field it sets (the parameter's default is the field's)
+LIMIT_FIELDS = {
+    'max_linear_speed': 'max_linear_speed_m_s',
+    'max_angular_speed': 'max_angular_speed_rad_s',
+    'max_linear_accel': 'max_linear_accel_m_s2',
+    'max_angular_accel': 'max_angular_accel_rad_s2',
+}
+#: parameter -> TrackerConfig field it sets (the parameter's default is the field's)
+CONFIG_FIELDS = {
+    'lookahead_max': 'lookahead_max_m',
+    'lookahead_gain': 'lookahead_gain_m',
+    'xy_goal_tolerance': 'xy_goal_tolerance_m',
+    'yaw_goal_tolerance': 'yaw_goal_tolerance_rad',
+    'allow_reverse': 'allow_reverse',
+    'law': 'law',
+    'min_linear_speed': 'min_linear_speed_m_s',
+    'min_angular_speed': 'min_angular_speed_rad_s',
+}
+
+
+def _default(name: str) -> Any:
+    """Return the default of a parameter that sets a field of the tracker's config."""
+    if name in LIMIT_FIELDS:
+        return getattr(_DEFAULTS.limits, LIMIT_FIELDS[name])
+    return getattr(_DEFAULTS, CONFIG_FIELDS[name])
+
+
+def tracker_config(params: Dict[str, Any]) -> TrackerConfig:
+    """Build the tracker's config from the parameters (raises ValueError on bad values)."""
+    limits = MotionLimits(**{field: params[name] for name, field in LIMIT_FIELDS.items()})
+    return TrackerConfig(
+        limits=limits, nominal_dt_s=1.0 / params['control_rate'],
+        lookahead_min_m=min(_DEFAULTS.lookahead_min_m, params['lookahead_max']),
+        **{field: params[name] for name, field in CONFIG_FIELDS.items()})
+
+
 SPECS = geometry_specs() + [s for s in frame_specs() if s.name in ('odom_frame', 'base_frame')]
 SPECS += [
-    ParamSpec('max_linear_speed', 0.3, 'Speed limit', 'm/s', min_value=0.0, max_value=5.0,
-              exclusive_min=True),
-    ParamSpec('max_angular_speed', 1.5, 'Yaw rate limit', 'rad/s', min_value=0.0,
-              max_value=20.0, exclusive_min=True),
-    ParamSpec('max_linear_accel', 0.5, 'Acceleration and deceleration limit', 'm/s^2',
+    ParamSpec('max_linear_speed', _default('max_linear_speed'), 'Speed limit', 'm/s',
+              min_value=0.0, max_value=5.0, exclusive_min=True),
+    ParamSpec('max_angular_speed', _default('max_angular_speed'), 'Yaw rate limit', 'rad/s',
               min_value=0.0, max_value=20.0, exclusive_min=True),
-    ParamSpec('max_angular_accel', 2.0, 'Yaw acceleration limit', 'rad/s^2',
-              min_value=0.0, max_value=100.0, exclusive_min=True),
-    ParamSpec('lookahead_max', 0.5, 'Look-ahead distance S_max along the path', 'm',
+    ParamSpec('max_linear_accel', _default('max_linear_accel'),
+              'Acceleration and deceleration limit', 'm/s^2',
+              min_value=0.0, max_value=20.0, exclusive_min=True),
+    ParamSpec('max_angular_accel', _default('max_angular_accel'), 'Yaw acceleration limit',
+              'rad/s^2', min_value=0.0, max_value=100.0, exclusive_min=True),
+    ParamSpec('lookahead_max', _default('lookahead_max'),
+              'Look-ahead distance S_max along the path', 'm',
               min_value=0.0, max_value=10.0, exclusive_min=True),
-    ParamSpec('lookahead_gain', 0.5,
+    ParamSpec('lookahead_gain', _default('lookahead_gain'),
               'rho of S = S_max / (1 + rho |A|): shrinks the look-ahead on sharp curves', 'm',
               min_value=0.0, max_value=100.0),
-    ParamSpec('xy_goal_tolerance', 0.005, 'Distance to the goal that counts as reached', 'm',
+    ParamSpec('xy_goal_tolerance', _default('xy_goal_tolerance'),
+              'Distance to the goal that counts as reached', 'm',
               min_value=0.0, max_value=10.0, exclusive_min=True),
-    ParamSpec('yaw_goal_tolerance', 0.005, 'Heading error that counts as reached', 'rad',
+    ParamSpec('yaw_goal_tolerance', _default('yaw_goal_tolerance'),
+              'Heading error that counts as reached', 'rad',
               min_value=0.0, max_value=math.pi, exclusive_min=True),
-    ParamSpec('control_rate', 20.0, 'Rate of wheel_commands while a goal is active', 'Hz',
+    ParamSpec('control_rate', 1.0 / _DEFAULTS.nominal_dt_s,
+              'Rate of wheel_commands while a goal is active', 'Hz',
               min_value=1.0, max_value=200.0),
     ParamSpec('odom_timeout', 0.5, 'Odometry older than this stops the wheels', 's',
               min_value=0.0, max_value=10.0, exclusive_min=True),
-    ParamSpec('allow_reverse', False,
+    ParamSpec('allow_reverse', _default('allow_reverse'),
               'Drive goal paths backwards when that needs less turning'),
     ParamSpec('publish_cmd_vel', False, 'Also publish the command as cmd_vel (Twist)'),
-    ParamSpec('law', 'quadratic_curve', 'Steering law (pure_pursuit: the baseline)',
+    ParamSpec('law', _default('law'), 'Steering law (pure_pursuit: the baseline)',
               choices=sorted(LAWS)),
-    ParamSpec('min_linear_speed', 0.01,
+    ParamSpec('min_linear_speed', _default('min_linear_speed'),
               'Speed floor toward a goal not reached yet (a board turning in whole counts '
               'per PID frame stalls below about one count per frame)', 'm/s',
               min_value=0.0, max_value=1.0),
-    ParamSpec('min_angular_speed', 0.05,
+    ParamSpec('min_angular_speed', _default('min_angular_speed'),
               'Yaw-rate floor of turns in place toward a heading not reached yet', 'rad/s',
               min_value=0.0, max_value=5.0),
 ]
@@ -151,17 +194,7 @@ class QuadraticController(Node):
         self._params = declare_parameters(self, SPECS)
         p = self._params
         try:
-            limits = MotionLimits(p['max_linear_speed'], p['max_angular_speed'],
-                                  p['max_linear_accel'], p['max_angular_accel'])
-            config = TrackerConfig(
-                limits=limits, law=p['law'], lookahead_max_m=p['lookahead_max'],
-                lookahead_gain_m=p['lookahead_gain'],
-                lookahead_min_m=min(0.1, p['lookahead_max']),
-                xy_goal_tolerance_m=p['xy_goal_tolerance'],
-                yaw_goal_tolerance_rad=p['yaw_goal_tolerance'],
-                allow_reverse=p['allow_reverse'], nominal_dt_s=1.0 / p['control_rate'],
-                min_linear_speed_m_s=p['min_linear_speed'],
-                min_angular_speed_rad_s=p['min_angular_speed'])
+            config = tracker_config(p)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         self._tracker = PathTracker(config)
