@@ -25,7 +25,8 @@ from typing import Any, Dict, List, Optional
 from nav_msgs.msg import Odometry
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
-    non_empty, OK, ParameterError, ParamSpec, planar_odometry, run_node, validate_value, WARN)
+    non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, planar_odometry, run_node,
+    validate_value, WARN)
 from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
 from navkf_ros.sim.faults import ByteCorrupter
 from navkf_ros.sim.gyro_model import GyroErrorModel
@@ -67,8 +68,7 @@ SPECS = geometry_specs() + frame_specs() + [
               check=non_empty),
     ParamSpec('seed', 1, 'Seed of every random process (same seed, same errors)',
               min_value=0),
-    ParamSpec('pid_rate', 30.0, "Board firmware's PID rate", 'Hz',
-              min_value=1.0, max_value=1000.0),
+    pid_rate_spec(),
     ParamSpec('motor_baud', 57600, 'Baud the board reports for `b`', 'baud', min_value=1),
     ParamSpec('motor_reply_latency', 0.002, 'Board reply latency', 's',
               min_value=0.0, max_value=1.0),
