@@ -116,7 +116,6 @@ def test_fake_hardware_is_the_node_that_uses_sim():
         assert imports_sim(fh.read(), 'navkf_ros.nodes.fake_hardware')
 
 
-@pytest.mark.xfail(strict=False, reason='until the estimators/motor_link splits are merged')
 def test_no_module_is_over_500_lines():
     """Every module of the package has at most 500 lines."""
     long = {}
