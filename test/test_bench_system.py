@@ -1,6 +1,9 @@
 """The system benchmarks run end to end (a tiny workload; figures are not asserted)."""
 
+import re
+
 from harness import run_to_exit
+from navkf_ros.bench.latency import match_latencies
 import pytest
 
 
@@ -24,5 +27,22 @@ def test_latency_command_runs_and_reports(domain_id):
     text = result.stdout + result.stderr
     assert result.returncode == 0, text
     assert '| p50 [ms] | p99 [ms] | max [ms] |' in text, text
-    matched = int(text.split('(')[1].split(' packets matched')[0])
-    assert matched >= 100, text
+    # How many match depends on the machine's load (see test_bunched_gyro_messages_...).
+    found = re.search(r'\((\d+) packets matched of (\d+) written', text)
+    assert found, text
+    matched, written = int(found.group(1)), int(found.group(2))
+    assert 1 <= matched <= written and written >= 200, text
+
+
+def test_bunched_gyro_messages_are_bounded_not_matched_to_a_wheel_odom():
+    """Gyro messages queued behind a newer wheel reading get the next gyro odom as a bound."""
+    ms = 1_000_000
+    packets = [0, 10 * ms, 20 * ms, 30 * ms]
+    imus = [p + 1 * ms for p in packets]                # the driver's stamps
+    odoms = [(1 * ms, 3 * ms),                          # gyro odom of packet 0
+             (25 * ms, 40 * ms),                        # a wheel reading, first in a bunch
+             (31 * ms, 42 * ms)]                        # gyro odom of packet 3
+    matches = match_latencies(packets, imus, odoms)
+    assert matches.exact == [3.0, 12.0]
+    # Packets 1 and 2 (imu stamps 11, 21 ms) are in the odom stamped 31 ms, not in 25's.
+    assert matches.bounded == [32.0, 22.0]

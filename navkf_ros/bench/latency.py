@@ -11,6 +11,12 @@ packet it writes (``publish_packet_times``); the driver stamps ``imu/data`` with
 packet's arrival time, and the ekf_node stamps the odometry it publishes on a gyro
 update with that imu stamp. For every odom whose stamp is an imu stamp, the packet is
 the newest one written before that stamp; latency = odom arrival - packet write.
+On a busy machine messages bunch up: the ekf_node then takes a wheel reading newer than
+the queued gyro messages first and, since odom stamps never go back, publishes no odom
+at their stamps; the next gyro-stamped odom includes them (the filter handles gyro
+messages in order), which bounds their latency from above. Those are counted and
+their bound reported, but not mixed into the percentiles. Recording goes on (up to a
+deadline) until the packets are written and at least one is matched exactly.
 The ekf_node runs as on the robot (``publish_comparison`` off). Targets: p50 <= 3 ms,
 p99 <= 10 ms.
 """
@@ -22,7 +28,7 @@ import bisect
 import sys
 import threading
 import time
-from typing import List, Tuple
+from typing import List, NamedTuple, Tuple
 
 from nav_msgs.msg import Odometry
 from navkf_ros.bench._system import FakeSystem
@@ -44,27 +50,38 @@ def percentile(sorted_values: List[float], q: float) -> float:
     return sorted_values[lo] + (sorted_values[hi] - sorted_values[lo]) * (pos - lo)
 
 
+class Matches(NamedTuple):
+    """Latencies [ms] of the matched packets: exact ones, and upper bounds of bunched ones."""
+
+    exact: List[float]
+    bounded: List[float]
+
+
 def match_latencies(packet_ns: List[int], imu_ns: List[int],
-                    odoms: List[Tuple[int, int]]) -> List[float]:
+                    odoms: List[Tuple[int, int]]) -> Matches:
     """
-    Latencies [ms] of the odometry messages that carry a gyro update.
+    Match each gyro packet that reached the ekf_node to the odometry that includes it.
 
     ``packet_ns``: write times of the packets (sorted); ``imu_ns``: imu stamps;
     ``odoms``: (stamp, arrival) of each odom message, all in ns of one wall clock.
+    An imu stamp with an odom of its own gives an exact latency; one without (it came
+    in a bunch behind a newer wheel reading) is bounded by the next gyro-stamped odom.
     """
     imu_set = set(imu_ns)
-    out: List[float] = []
-    seen = set()
+    gyro_odoms: List[Tuple[int, int]] = []   # (stamp, first arrival), stamps increasing
     for stamp, arrival in odoms:
-        if stamp not in imu_set or stamp in seen:
+        if stamp in imu_set and (not gyro_odoms or stamp > gyro_odoms[-1][0]):
+            gyro_odoms.append((stamp, arrival))
+    stamps = [stamp for stamp, _ in gyro_odoms]
+    out = Matches([], [])
+    for imu in sorted(imu_set):
+        i = bisect.bisect_right(packet_ns, imu) - 1
+        j = bisect.bisect_left(stamps, imu)
+        if i < 0 or j == len(stamps):
             continue
-        seen.add(stamp)
-        i = bisect.bisect_right(packet_ns, stamp) - 1
-        if i < 0:
-            continue
-        latency_ms = (arrival - packet_ns[i]) / 1e6
+        latency_ms = (gyro_odoms[j][1] - packet_ns[i]) / 1e6
         if 0.0 <= latency_ms < 1000.0:
-            out.append(latency_ms)
+            (out.exact if stamps[j] == imu else out.bounded).append(latency_ms)
     return out
 
 
@@ -115,13 +132,15 @@ def run(args: argparse.Namespace) -> int:
         deadline = time.monotonic() + args.packets / 100.0 * 2.0 + 10.0
         while time.monotonic() < deadline:
             with lock:
-                if len(packets) >= args.packets:
+                if len(packets) >= args.packets and match_latencies(
+                        sorted(packets), imus, odoms).exact:
                     break
             time.sleep(0.1)
         time.sleep(0.2)
         recording.clear()
     with lock:
-        latencies = sorted(match_latencies(sorted(packets), imus, odoms))
+        matches = match_latencies(sorted(packets), imus, odoms)
+    latencies = sorted(matches.exact)
     print(f'\nGyro packet written on the pty -> odom received ({len(latencies)} packets '
           f'matched of {len(packets)} written):\n')
     print('| p50 [ms] | p99 [ms] | max [ms] | target p50 / p99 [ms] |')
@@ -133,4 +152,9 @@ def run(args: argparse.Namespace) -> int:
         return 1
     print(f'| {percentile(latencies, 0.5):.2f} | {percentile(latencies, 0.99):.2f} | '
           f'{latencies[-1]:.2f} | 3 / 10 |')
+    if matches.bounded:
+        bounds = sorted(matches.bounded)
+        print(f'\n{len(bounds)} more packets came in a bunch behind a newer wheel reading '
+              f'(a busy machine): no odom at their stamp; the next one arrived after '
+              f'{percentile(bounds, 0.5):.2f} ms (p50), {bounds[-1]:.2f} ms (max).')
     return 0
