@@ -10,6 +10,7 @@
 navkf_pids=()
 navkf_names=()
 navkf_stopping=0
+navkf_waiter=''   # the wait_topics of the node starting now (stopped with the nodes)
 
 navkf_log() { printf 'navkf bring-up: %s\n' "$*"; }
 navkf_die() { printf 'navkf bring-up: ERROR: %s\n' "$*" >&2; navkf_stop_all; exit 1; }
@@ -80,6 +81,7 @@ navkf_wait_up() {
     python3 -m navkf_ros.tools.wait_topics --timeout "$timeout" "$@" \
         >>"$NAVKF_LOG_DIR/bringup_wait.log" 2>&1 &
     local waiter=$!
+    navkf_waiter=$waiter
     while kill -0 "$waiter" 2>/dev/null; do
         if ! kill -0 "$pid" 2>/dev/null; then
             kill "$waiter" 2>/dev/null || true
@@ -90,6 +92,7 @@ navkf_wait_up() {
         fi
         sleep 0.2
     done
+    navkf_waiter=''
     if ! wait "$waiter"; then
         navkf_tail "$name"
         navkf_die "node $name did not come up within ${timeout}s (no publisher on $*)"
@@ -123,6 +126,8 @@ navkf_stop_all() {
     [ "$navkf_stopping" -eq 1 ] && return 0
     navkf_stopping=1
     local i
+    # A stop during the start: the waiter would otherwise run to its timeout below.
+    [ -n "$navkf_waiter" ] && { kill -TERM "$navkf_waiter" 2>/dev/null || true; }
     # Reverse order: the controller first, the hardware last. SIGINT first (what Ctrl-C
     # sends), then SIGTERM (background jobs of a script may ignore SIGINT), then SIGKILL.
     for ((i = ${#navkf_pids[@]} - 1; i >= 0; i--)); do

@@ -229,11 +229,14 @@ def test_stale_odometry_stops_the_wheels_then_resumes(ros, rig):
     assert goal_id is not None and rig.moving()
     t_last = rig.robot.stop_odometry()
     commands = rig.robot.commands
-    zero = commands.wait_for(lambda m: list(m.data) == [0.0, 0.0], 3.0)
-    assert zero is not None, rig.proc.output()
-    times = commands.arrival_times
-    msgs = commands.messages
-    t_zero = next(t for t, m in zip(times, msgs) if t > t_last and list(m.data) == [0.0, 0.0])
+
+    def first_zero_after_last_odom():
+        # Zeros sent before (at the start of the goal's ramp) do not count.
+        return next((t for t, m in zip(commands.arrival_times, commands.messages)
+                     if t > t_last and list(m.data) == [0.0, 0.0]), None)
+    assert wait_until(lambda: first_zero_after_last_odom() is not None, 3.0), \
+        rig.proc.output()
+    t_zero = first_zero_after_last_odom()
     deadline = PARAMS['odom_timeout'] + 1.0 / PARAMS['control_rate'] + SLACK_S
     assert t_zero - t_last <= deadline
     # Not before the timeout: the odometry was fresh until then.
