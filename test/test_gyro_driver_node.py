@@ -255,9 +255,10 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
         assert diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.ERROR), 3.0) is not None
         with gyro.lock:
             gyro.device.reappear()
-        t_back = time.monotonic()
+        t_back = time.time()
         assert raw.wait_for_count(1, 5.0)
-        assert time.monotonic() - t_back < 2.0
+        # By the driver's stamp (its read time), not the delivery here (a busy machine).
+        assert _stamp_s(raw.messages[0]) - t_back < 2.0
         assert wait_until(lambda: int(_values(_gyro_status(diag)).get('reconnects', 0)) >= 1,
                           5.0)
 
@@ -271,9 +272,9 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
         raw.clear()
         with gyro.lock:
             gyro.emulator.silent = False
-        t_back = time.monotonic()
+        t_back = time.time()
         assert raw.wait_for_count(1, 5.0)
-        assert time.monotonic() - t_back < 2.0
+        assert _stamp_s(raw.messages[0]) - t_back < 2.0
 
         # Half the expected rate (the device switched to 50 Hz): a WARN, still publishing.
         with gyro.lock:

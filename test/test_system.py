@@ -188,12 +188,13 @@ def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system):
     result = send_goal(domain_id, goal=(5.0, 0.0, 0.0), wait=False, timeout=10)
     assert result.returncode == 0, result.stdout + result.stderr
     assert truth.wait_for(lambda m: m.twist.twist.linear.x > 0.1, 30.0) is not None
+    killed = time.time()   # the wall clock fake_hardware stamps ground truth with
     launcher.kill('motor_bridge', signal.SIGKILL)
-    killed = time.monotonic()
     truth.clear()
     stopped = truth.wait_for(lambda m: abs(m.twist.twist.linear.x) < 1e-3, 10.0)
     assert stopped is not None, 'the wheels never stopped'
-    stop_delay = truth.arrival_times[truth.messages.index(stopped)] - killed
+    # By the stamp, not the arrival here: delivery on a busy machine does not count.
+    stop_delay = stopped.header.stamp.sec + 1e-9 * stopped.header.stamp.nanosec - killed
     # Auto-stop after 2.0 s without `m`, plus the motors' deceleration.
     assert stop_delay < 2.0 + 0.6, stop_delay
     time.sleep(1.0)
