@@ -8,6 +8,14 @@ import pytest
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 
+@pytest.fixture(autouse=True)
+def _release_domain_ids():
+    """Free the ROS domain ids a test claimed (harness.unique_domain_id) after it."""
+    yield
+    from harness import release_domain_ids
+    release_domain_ids()
+
+
 @pytest.fixture
 def domain_id():
     """Give the test a ROS_DOMAIN_ID of its own."""

@@ -8,6 +8,7 @@ started here are killed on teardown even when the test fails.
 
 from __future__ import annotations
 
+import fcntl
 import itertools
 import os
 import shutil
@@ -25,14 +26,41 @@ from rclpy.qos import QoSProfile
 _domain_counter = itertools.count()
 
 
+_claimed_domains: Dict[int, Any] = {}   # domain id -> its open, locked file
+
+
 def unique_domain_id() -> int:
     """
-    Pick a ROS domain id unlikely to be used by another test running at the same time.
+    Pick a ROS domain id no other test on this machine uses at the same time.
 
-    Fast DDS on localhost allows ids 0..232; 1..99 are spread by process id and a
-    counter so that two pytest runs on one machine rarely meet.
+    Fast DDS on localhost allows ids 0..232; 1..99 are tried from a start spread by
+    process id and a counter, and the first one whose lock file (in the temporary
+    folder) this process can lock is taken, so that two pytest runs on one machine
+    (several developers, CI jobs) never share a domain. The lock is held until
+    :func:`release_domain_ids` (after each test, see conftest.py) or the process ends.
     """
-    return 1 + (os.getpid() * 7 + next(_domain_counter)) % 99
+    start = os.getpid() * 7 + next(_domain_counter)
+    for k in range(99):
+        domain = 1 + (start + k) % 99
+        if domain in _claimed_domains:
+            continue
+        lock = open(os.path.join(tempfile.gettempdir(), f'navkf_ros_domain_{domain}.lock'),
+                    'a')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _claimed_domains[domain] = lock
+        return domain
+    return 1 + start % 99   # all taken: share one, as before the locks
+
+
+def release_domain_ids() -> None:
+    """Let other processes use the domain ids this process claimed."""
+    while _claimed_domains:
+        _, lock = _claimed_domains.popitem()
+        lock.close()
 
 
 def ros_env(domain_id: int, extra: Optional[Dict[str, str]] = None) -> Dict[str, str]:

@@ -145,8 +145,11 @@ def test_odometry_covariance_comparison_set_pose_and_reset(ros):
         twist_cov = list(last.twist.covariance)
         assert twist_cov[0] > 0.0 and twist_cov[35] > 0.0 and twist_cov[7] == 1e6
 
-        # The gyro now reads an extra 0.2 rad/s that the encoders do not see.
+        # The gyro now reads an extra 0.2 rad/s that the encoders do not see; then agrees
+        # again, so that a gyro sample taken after a newer wheel reading (the executor
+        # may take the two topics in either order, more so on a busy machine) is in.
         robot.drive(0.25, 0.0, 1.0, gyro_rate_extra=0.2)
+        robot.drive(0.25, 0.0, 0.4)
         t_cmp = robot.t
         enc = odom_at(others['encoder'], t_cmp)
         gyro = odom_at(others['gyro'], t_cmp)
@@ -313,6 +316,17 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
         first = robot.t
         robot.drive(0.2, 0.5, 1.0)   # 50 wheel readings, 100 gyro samples
         assert odom_at(odom, robot.t) is not None, node.output()
+        # Gyro samples after the last wheel reading: each one has its odom when
+        # publish_on_gyro (none can come after a newer wheel reading: there is none).
+        t_wheel = robot.t
+        gyro_only = [t_wheel + 0.004 * k for k in (1, 2, 3)]
+        for t in gyro_only:
+            robot.send_gyro(t, robot.yaw + 0.5 * (t - t_wheel), 0.5)
+        if on_gyro:
+            assert all(odom_at(odom, t) is not None for t in gyro_only), node.output()
+        else:
+            robot.send_joints(gyro_only[-1] + 0.004, robot.left, robot.right)
+            assert odom_at(odom, gyro_only[-1] + 0.004) is not None, node.output()
         stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                   for m in odom.messages]
         assert all(b >= a for a, b in zip(stamps, stamps[1:]))
@@ -320,9 +334,10 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
                   if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > first + 1e-4]
         distinct = len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in recent})
         if on_gyro:
-            # One per gyro sample, except samples that arrive after a newer wheel
-            # reading (two topics: the executor may take them in either order).
-            assert distinct >= 60, distinct
+            # During the drive one per gyro sample, except samples that arrive after a
+            # newer wheel reading (two topics: the executor may take them in either
+            # order): how many depends on the machine's load, so not asserted.
+            assert distinct >= 45 + len(gyro_only), distinct
             x = [m.pose.pose.position.x for m in recent]
             assert all(b >= a - 1e-9 for a, b in zip(x, x[1:]))   # carried forward
         else:

@@ -188,6 +188,21 @@ def stopped(rig):
         lambda: max(abs(w) for w in rig.dev.plant.wheel_speeds_rad_s) < 1e-3, 3.0)
 
 
+def reading_at_rest(rig):
+    """
+    Wait for the wheels to rest, then for a reading of them at rest; return its angles.
+
+    By the stamp (the reply's arrival at the bridge): the newest message here may be
+    an older reading still in delivery on a busy machine (was flaky by up to 40 counts).
+    """
+    assert stopped(rig)
+    t_rest = time.time() + 0.1   # a reply asked for a little later: surely at rest
+    found = rig.states.wait_for(
+        lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > t_rest, 5.0)
+    assert found is not None, rig.log()
+    return list(found.position)
+
+
 @pytest.mark.timeout(60)
 def test_wheel_command_gives_spec_m_arguments(rig):
     """[left, right] rad/s -> m round(w / 2pi * ticks_per_rev / pid_rate), every step."""
@@ -484,9 +499,7 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
             rig.twist.publish(msg)
             time.sleep(0.05)
         assert rig.dev.last_m() == (m_args(0.1 / RADIUS),) * 2, rig.log()
-        assert stopped(rig)
-        time.sleep(0.2)   # a reading taken after the wheels came to rest (was flaky: 1 count)
-        before = rig.states.last().position
+        before = reading_at_rest(rig)
 
         with rig.dev.lock:
             rig.dev.pty.vanish()
@@ -508,11 +521,9 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
         assert 'the board reset its encoder counts' in rig.log()
 
         rig.drive(3.0, 3.0, 0.4)
-        assert stopped(rig)
-        time.sleep(0.2)
+        rest = reading_at_rest(rig)
         with rig.dev.lock:
             rest_counts = rig.dev.board.encoder_counts
-        rest = rig.states.last().position
         with rig.dev.lock:
             rig.dev.board.no_reply = True
         time.sleep(0.5)
