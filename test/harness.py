@@ -263,8 +263,13 @@ class RosTestContext(BackgroundNode):
     def __init__(self, domain_id: int, node_name: str = 'navkf_test_probe') -> None:
         super().__init__(domain_id, node_name)
 
-    def subscribe(self, msg_type: Any, topic: str, qos: Any = 10) -> Collector:
-        """Subscribe and collect messages."""
+    def subscribe(self, msg_type: Any, topic: str, qos: Any = 1000) -> Collector:
+        """
+        Subscribe and collect messages.
+
+        The default depth is deep so that nothing is lost while this process is not
+        scheduled for a while on a busy machine (depth 10 lost gyro messages).
+        """
         collector = Collector()
         self.node.create_subscription(msg_type, topic, collector, qos)
         return collector

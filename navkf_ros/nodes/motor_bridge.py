@@ -273,9 +273,11 @@ class MotorBridge(Node):
     def _open_port(self, now: float) -> None:
         try:
             # exclusive: a second bridge on the same board fails here instead of
-            # interleaving requests with this one
+            # interleaving requests with this one. pyserial raises 'Write timeout' after
+            # a complete write when the process was descheduled that long (a busy
+            # machine): the timeout is for a port that takes nothing, so not tight.
             self._serial = serial.Serial(self.params['port'], self.params['baud'], timeout=0,
-                                         write_timeout=0.05, exclusive=True)
+                                         write_timeout=0.5, exclusive=True)
         except (serial.SerialException, OSError, ValueError) as exc:
             self._serial = None
             self._schedule_reopen(now, f'cannot open {self.params["port"]}: {exc}')
