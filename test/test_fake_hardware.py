@@ -52,17 +52,22 @@ def test_devices_speak_their_protocols_and_the_robot_moves(ros, domain_id, scrat
         with serial.Serial(gyro, 115200, timeout=0) as g, \
                 serial.Serial(motor, 57600, timeout=1.0) as m:
             g.reset_input_buffer()
+            t0 = time.monotonic()
             parser = CruizCoreParser()
             time.sleep(1.0)
             readings = parser.feed(g.read(100000))
-            assert 80 <= len(readings) <= 120  # 100 Hz for ~1 s
+            # 100 Hz over the time that really passed (a sleep overruns on a busy machine)
+            elapsed = time.monotonic() - t0
+            assert 80 * elapsed - 10 <= len(readings) <= 120 * elapsed, (len(readings), elapsed)
             assert parser.counters()['checksum_failures'] == 0
             assert board_request(m, b'b') == b'57600\r\n'
             # 20 counts per 30 Hz frame on 1320 counts/rev: 2.86 rad/s per wheel.
             assert board_request(m, b'm 20 20') == b'OK\r\n'
+            t_m = time.monotonic()
             time.sleep(1.0)
             left, right = (int(v) for v in board_request(m, b'e').split())
-            assert 400 < left < 700 and 400 < right < 700
+            top = 700 * (time.monotonic() - t_m)   # 600 counts/s for the time that passed
+            assert 400 < left < top and 400 < right < top, (left, right, top)
             assert truth.wait_for(lambda o: o.pose.pose.position.x > 0.05, 10.0) is not None
             assert board_request(m, b'zz') == b'Invalid Command\r\n'
     finally:
