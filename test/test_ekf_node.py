@@ -45,6 +45,7 @@ class Robot:
         self.left = self.right = 0.0
         self.yaw = 0.0          # true yaw (the encoders agree with it)
         self.gyro_extra = 0.0   # what the gyro reads on top of the truth
+        self._odom = ros.subscribe(Odometry, 'odom')   # for the flow control in drive()
 
     def wait_connected(self):
         assert self.ros.wait_for_subscribers(self.joints, 1, 15.0)
@@ -68,11 +69,25 @@ class Robot:
             msg.orientation_covariance[0] = -1.0
         self.imu.publish(msg)
 
+    def _caught_up(self, t):
+        last = self._odom.last()
+        return last is not None and \
+            last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec >= t - 1e-6
+
     def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0):
-        """Publish ``seconds`` of stamps (at 4x real time) driving at (v, w)."""
+        """
+        Publish ``seconds`` of stamps (at 4x real time) driving at (v, w).
+
+        Never more than 5 wheel readings ahead of the node's odom (waited for up to
+        1 s): on a busy machine the node falls behind 4x real time, and its queues
+        (50 deep) would drop messages, or the gyro would lag past gyro_timeout.
+        """
         wl = (v - 0.5 * w * SEPARATION) / RADIUS
         wr = (v + 0.5 * w * SEPARATION) / RADIUS
+        sent = []
         for _ in range(int(round(seconds / DT))):
+            if len(sent) >= 5:
+                wait_until(lambda: self._caught_up(sent[-5]), 1.0)
             for _half in range(2):
                 self.t += 0.5 * DT
                 self.yaw += w * 0.5 * DT
@@ -82,6 +97,7 @@ class Robot:
             self.left += wl * DT
             self.right += wr * DT
             self.send_joints(self.t, self.left, self.right)
+            sent.append(self.t)
             time.sleep(0.005)
 
 

@@ -79,7 +79,8 @@ class _GoalSender(Node):
         self.args = args
         self.pub = self.create_publisher(PoseStamped, args.topic, 10)
         self.statuses: List[GoalStatus] = []
-        self.create_subscription(GoalStatus, args.status_topic, self.statuses.append, 10)
+        self.status_sub = self.create_subscription(
+            GoalStatus, args.status_topic, self.statuses.append, 10)
 
 
 def _spin_until(node: Node, predicate, timeout_s: float) -> bool:
@@ -128,8 +129,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     rclpy.init(args=['send_goal'] + ros_part)
     node = _GoalSender(args)
     try:
-        if not _spin_until(node, lambda: node.pub.get_subscription_count() > 0,
-                           args.connect_timeout):
+        # With --wait also the status topic: a goal sent before it is matched can have
+        # its EXECUTING status (naming the goal) published unseen (slow discovery).
+        if not _spin_until(node, lambda: node.pub.get_subscription_count() > 0 and (
+                not args.wait or node.status_sub.get_publisher_count() > 0),
+                args.connect_timeout):
             print(f'send_goal: nobody subscribes to {args.topic} after '
                   f'{args.connect_timeout:.0f} s; publishing anyway', file=sys.stderr)
         sent_ns = node.get_clock().now().nanoseconds
