@@ -190,7 +190,7 @@ def stopped(rig):
 
 def reading_at_rest(rig):
     """
-    Wait for the wheels to rest, then for a reading of them at rest; return its angles.
+    Wait for the wheels to rest, then for a reading of them at rest; return it.
 
     By the stamp (the reply's arrival at the bridge): the newest message here may be
     an older reading still in delivery on a busy machine (was flaky by up to 40 counts).
@@ -200,7 +200,7 @@ def reading_at_rest(rig):
     found = rig.states.wait_for(
         lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > t_rest, 5.0)
     assert found is not None, rig.log()
-    return list(found.position)
+    return found
 
 
 @pytest.mark.timeout(60)
@@ -237,9 +237,7 @@ def test_joint_states_match_the_board(rig):
         speeds = sorted(m.velocity[i] for m in late)
         assert speeds[len(speeds) // 2] == pytest.approx(quantised[i], rel=0.05)
     # at rest, the last position is exactly the board's count
-    assert stopped(rig)
-    time.sleep(0.2)
-    last = rig.states.last()
+    last = reading_at_rest(rig)
     with rig.dev.lock:
         counts = rig.dev.board.encoder_counts
     for i in (0, 1):
@@ -329,11 +327,11 @@ def test_corrupted_reply_bytes_do_not_lose_the_board(rig):
             rig.dev.corrupter.rate = 0.0
     n = len(rig.states)
     assert rig.states.wait_for_count(n + 5, 3.0)
+    last = reading_at_rest(rig)
     with rig.dev.lock:
         counts = rig.dev.board.encoder_counts
         damaged = rig.dev.corrupter.corrupted
     assert damaged > 15                 # about 40 expected: 2 % of ~2000 reply bytes
-    last = rig.states.last()
     # nothing the board turned was lost or invented on the way
     for i in (0, 1):
         assert last.position[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
@@ -444,11 +442,11 @@ def test_short_silence_is_ridden_out_without_a_stop(silence_rig):
     time.sleep(0.3)
     for key, value in counters.items():
         assert rig.diag_value(key) == value, (key, rig.log())
+    at_rest = reading_at_rest(rig).position
     with rig.dev.lock:
         counts = rig.dev.board.encoder_counts
-    last = rig.states.last()
     for i in (0, 1):
-        assert last.position[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
+        assert at_rest[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
     assert 'not answering' not in rig.log()
 
 
@@ -478,11 +476,11 @@ def test_longer_silence_stops_pings_and_resumes_on_the_open_port(silence_rig):
     assert rig.diag_value('reconnects') == reconnects      # the port was not reopened
     assert rig.diag_value('state') == 'ready'
     time.sleep(0.3)
+    at_rest = reading_at_rest(rig).position
     with rig.dev.lock:
         counts = rig.dev.board.encoder_counts
-    last = rig.states.last()
     for i in (0, 1):
-        assert last.position[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
+        assert at_rest[i] == pytest.approx(counts[i] * 2 * math.pi / TPR, abs=1e-9)
     assert 'answers again after' in rig.log()
     assert rig.node.poll() is None
 
@@ -499,7 +497,7 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
             rig.twist.publish(msg)
             time.sleep(0.05)
         assert rig.dev.last_m() == (m_args(0.1 / RADIUS),) * 2, rig.log()
-        before = reading_at_rest(rig)
+        before = reading_at_rest(rig).position
 
         with rig.dev.lock:
             rig.dev.pty.vanish()
@@ -521,7 +519,7 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
         assert 'the board reset its encoder counts' in rig.log()
 
         rig.drive(3.0, 3.0, 0.4)
-        rest = reading_at_rest(rig)
+        rest = reading_at_rest(rig).position
         with rig.dev.lock:
             rest_counts = rig.dev.board.encoder_counts
         with rig.dev.lock:
