@@ -193,7 +193,7 @@ def reading_at_rest(rig):
     Wait for the wheels to rest, then for a reading of them at rest; return it.
 
     By the stamp (the reply's arrival at the bridge): the newest message here may be
-    an older reading still in delivery on a busy machine (was flaky by up to 40 counts).
+    an older reading still in delivery on a busy machine.
     """
     assert stopped(rig)
     t_rest = time.time() + 0.1   # a reply asked for a little later: surely at rest
