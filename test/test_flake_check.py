@@ -40,7 +40,7 @@ def _tiny(tmp_path):
 
 
 def _env(**extra):
-    env = dict(os.environ)
+    env = {k: v for k, v in os.environ.items() if k not in ('FLAKE_KEEP', 'FLAKE_LOAD')}
     env['FLAKE_SKIP_BUILD'] = '1'   # the suite already runs in the built environment
     env['PYTEST_DISABLE_PLUGIN_AUTOLOAD'] = '1'   # the tiny file needs none: quicker
     env.update(extra)
