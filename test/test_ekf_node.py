@@ -74,13 +74,16 @@ class Robot:
         return last is not None and \
             last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec >= t - 1e-6
 
-    def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0):
+    def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0, ordered=False):
         """
         Publish ``seconds`` of stamps (at 4x real time) driving at (v, w).
 
         Never more than 5 wheel readings ahead of the node's odom (waited for up to
         1 s): on a busy machine the node falls behind 4x real time, and its queues
         (50 deep) would drop messages, or the gyro would lag past gyro_timeout.
+        ``ordered``: each wheel reading only after the node published odom at the gyro
+        sample of the same time (publish_on_gyro), so that the node never takes the
+        two topics out of order (as it may when messages bunch up).
         """
         wl = (v - 0.5 * w * SEPARATION) / RADIUS
         wr = (v + 0.5 * w * SEPARATION) / RADIUS
@@ -94,6 +97,8 @@ class Robot:
                 self.gyro_extra += gyro_rate_extra * 0.5 * DT
                 if gyro:
                     self.send_gyro(self.t, self.yaw + self.gyro_extra, w + gyro_rate_extra)
+            if ordered and gyro:
+                wait_until(lambda: self._caught_up(self.t), 1.0)
             self.left += wl * DT
             self.right += wr * DT
             self.send_joints(self.t, self.left, self.right)
@@ -161,11 +166,10 @@ def test_odometry_covariance_comparison_set_pose_and_reset(ros):
         twist_cov = list(last.twist.covariance)
         assert twist_cov[0] > 0.0 and twist_cov[35] > 0.0 and twist_cov[7] == 1e6
 
-        # The gyro now reads an extra 0.2 rad/s that the encoders do not see; then agrees
-        # again, so that a gyro sample taken after a newer wheel reading (the executor
-        # may take the two topics in either order, more so on a busy machine) is in.
-        robot.drive(0.25, 0.0, 1.0, gyro_rate_extra=0.2)
-        robot.drive(0.25, 0.0, 0.4)
+        # The gyro now reads an extra 0.2 rad/s that the encoders do not see. (Ordered:
+        # a gyro sample taken after a newer wheel reading, as the executor may do with
+        # two topics on a busy machine, moves the gyro heading by up to 0.02 rad.)
+        robot.drive(0.25, 0.0, 1.0, gyro_rate_extra=0.2, ordered=True)
         t_cmp = robot.t
         enc = odom_at(others['encoder'], t_cmp)
         gyro = odom_at(others['gyro'], t_cmp)
