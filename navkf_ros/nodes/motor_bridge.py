@@ -39,8 +39,10 @@ from std_msgs.msg import Float64MultiArray
 
 #: period of the serial I/O timer: how often received bytes are looked at [s]
 IO_PERIOD_S = 0.005
-#: longest a write to the board may block [s]
-WRITE_TIMEOUT_S = 0.05
+#: longest a write to the board may block [s]. pyserial raises 'Write timeout' after a
+#: complete write when the process was descheduled that long (a busy machine): the
+#: timeout is for a port that takes nothing, so it is not tight.
+WRITE_TIMEOUT_S = 0.5
 _LEVELS = {Health.OK: OK, Health.WARN: WARN, Health.ERROR: ERROR}
 
 BAUDS = (9600, 19200, 38400, 57600, 74880, 115200, 230400, 250000, 460800, 500000,
