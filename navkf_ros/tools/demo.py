@@ -26,6 +26,7 @@ from typing import Dict, List, Optional, Tuple
 from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Odometry
 from navkf_ros.core.kinematics import wrap_angle, yaw_from_quaternion
+from navkf_ros.tools.ros_client import run_client
 from navkf_ros.tools.send_goal import goal_message
 import rclpy
 from rclpy.node import Node
@@ -138,9 +139,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     if tolerance_m is None:
         tolerance_m = max(0.05, 0.02 * math.hypot(goal[0], goal[1]))
 
-    rclpy.init(args=['navkf_demo'])
-    node = DemoClient(args.status_topic)
-    try:
+    def run(node: DemoClient) -> int:
         deadline = time.monotonic() + 30.0
         while (node.goal_pub.get_subscription_count() == 0 or not node.tracks['truth']
                or not node.tracks['odom'] or node.imu_messages == 0):
@@ -208,11 +207,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             plot(tracks, goal, args.plot)
             print(f'\ndemo: trajectories written to {args.plot}')
         return 0 if arrived else 1
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    return run_client(['navkf_demo'], lambda: DemoClient(args.status_topic), run)
 
 
 if __name__ == '__main__':

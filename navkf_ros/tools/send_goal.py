@@ -20,6 +20,7 @@ from typing import List, Optional
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
+from navkf_ros.tools.ros_client import run_client
 import rclpy
 from rclpy.node import Node
 
@@ -126,9 +127,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     except ValueError as exc:
         print(f'send_goal: {exc}', file=sys.stderr)
         return EXIT_USAGE
-    rclpy.init(args=['send_goal'] + ros_part)
-    node = _GoalSender(args)
-    try:
+
+    def send(node: _GoalSender) -> int:
         # With --wait also the status topic: a goal sent before it is matched can have
         # its EXECUTING status (naming the goal) published unseen (slow discovery).
         if not _spin_until(node, lambda: node.pub.get_subscription_count() > 0 and (
@@ -153,8 +153,6 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f'send_goal: {_STATUS_NAMES.get(status, status)}', flush=True)
         return {GoalStatus.STATUS_SUCCEEDED: EXIT_SUCCEEDED,
                 GoalStatus.STATUS_ABORTED: EXIT_ABORTED}.get(status, EXIT_CANCELED)
-    except KeyboardInterrupt:
-        return EXIT_CANCELED
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    return run_client(['send_goal'] + ros_part, lambda: _GoalSender(args), send,
+                      interrupted=EXIT_CANCELED)

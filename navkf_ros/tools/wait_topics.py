@@ -14,6 +14,7 @@ import sys
 import time
 from typing import List, Optional
 
+from navkf_ros.tools.ros_client import run_client
 import rclpy
 from rclpy.node import Node
 
@@ -26,9 +27,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--timeout', type=float, default=30.0, help='seconds (default 30)')
     args = parser.parse_args(argv)
     topics = [t if t.startswith('/') else '/' + t for t in args.topics]
-    rclpy.init(args=['wait_topics'])
-    node = Node('navkf_wait_topics')
-    try:
+
+    def wait(node: Node) -> int:
         deadline = time.monotonic() + args.timeout
         missing = topics
         while time.monotonic() < deadline:
@@ -39,11 +39,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         print('wait_topics: no publisher after %.0f s on: %s'
               % (args.timeout, ' '.join(missing)), file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    return run_client(['wait_topics'], lambda: Node('navkf_wait_topics'), wait)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,45 @@
+"""The life of a command-line tool's rclpy node: init, build, run, always shut down."""
+
+from __future__ import annotations
+
+from typing import Callable, List, TypeVar
+
+import rclpy
+from rclpy.node import Node
+
+NodeT = TypeVar('NodeT', bound=Node)
+
+#: exit status of a tool stopped by Ctrl-C (the shell's 128 + SIGINT)
+EXIT_INTERRUPTED = 130
+
+
+def run_client(ros_args: List[str], make_node: Callable[[], NodeT],
+               body: Callable[[NodeT], int], interrupted: int = EXIT_INTERRUPTED) -> int:
+    """
+    Initialise rclpy, build the node, return ``body(node)``; destroy and shut down always.
+
+    Parameters
+    ----------
+    ros_args
+        Arguments for ``rclpy.init`` (the program name first, then any ``--ros-args``).
+    make_node
+        Builds the tool's node once rclpy is initialised.
+    body
+        The tool's work; its return value is the exit status.
+    interrupted
+        Exit status when the user presses Ctrl-C.
+
+    """
+    rclpy.init(args=ros_args)
+    try:
+        node = make_node()
+    except BaseException:
+        rclpy.try_shutdown()
+        raise
+    try:
+        return body(node)
+    except KeyboardInterrupt:
+        return interrupted
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
