@@ -15,6 +15,8 @@ CONSOLE_SCRIPTS = [
     'fake_hardware = navkf_ros.nodes.fake_hardware:main',
     'send_goal = navkf_ros.tools.send_goal:main',
     'navkf_bench = navkf_ros.bench.cli:main',
+    'navkf_record = navkf_ros.tools.record:main',
+    'navkf_replay = navkf_ros.tools.replay:main',
 ]
 
 setup(

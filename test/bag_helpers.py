@@ -1,0 +1,206 @@
+"""
+Bags for the replay tests: a simulated drive written with rosbags, in every storage.
+
+:func:`simulated_drive` runs the simulator and the gyro model through the sensor feed
+(the loop table2 uses) and keeps every sample it fed; :func:`write_bag` writes such
+samples as ``joint_states`` / ``imu/data`` / ``ground_truth/odom`` messages into a
+rosbag2 (MCAP or sqlite3) or a ROS 1 bag. Tests change the sample lists to make bad bags.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple
+
+from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
+from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
+from navkf_ros.sim.gyro_model import GyroSensorModel
+from navkf_ros.sim.sensor_feed import SensorFeed
+from navkf_ros.sim.simulator import RobotSimulator
+from navkf_ros.tools.bag_io import flush_writer
+
+#: Stamps start here (a wall-clock-like epoch, as a real robot's are).
+EPOCH_S = 1_700_000_000.0
+
+Wheel = Tuple[float, float, float]           # t_s, left_rad, right_rad
+Gyro = Tuple[float, float, float]            # t_s, yaw_rad, rate_rad_s
+Truth = Tuple[float, float, float, float]    # t_s, x, y, yaw
+
+
+@dataclass
+class Drive:
+    """A simulated run: its samples and what each estimator made of them, live."""
+
+    wheels: List[Wheel] = field(default_factory=list)
+    gyro: List[Gyro] = field(default_factory=list)
+    truth: List[Truth] = field(default_factory=list)
+    final: Dict[str, Pose2D] = field(default_factory=dict)
+
+
+class _Shifted:
+    """An estimator fed through the feed with the bag's stamps (the epoch added)."""
+
+    def __init__(self, est) -> None:
+        self.est = est
+
+    def update_gyro(self, t_s, yaw_rad=None, yaw_rate_rad_s=None):
+        self.est.update_gyro(EPOCH_S + t_s, yaw_rad=yaw_rad)
+
+    def update_wheels(self, t_s, left_rad, right_rad):
+        self.est.update_wheels(EPOCH_S + t_s, left_rad, right_rad)
+
+
+class _Tap:
+    """Takes the feed's samples like an estimator and keeps them."""
+
+    def __init__(self, drive: Drive) -> None:
+        self._drive = drive
+        self._last: Optional[Tuple[float, float]] = None
+
+    def update_gyro(self, t_s, yaw_rad=None, yaw_rate_rad_s=None):
+        rate = 0.0
+        if self._last is not None and t_s > self._last[0]:
+            rate = (yaw_rad - self._last[1]) / (t_s - self._last[0])
+        self._last = (t_s, yaw_rad)
+        self._drive.gyro.append((EPOCH_S + t_s, yaw_rad, rate))
+
+    def update_wheels(self, t_s, left_rad, right_rad):
+        self._drive.wheels.append((EPOCH_S + t_s, left_rad, right_rad))
+
+
+def simulated_drive(seconds: float = 8.0, seed: int = 3,
+                    config: EstimatorConfig = EstimatorConfig()) -> Drive:
+    """Drive an arc for ``seconds`` after 1 s standing; every estimator fed live."""
+    sim = RobotSimulator(seed=seed)
+    sensor = GyroSensorModel(seed=seed + 1)
+    drive = Drive()
+    estimators = {m: make_estimator(m, config) for m in ESTIMATORS}
+
+    def on_wheels(t_s: float, left: float, right: float) -> None:
+        v, w = (0.25, 0.3) if 1.0 <= t_s < seconds - 1.0 else (0.0, 0.0)
+        sim.set_wheel_targets(*inverse_kinematics(v, w, 0.033, 0.16))
+        p = sim.pose
+        drive.truth.append((EPOCH_S + t_s, p.x, p.y, p.yaw))
+
+    # Stamps in whole milliseconds, as table2's clock: exact in binary after the epoch.
+    feed = SensorFeed(sim, [_Tap(drive)] + [_Shifted(e) for e in estimators.values()], sensor,
+                      'angle',
+                      0.01, 0.02, 0.007, on_wheels=on_wheels, clock=lambda: sim.steps / 1000.0)
+    feed.run_until(seconds)
+    drive.final = {m: e.pose for m, e in estimators.items()}
+    return drive
+
+
+def _quat(yaw: float):
+    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def _time(store, t_s: float):
+    sec = int(math.floor(t_s))
+    return store.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=round((t_s - sec) * 1e9))
+
+
+def messages(store, drive: Drive, joints: Sequence[str] = ('left_wheel_joint',
+                                                           'right_wheel_joint'),
+             orientation: bool = True):
+    """Yield ``(topic, msgtype, recv_ns, message)`` of a drive, in receive order."""
+    import numpy as np
+    T = store.types
+    header = T['std_msgs/msg/Header']
+    q_t, v_t = T['geometry_msgs/msg/Quaternion'], T['geometry_msgs/msg/Vector3']
+    out = []
+    for t, left, right in drive.wheels:
+        msg = T['sensor_msgs/msg/JointState'](
+            header=header(stamp=_time(store, t), frame_id=''), name=list(joints),
+            position=np.array([left, right], dtype=np.float64),
+            velocity=np.array([0.0, 0.0]), effort=np.array([], dtype=np.float64))
+        out.append(('/joint_states', 'sensor_msgs/msg/JointState', t, msg))
+    for t, yaw, rate in drive.gyro:
+        x, y, z, w = _quat(yaw)
+        cov = np.zeros(9)
+        if not orientation:
+            cov[0] = -1.0
+        msg = T['sensor_msgs/msg/Imu'](
+            header=header(stamp=_time(store, t), frame_id='imu_link'),
+            orientation=q_t(x=x, y=y, z=z, w=w), orientation_covariance=cov,
+            angular_velocity=v_t(x=0.0, y=0.0, z=rate), angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=v_t(x=0.0, y=0.0, z=0.0),
+            linear_acceleration_covariance=np.array([-1.0] + [0.0] * 8))
+        out.append(('/imu/data', 'sensor_msgs/msg/Imu', t, msg))
+    for t, px, py, yaw in drive.truth:
+        msg = odometry(store, t, px, py, yaw)
+        out.append(('/ground_truth/odom', 'nav_msgs/msg/Odometry', t, msg))
+    out.sort(key=lambda m: m[2])
+    return out
+
+
+def odometry(store, t_s: float, x: float, y: float, yaw: float):
+    """Return a nav_msgs/Odometry at a planar pose."""
+    import numpy as np
+    T = store.types
+    qx, qy, qz, qw = _quat(yaw)
+    pose = T['geometry_msgs/msg/PoseWithCovariance'](
+        pose=T['geometry_msgs/msg/Pose'](
+            position=T['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
+            orientation=T['geometry_msgs/msg/Quaternion'](x=qx, y=qy, z=qz, w=qw)),
+        covariance=np.zeros(36))
+    v3 = T['geometry_msgs/msg/Vector3']
+    twist = T['geometry_msgs/msg/TwistWithCovariance'](
+        twist=T['geometry_msgs/msg/Twist'](linear=v3(x=0.0, y=0.0, z=0.0),
+                                           angular=v3(x=0.0, y=0.0, z=0.0)),
+        covariance=np.zeros(36))
+    return T['nav_msgs/msg/Odometry'](
+        header=T['std_msgs/msg/Header'](stamp=_time(store, t_s), frame_id='odom'),
+        child_frame_id='base_link', pose=pose, twist=twist)
+
+
+def write_bag(path: Path, items, storage: str = 'mcap', crash_after: Optional[int] = None,
+              flush_every: int = 100) -> Path:
+    """
+    Write ``(topic, msgtype, recv_s, message)`` items as a bag; return its path.
+
+    ``storage``: ``'mcap'``, ``'sqlite3'`` (rosbag2) or ``'rosbag1'`` (``path`` is then
+    the ``.bag`` file). ``recv_s`` becomes the bag's receive time. With ``crash_after``
+    the writer is flushed every ``flush_every`` messages as navkf_record does, and left
+    unclosed after that many messages: the bag a killed recorder leaves.
+    """
+    from rosbags.typesys import get_typestore, Stores
+    if storage == 'rosbag1':
+        from rosbags.rosbag1 import Writer as Writer1
+        store2 = get_typestore(Stores.ROS2_JAZZY)
+        store1 = get_typestore(Stores.ROS1_NOETIC)
+        conns = {}
+        with Writer1(path) as writer:
+            for topic, typ, t, msg in items:
+                if topic not in conns:
+                    conns[topic] = writer.add_connection(topic, typ, typestore=store1)
+                raw = store2.cdr_to_ros1(store2.serialize_cdr(msg, typ), typ)
+                writer.write(conns[topic], int(t * 1e9), raw)
+        return path
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    store = get_typestore(Stores.ROS2_JAZZY)
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    conns = {}
+    writer = Writer(path, version=9, storage_plugin=plugin)
+    writer.open()
+    for n, (topic, typ, t, msg) in enumerate(items):
+        if crash_after is not None:
+            if n == crash_after:
+                # What a kill leaves: the MCAP file without the open chunk, summary and
+                # footer; the sqlite3 file without the last transaction; no metadata.
+                if storage == 'mcap':
+                    writer.storage.bio.close()
+                else:
+                    writer.storage.conn.close()   # uncommitted rows rolled back
+                return path
+            if n % flush_every == 0:
+                flush_writer(writer)
+        key = (topic, typ)
+        if key not in conns:
+            conns[key] = writer.add_connection(topic, typ, typestore=store)
+        data = msg if isinstance(msg, (bytes, memoryview)) else store.serialize_cdr(msg, typ)
+        writer.write(conns[key], int(round(t * 1e9)), data)
+    writer.close()
+    return path

@@ -1,0 +1,130 @@
+"""
+navkf_record on the running fake-hardware system, navkf_replay on what it recorded.
+
+The five executables run as processes (ekf_node with ``publish_comparison``), the
+recorder as a sixth; the robot drives to a goal and stands. The replay of the bag must
+end where the live ``odom`` and ``odom/<mode>`` ended (the tolerance is explained at
+:data:`LIVE_TOLERANCE_M`), in MCAP and in sqlite3; a recorder killed with SIGKILL leaves
+a bag that is still replayed up to its last flush.
+"""
+
+import json
+import math
+import os
+import signal
+import time
+
+from harness import NodeProcess, ros_env, run_to_exit, wait_until
+from nav_msgs.msg import Odometry
+from navkf_ros.tools.launcher import default_params_file, SystemLauncher, write_params
+import pytest
+
+GOAL = ('0.8', '0.3', '20')
+GOAL_XY = (0.8, 0.3)
+#: Live and replayed estimates differ by the order the samples were taken in: the live
+#: node takes them as they arrive, the replay in stamp order. A wheel reading that
+#: arrives before the gyro packets of its instant is integrated with the gyro's heading
+#: extrapolated with its latest rate; the next step differences against that same value,
+#: so the heading error is undone one step later and only that one step's position keeps
+#: it (its length times the extrapolation error: well under a millimetre at 0.3 m/s).
+#: But a gyro later than ``gyro_timeout`` makes the live node fall back to the encoders
+#: for that step, and that is not undone: on a loaded 2-core machine the gyro packets
+#: arrive up to half a second late, so the test gives ekf_node a ``gyro_timeout`` above
+#: that (the replay reads it from the same params file). The live node also starts at
+#: its first message, the replay at the bag's first, while the robot stands.
+LIVE_TOLERANCE_M = 0.005
+LIVE_TOLERANCE_RAD = 0.005
+GYRO_TIMEOUT_S = 10.0
+
+
+def _params(scratch):
+    gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
+    return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+        'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
+        'gyro_driver': {'port': gyro}, 'motor_bridge': {'port': motor},
+        'ekf_node': {'publish_comparison': True, 'gyro_timeout': GYRO_TIMEOUT_S}})
+
+
+def _drive_and_record(ros, domain_id, scratch, storage, kill=False):
+    truth = ros.subscribe(Odometry, 'ground_truth/odom')
+    params = _params(scratch)
+    bag = os.path.join(scratch, f'run_{storage}')
+    recorder = NodeProcess('navkf_record', [bag, '--storage', storage], domain_id=domain_id)
+    launcher = SystemLauncher(params, os.path.join(scratch, 'logs'), env=ros_env(domain_id))
+    try:
+        launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0, timeout_s=40.0)
+        assert wait_until(lambda: 'recording /odom/encoder' in recorder.output(), 20.0), \
+            recorder.output()
+        time.sleep(2.0)   # stand: the EKF learns the gyro bias
+        done = run_to_exit('send_goal', list(GOAL), domain_id=domain_id, timeout=60)
+        assert done.returncode == 0, done.stdout + done.stderr
+        # Near the goal is enough (the last creep to the 5 mm tolerance can take long on
+        # a loaded machine): live and replayed are compared at the last wheel sample.
+        assert truth.wait_for(lambda m: math.hypot(m.pose.pose.position.x - GOAL_XY[0],
+                                                   m.pose.pose.position.y - GOAL_XY[1])
+                              < 0.05, timeout=120.0) is not None
+        time.sleep(1.5)
+        if kill:
+            time.sleep(1.5)  # at least one flush after the stop
+            recorder.send_signal(signal.SIGKILL)
+            recorder.wait(timeout=10.0)
+        else:
+            assert recorder.stop(signal.SIGINT, timeout=20.0) == 0, recorder.output()
+            assert 'messages in' in recorder.output()
+    finally:
+        recorder.stop()
+        launcher.stop_all()
+    return bag, params
+
+
+def _replay(bag, params, scratch):
+    out = os.path.join(scratch, 'replay.json')
+    done = run_to_exit('navkf_replay', [bag, '--params', params, '--json', out,
+                                        '--plot', os.path.join(scratch, 'replay.png')],
+                       timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    with open(out) as fh:
+        return json.load(fh), done.stdout
+
+
+def _check_against_live(figures):
+    for name, e in figures['estimators'].items():
+        live = e['live']
+        assert live is not None, f'no live odometry of {name} in the bag'
+        mine = live['replayed']   # the replay at the stamp of the live node's last message
+        assert math.hypot(mine['x'] - live['x'], mine['y'] - live['y']) < LIVE_TOLERANCE_M, \
+            (name, e)
+        assert abs(math.remainder(mine['yaw'] - live['yaw'], 2 * math.pi)) < \
+            LIVE_TOLERANCE_RAD, (name, e)
+        assert e['error_m'] is not None and e['error_m'] < 0.2   # ground truth was there
+    assert abs(figures['estimators']['ekf']['x'] - 0.8) < 0.1
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_recorded_run_replays_to_the_live_estimates(ros, domain_id, scratch, storage):
+    """A run recorded by navkf_record replays to what ekf_node published live."""
+    bag, params = _drive_and_record(ros, domain_id, scratch, storage)
+    assert os.path.isfile(os.path.join(bag, 'metadata.yaml'))
+    figures, text = _replay(bag, params, scratch)
+    _check_against_live(figures)
+    assert 'x real time' in text
+    assert os.path.getsize(os.path.join(scratch, 'replay.png')) > 1000
+
+
+@pytest.mark.timeout(240)
+def test_killed_recorder_leaves_a_replayable_bag(ros, domain_id, scratch):
+    """SIGKILL: no metadata, no MCAP summary; the replay recovers up to the last flush."""
+    bag, params = _drive_and_record(ros, domain_id, scratch, 'mcap', kill=True)
+    assert not os.path.exists(os.path.join(bag, 'metadata.yaml'))
+    figures, text = _replay(bag, params, scratch)
+    assert 'was not closed' in text and 'metadata.yaml was missing' in text
+    _check_against_live(figures)
+    assert not os.path.exists(os.path.join(bag, 'metadata.yaml'))   # the bag is untouched
+
+
+def test_record_refuses_an_existing_directory(scratch):
+    """An existing OUT is not overwritten: exit 2 with a message."""
+    done = run_to_exit('navkf_record', [scratch, '--duration', '1'], timeout=30)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert 'exists already' in done.stderr
