@@ -15,12 +15,11 @@ import signal
 import time
 
 from harness import NodeProcess, ros_env, run_to_exit, wait_until
-from nav_msgs.msg import Odometry
 from navkf_ros.tools.launcher import default_params_file, SystemLauncher, write_params
 import pytest
 
 GOAL = ('0.8', '0.3', '20')
-GOAL_XY = (0.8, 0.3)
+TOPICS = ['joint_states', 'imu/data', 'imu/data_raw', 'odom', 'odom/*', 'ground_truth/odom']
 #: Live and replayed estimates differ by the order the samples were taken in: the live
 #: node takes them as they arrive, the replay in stamp order. A wheel reading that
 #: arrives before the gyro packets of its instant is integrated with the gyro's heading
@@ -42,28 +41,28 @@ def _params(scratch):
     return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro}, 'motor_bridge': {'port': motor},
-        'ekf_node': {'publish_comparison': True, 'gyro_timeout': GYRO_TIMEOUT_S}})
+        'ekf_node': {'publish_comparison': True, 'gyro_timeout': GYRO_TIMEOUT_S},
+        # Coarse tolerances: the robot stands (the final estimates settled) sooner.
+        'quadratic_controller': {'xy_goal_tolerance': 0.03, 'yaw_goal_tolerance': 0.03}})
 
 
 def _drive_and_record(ros, domain_id, scratch, storage, kill=False):
-    truth = ros.subscribe(Odometry, 'ground_truth/odom')
     params = _params(scratch)
     bag = os.path.join(scratch, f'run_{storage}')
-    recorder = NodeProcess('navkf_record', [bag, '--storage', storage], domain_id=domain_id)
+    # Not goal_pose: a recorder subscribed to it lets send_goal publish before the
+    # controller's subscription is matched (send_goal waits for any subscriber).
+    recorder = NodeProcess('navkf_record', [bag, '--storage', storage, '--topics'] + TOPICS,
+                           domain_id=domain_id)
     launcher = SystemLauncher(params, os.path.join(scratch, 'logs'), env=ros_env(domain_id))
     try:
         launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0, timeout_s=40.0)
         assert wait_until(lambda: 'recording /odom/encoder' in recorder.output(), 20.0), \
             recorder.output()
         time.sleep(2.0)   # stand: the EKF learns the gyro bias
-        done = run_to_exit('send_goal', list(GOAL), domain_id=domain_id, timeout=60)
+        done = run_to_exit('send_goal', list(GOAL) + ['--wait', '--timeout', '120'],
+                           domain_id=domain_id, timeout=150)
         assert done.returncode == 0, done.stdout + done.stderr
-        # Near the goal is enough (the last creep to the 5 mm tolerance can take long on
-        # a loaded machine): live and replayed are compared at the last wheel sample.
-        assert truth.wait_for(lambda m: math.hypot(m.pose.pose.position.x - GOAL_XY[0],
-                                                   m.pose.pose.position.y - GOAL_XY[1])
-                              < 0.05, timeout=120.0) is not None
-        time.sleep(1.5)
+        time.sleep(2.0)   # standing: no heading extrapolated at the last live message
         if kill:
             time.sleep(1.5)  # at least one flush after the stop
             recorder.send_signal(signal.SIGKILL)

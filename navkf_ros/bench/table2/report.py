@@ -50,8 +50,14 @@ def check_targets(summary: Mapping[str, Mapping[str, Mapping[str, Tuple[float, f
 
 def format_tables(summary: Mapping[str, Mapping[str, Mapping[str, Tuple[float, float]]]],
                   runs: int) -> str:
-    """Markdown tables laid out like the paper's Table 2 (one row per scenario)."""
+    """
+    Markdown tables laid out like the paper's Table 2 (one row per scenario).
+
+    Position cells of the columns the paper has also give the paper's figure,
+    ``[paper X]`` (its Table 2, and its Table 3 for the 3 m experiment).
+    """
     labels = {s.key: s.label for s in SCENARIOS}
+    paper = {s.key: dict(s.paper_cm) for s in SCENARIOS}
     lines: List[str] = []
     for table, title, unit in (('position_cm', 'final position error', 'cm'),
                                ('heading_deg', 'final heading error', 'deg')):
@@ -66,7 +72,10 @@ def format_tables(summary: Mapping[str, Mapping[str, Mapping[str, Tuple[float, f
             for c in COLUMNS:
                 mean, std = tables[table][c]
                 ratio = mean / base if base > 0.0 else math.nan
-                cells.append(f'{mean:.2f} +- {std:.2f} ({ratio:.2f})')
+                cell = f'{mean:.2f} +- {std:.2f} ({ratio:.2f})'
+                if table == 'position_cm' and c in paper.get(key, {}):
+                    cell += f' [paper {paper[key][c]:.2f}]'
+                cells.append(cell)
             lines.append(f'| {labels.get(key, key)} | ' + ' | '.join(cells) + ' |')
         lines.append('')
     return '\n'.join(lines)

@@ -20,18 +20,27 @@ LOOKAHEAD_M = 1.0       # [m] the script's look-ahead to the path
 
 @dataclass(frozen=True)
 class Scenario:
-    """A scripted path: ``('line', metres)`` and ``('turn', radians)`` segments."""
+    """
+    A scripted path: ``('line', metres)`` and ``('turn', radians)`` segments.
+
+    ``paper_cm`` holds the seed paper's final position errors for this run [cm], by
+    table2 column (its Table 2 for the simulations, its Table 3 for the experiment).
+    """
 
     key: str
     label: str
     segments: Tuple[Tuple[str, float], ...]
+    paper_cm: Tuple[Tuple[str, float], ...] = ()
 
 
 SCENARIOS: Tuple[Scenario, ...] = (
-    Scenario('sim1', '1: (0, 0, 0) -> (1000 cm, 0, 0)', (('line', 10.0),)),
+    Scenario('sim1', '1: (0, 0, 0) -> (1000 cm, 0, 0)', (('line', 10.0),),
+             (('encoder', 4.80), ('gyro', 3.87), ('kf', 2.47))),
     Scenario('sim2', '2: (0, 0, 0) -> (1000 cm, 1000 cm, 45 deg)',
-             (('turn', math.pi / 4.0), ('line', 10.0 * math.sqrt(2.0)))),
-    Scenario('exp3m', 'experiment: 3 m straight', (('line', 3.0),)),
+             (('turn', math.pi / 4.0), ('line', 10.0 * math.sqrt(2.0))),
+             (('encoder', 8.87), ('gyro', 7.23), ('kf', 4.91))),
+    Scenario('exp3m', 'experiment: 3 m straight', (('line', 3.0),),
+             (('encoder', 22.91), ('gyro', 10.98), ('kf', 6.14))),
 )
 
 
