@@ -162,7 +162,10 @@ def plot_tracks(result: ReplayResult, path: str, title: str) -> None:
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     ax.set_title(title)
-    ax.axis('equal')
+    xs = [p[1] for e in result.estimates.values() for p in e.track]
+    ys = [p[2] for e in result.estimates.values() for p in e.track]
+    if max(ys) - min(ys) > 0.1 * (max(xs) - min(xs)):
+        ax.axis('equal')   # else (a straight run) the sideways errors would not show
     ax.grid(True)
     ax.legend(fontsize='small')
     fig.tight_layout()
