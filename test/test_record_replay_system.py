@@ -127,3 +127,17 @@ def test_record_refuses_an_existing_directory(scratch):
     done = run_to_exit('navkf_record', [scratch, '--duration', '1'], timeout=30)
     assert done.returncode == 2, done.stdout + done.stderr
     assert 'exists already' in done.stderr
+
+
+@pytest.mark.timeout(60)
+def test_record_duration_closes_the_bag_and_an_empty_bag_is_refused(scratch, domain_id):
+    """--duration ends the recording with a closed bag; replaying it says what is missing."""
+    bag = os.path.join(scratch, 'empty')
+    done = run_to_exit('navkf_record', [bag, '--duration', '1.5', '--storage', 'sqlite3'],
+                       domain_id=domain_id, timeout=30)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert '0 messages in' in done.stdout
+    assert os.path.isfile(os.path.join(bag, 'metadata.yaml'))
+    done = run_to_exit('navkf_replay', [bag], timeout=30)
+    assert done.returncode == 3
+    assert 'no sensor_msgs/msg/JointState on joint_states' in done.stderr

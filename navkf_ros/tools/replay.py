@@ -44,7 +44,8 @@ def ekf_parameters(path: Optional[str]) -> Tuple[EstimatorConfig, Dict[str, Any]
     defaults and validated with its parameter specs. Returns the estimators'
     configuration and every parameter value. Raises ValueError naming the problem.
     """
-    from navkf_ros.nodes import ekf_node    # the node's specs: one source of truth
+    # The node's own parameter table: one source of truth (it needs rclpy's messages).
+    from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
     from navkf_ros.nodes.common import validate_value
 
     given: Dict[str, Any] = {}
@@ -63,9 +64,9 @@ def ekf_parameters(path: Optional[str]) -> Tuple[EstimatorConfig, Dict[str, Any]
             if node in ('**', 'ekf_node') and isinstance(section, Mapping):
                 given.update(section.get('ros__parameters') or {})
     values: Dict[str, Any] = {}
-    for spec in ekf_node.SPECS:
+    for spec in SPECS:
         values[spec.name] = validate_value(spec, given.get(spec.name, spec.default))
-    return ekf_node.estimator_config(values), values
+    return estimator_config(values), values
 
 
 def build_parser() -> argparse.ArgumentParser:
