@@ -33,6 +33,12 @@ TOPICS = ['joint_states', 'imu/data', 'imu/data_raw', 'odom', 'odom/*', 'ground_
 #: its first message, the replay at the bag's first, while the robot stands.
 LIVE_TOLERANCE_M = 0.005
 LIVE_TOLERANCE_RAD = 0.005
+#: ``gyrodometry`` is the exception: it chooses the gyro or the encoders for each step by a
+#: threshold on the difference of their rates, and a wheel reading taken before its gyro
+#: packets (extrapolated rate) can flip that choice for a step; a flipped step is not
+#: undone. Seen once on a loaded machine: 6.4 mm after 0.85 m.
+GYRODOMETRY_TOLERANCE_M = 0.02
+GYRODOMETRY_TOLERANCE_RAD = 0.01
 GYRO_TIMEOUT_S = 10.0
 
 
@@ -91,10 +97,10 @@ def _check_against_live(figures):
         live = e['live']
         assert live is not None, f'no live odometry of {name} in the bag'
         mine = live['replayed']   # the replay at the stamp of the live node's last message
-        assert math.hypot(mine['x'] - live['x'], mine['y'] - live['y']) < LIVE_TOLERANCE_M, \
-            (name, e)
-        assert abs(math.remainder(mine['yaw'] - live['yaw'], 2 * math.pi)) < \
-            LIVE_TOLERANCE_RAD, (name, e)
+        tol_m, tol_rad = ((GYRODOMETRY_TOLERANCE_M, GYRODOMETRY_TOLERANCE_RAD)
+                          if name == 'gyrodometry' else (LIVE_TOLERANCE_M, LIVE_TOLERANCE_RAD))
+        assert math.hypot(mine['x'] - live['x'], mine['y'] - live['y']) < tol_m, (name, e)
+        assert abs(math.remainder(mine['yaw'] - live['yaw'], 2 * math.pi)) < tol_rad, (name, e)
         assert e['error_m'] is not None and e['error_m'] < 0.2   # ground truth was there
     assert abs(figures['estimators']['ekf']['x'] - 0.8) < 0.1
 
