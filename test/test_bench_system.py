@@ -10,7 +10,8 @@ import pytest
 @pytest.mark.timeout(150)
 def test_soak_command_runs_and_reports(domain_id):
     """A short soak drives at least one goal through the system and prints the table."""
-    result = run_to_exit('navkf_bench', ['soak', '--minutes', '0.1', '--goal-timeout', '60'],
+    result = run_to_exit('navkf_bench', ['soak', '--minutes', '0.1', '--goal-timeout', '60',
+                                         '--domain-id', str(domain_id)],
                          domain_id=domain_id, timeout=140)
     text = result.stdout + result.stderr
     assert 'goals reached' in text, text
@@ -22,7 +23,8 @@ def test_soak_command_runs_and_reports(domain_id):
 @pytest.mark.timeout(120)
 def test_latency_command_runs_and_reports(domain_id):
     """A short latency run matches odometry to gyro packets and prints p50/p99/max."""
-    result = run_to_exit('navkf_bench', ['latency', '--packets', '200', '--warmup', '1'],
+    result = run_to_exit('navkf_bench', ['latency', '--packets', '200', '--warmup', '1',
+                                         '--domain-id', str(domain_id)],
                          domain_id=domain_id, timeout=110)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text

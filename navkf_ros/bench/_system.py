@@ -8,6 +8,7 @@ thread. Everything is stopped and removed on exit.
 
 from __future__ import annotations
 
+import argparse
 import os
 import random
 import shutil
@@ -18,6 +19,13 @@ from navkf_ros.tools.launcher import (
     default_params_file, SYSTEM_NODES, SystemLauncher, write_params)
 from navkf_ros.tools.probe import BackgroundNode
 from rclpy.node import Node
+
+
+def add_domain_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--domain-id``: the ROS domain the benchmark's own system runs on."""
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS domain of the benchmark\'s nodes (default: a random one in '
+                             '150..229; tests pass one they have locked)')
 
 
 class FakeSystem:

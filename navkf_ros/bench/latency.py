@@ -31,7 +31,7 @@ import time
 from typing import List, NamedTuple, Tuple
 
 from nav_msgs.msg import Odometry
-from navkf_ros.bench._system import FakeSystem
+from navkf_ros.bench._system import add_domain_argument, FakeSystem
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Header
 
@@ -91,6 +91,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='gyro packets to measure (default 1500, at 100 Hz)')
     parser.add_argument('--warmup', type=float, default=2.0,
                         help='seconds to skip after the system is up (default 2)')
+    add_domain_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -122,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
                  'ekf_node': {'publish_comparison': False}}
     nodes = ('fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node')
     print(f'latency: bringing up {", ".join(nodes)}', file=sys.stderr, flush=True)
-    with FakeSystem(overrides, nodes=nodes) as system:
+    with FakeSystem(overrides, domain_id=args.domain_id, nodes=nodes) as system:
         node = system.node
         node.create_subscription(Header, '/fake_hardware/gyro_packet_times', on_packet, 1000)
         node.create_subscription(Imu, '/imu/data', on_imu, 1000)

@@ -21,7 +21,7 @@ from typing import Any, Dict, List, Optional
 import uuid
 
 from action_msgs.msg import GoalStatus
-from navkf_ros.bench._system import FakeSystem
+from navkf_ros.bench._system import add_domain_argument, FakeSystem
 from navkf_ros.tools.launcher import resident_memory_kib, SYSTEM_NODES
 from navkf_ros.tools.send_goal import goal_message, goal_outcome
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -47,6 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='seconds a goal may take before it counts as missed')
     parser.add_argument('--keep-logs', action='store_true',
                         help="keep the nodes' logs (the folder is printed at the start)")
+    add_domain_argument(parser)
 
 
 def goal_id_of(statuses: List[GoalStatus], sent_ns: int) -> Optional[str]:
@@ -85,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
           flush=True)
     reached = missed = 0
     faults_done: Dict[str, int] = dict.fromkeys(FAULTS, 0)
-    with FakeSystem(keep_logs=args.keep_logs) as system:
+    with FakeSystem(domain_id=args.domain_id, keep_logs=args.keep_logs) as system:
         if args.keep_logs:
             print(f"soak: the nodes' logs go to {system.launcher.log_dir}", file=sys.stderr,
                   flush=True)
