@@ -1,11 +1,19 @@
 """Fixtures shared by the tests: an isolated ROS domain and a probe context."""
 
 import os
+import signal
 
 import pytest
 
 # Every test process and every child it starts discovers peers on this machine only.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+# A test command started in the background by a non-interactive shell has SIGINT ignored,
+# and an ignored signal is inherited through exec: the bring-up scripts started by the
+# tests could then never see the Ctrl-C the tests send them (bash cannot trap a signal
+# ignored at its start). A handler, unlike SIG_IGN, is reset to the default at exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(autouse=True)

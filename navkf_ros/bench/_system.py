@@ -24,7 +24,7 @@ from rclpy.node import Node
 def add_domain_argument(parser: argparse.ArgumentParser) -> None:
     """Add ``--domain-id``: the ROS domain the benchmark's own system runs on."""
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS domain of the benchmark\'s nodes (default: a random one in '
+                        help="ROS domain of the benchmark's nodes (default: a random one in "
                              '150..229; tests pass one they have locked)')
 
 
