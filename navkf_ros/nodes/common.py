@@ -9,13 +9,24 @@ code 2, so a misconfigured node never starts half-working.
 
 Diagnostics: :class:`DiagnosticsPublisher` publishes diagnostic_msgs/DiagnosticArray on
 ``/diagnostics`` at a fixed period from status callbacks (diagnostic_updater is not
-available as a wheel, so this is the small subset the nodes need).
+available as a wheel, so this is the small subset the nodes need), with its conventions:
+status names ``"<node's full name>: <task>"``, ``hardware_id`` ``'none'`` for software.
+
+QoS (REP 2003): :func:`sensor_qos` for subscriptions to sensor data (best effort: both
+best-effort and reliable publishers reach them), :func:`default_qos` for publishers and
+other subscriptions; :data:`OVERRIDABLE` lets the parameters file override any
+endpoint's policies (``qos_overrides./<topic>.<publisher|subscription>.<policy>``).
+
+Shutdown: :func:`run_node` handles SIGINT and SIGTERM itself, so that a node's
+``close()`` (stop the motors, publish a last zero command) runs while the context is
+still up and its messages still go out.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import signal
 import sys
 from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
@@ -24,12 +35,17 @@ from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import EstimatorConfig
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import (
     InvalidParameterTypeException, InvalidParameterValueException,
     ParameterUninitializedException)
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy)
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.signals import SignalHandlerOptions
 
 #: the one source of the encoder defaults shared by the nodes (see encoder_specs)
 ENCODER_DEFAULTS = EstimatorConfig()
@@ -37,11 +53,35 @@ ENCODER_DEFAULTS = EstimatorConfig()
 EXIT_OK = 0
 EXIT_BAD_PARAMETER = 2
 EXIT_FATAL = 1
+#: longest time run_node's loop waits before it looks at a pending SIGINT/SIGTERM
+SPIN_PERIOD_S = 0.1
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 STALE = DiagnosticStatus.STALE
+
+#: diagnostic_updater's hardware_id of a node that drives no hardware
+NO_HARDWARE = 'none'
+
+#: the QoS policies the parameters file may override on every endpoint
+OVERRIDABLE = QoSOverridingOptions(
+    policy_kinds=(QoSPolicyKind.RELIABILITY, QoSPolicyKind.DURABILITY,
+                  QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH))
+
+
+def sensor_qos(depth: int = 50) -> QoSProfile:
+    """Return the sensor-data profile (best effort, volatile, keep last ``depth``)."""
+    return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=depth)
+
+
+def default_qos(depth: int = 10) -> QoSProfile:
+    """Return the system-default profile (reliable, volatile, keep last ``depth``)."""
+    return QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      history=HistoryPolicy.KEEP_LAST, depth=depth)
 
 
 class ParameterError(ValueError):
@@ -215,6 +255,18 @@ def pid_rate_spec() -> ParamSpec:
                      min_value=0.0, max_value=1000.0, exclusive_min=True)
 
 
+def cmd_vel_stamped_spec() -> ParamSpec:
+    """``cmd_vel_stamped``: the one declaration motor_bridge and quadratic_controller share."""
+    return ParamSpec('cmd_vel_stamped', False,
+                     "cmd_vel is geometry_msgs/TwistStamped (as Jazzy's diff_drive_controller "
+                     'takes it) instead of Twist')
+
+
+def steady_clock() -> Clock:
+    """Return a steady clock: device I/O timers run on it, so sim time cannot stall them."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
 def frame_specs() -> List[ParamSpec]:
     """Frame and joint names shared by the nodes (REP 105)."""
     return [
@@ -249,17 +301,19 @@ class DiagnosticsPublisher:
     Each task's callback returns ``(level, message, values)`` where ``level`` is one of
     :data:`OK`, :data:`WARN`, :data:`ERROR`, :data:`STALE` and ``values`` a mapping whose
     items become KeyValue pairs. Status names follow diagnostic_updater's
-    ``"<node name>: <task>"``.
+    ``"<node name>: <task>"``, the name being the node's full name (with its namespace,
+    without the leading slash) so that two namespaced robots' statuses differ.
     """
 
     node: Node
-    hardware_id: str = ''
+    hardware_id: str = NO_HARDWARE
     period_s: float = 1.0
     topic: str = '/diagnostics'
     _tasks: List[_Task] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         """Create the publisher and the timer."""
+        self._full_name = self.node.get_fully_qualified_name().lstrip('/')
         self._pub = self.node.create_publisher(DiagnosticArray, self.topic, 10)
         self._timer = self.node.create_timer(self.period_s, self.publish)
 
@@ -273,7 +327,7 @@ class DiagnosticsPublisher:
         msg.header.stamp = self.node.get_clock().now().to_msg()
         for task in self._tasks:
             status = DiagnosticStatus()
-            status.name = f'{self.node.get_name()}: {task.name}'
+            status.name = f'{self._full_name}: {task.name}'
             status.hardware_id = self.hardware_id
             try:
                 level, message, values = task.callback()
@@ -313,24 +367,35 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
     Run a node until shutdown; the body of every executable's ``main()``.
 
     The node may define ``close()``: it is called on every way out (Ctrl-C, SIGTERM,
-    an error) before the node is destroyed, which is where drivers stop motors and
-    close ports. A :class:`ParameterError` from the constructor ends the process with
-    exit code 2 and the message on stderr and in the log.
+    an error) before the node is destroyed and before the context shuts down, which is
+    where drivers stop motors and close ports and the controller publishes its stop.
+    A :class:`ParameterError` from the constructor ends the process with exit code 2
+    and the message on stderr and in the log.
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {'signal': None}
+
+    def _on_signal(signum: int, frame: Any) -> None:
+        stop['signal'] = signum
+
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Optional[Node] = None
     code = EXIT_OK
     try:
         node = node_factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # The wait returns at least every SPIN_PERIOD_S, so a signal is seen that soon.
+        while stop['signal'] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except ParameterError as exc:
         code = EXIT_BAD_PARAMETER
         _report_fatal(node, f'bad parameter: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
-        # A signal that shuts the context down while the executor builds its wait set
-        # surfaces as RCLError, not ExternalShutdownException: still a clean shutdown.
+        # A context shut down while the executor builds its wait set surfaces as
+        # RCLError, not ExternalShutdownException: still a clean shutdown.
         if rclpy.ok():
             raise
     finally:
@@ -340,6 +405,8 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
 
 

@@ -9,8 +9,14 @@ or ``imu/data_raw`` (``'rate'``: ``angular_velocity.z``), REP 103 signs.
 Outputs: ``odom`` (nav_msgs/Odometry in ``odom_frame``, child ``base_frame``, pose and
 twist covariances from the estimator) at every accepted wheel message, stamped with it;
 with ``publish_comparison`` every other estimator on ``odom/<mode>`` from the same
-inputs; the TF ``odom_frame -> base_frame`` when ``publish_tf`` is true and tf2_ros is
-importable (one log line when it is not); ``/diagnostics``.
+inputs; the TF ``odom_frame -> base_frame`` on ``/tf`` (tf2_msgs/TFMessage, the same
+stamp as ``odom``; no tf2_ros needed) when ``publish_tf`` is true and tf2_msgs is
+importable (one warning when it is not); ``/diagnostics``.
+
+QoS (REP 2003): ``joint_states`` and ``imu/*`` are subscribed with the sensor-data
+profile (best-effort and reliable publishers both reach it); publishers use the system
+default; every endpoint can be overridden from the parameters file
+(``qos_overrides./joint_states.subscription.reliability`` and so on).
 
 ``set_pose`` (geometry_msgs/PoseWithCovarianceStamped, frame ``odom_frame`` or empty)
 moves every estimate; ``~/reset`` (std_srvs/Trigger) starts every estimator over at the
@@ -36,11 +42,10 @@ from navkf_ros.core.estimators import Estimator, EstimatorError, ESTIMATORS, mak
 from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, OK, ParameterError, planar_odometry,
-    run_node, WARN)
+    declare_parameters, default_qos, DiagnosticsPublisher, ERROR, OK, OVERRIDABLE,
+    ParameterError, planar_odometry, run_node, sensor_qos, WARN)
 from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
@@ -129,17 +134,19 @@ class EkfNode(Node):
         self._gyro_was_in_use: Optional[bool] = None
         self._warned: Dict[str, bool] = {}
 
-        qos = QoSProfile(depth=50)
         self._odom_pubs = {m: self.create_publisher(
-            Odometry, 'odom' if m == self._mode else f'odom/{m}', qos) for m in modes}
-        self.create_subscription(JointState, 'joint_states', self._on_joints, qos)
+            Odometry, 'odom' if m == self._mode else f'odom/{m}', default_qos(50),
+            qos_overriding_options=OVERRIDABLE) for m in modes}
+        self.create_subscription(JointState, 'joint_states', self._on_joints, sensor_qos(),
+                                 qos_overriding_options=OVERRIDABLE)
         gyro_topic = 'imu/data' if p['gyro_input'] == 'angle' else 'imu/data_raw'
-        self.create_subscription(Imu, gyro_topic, self._on_imu, qos)
-        self.create_subscription(PoseWithCovarianceStamped, 'set_pose', self._on_set_pose, 10)
+        self.create_subscription(Imu, gyro_topic, self._on_imu, sensor_qos(),
+                                 qos_overriding_options=OVERRIDABLE)
+        self.create_subscription(PoseWithCovarianceStamped, 'set_pose', self._on_set_pose,
+                                 default_qos(), qos_overriding_options=OVERRIDABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._tf = self._make_tf_broadcaster() if p['publish_tf'] else None
-        self._diag = DiagnosticsPublisher(self, hardware_id='ekf_node',
-                                          period_s=p['diagnostics_period'])
+        self._diag = DiagnosticsPublisher(self, period_s=p['diagnostics_period'])
         self._diag.add('inputs', self._inputs_status)
         self._diag.add('estimator', self._estimator_status)
         self.get_logger().info(
@@ -152,15 +159,19 @@ class EkfNode(Node):
     # ------------------------------------------------------------------ setup
 
     def _make_tf_broadcaster(self) -> Any:
+        """Return a /tf publisher (what tf2_ros's broadcaster is), None without tf2_msgs."""
         try:
-            from tf2_ros import TransformBroadcaster
+            from tf2_msgs.msg import TFMessage
         except ImportError:
             self.get_logger().warning(
-                'tf2_ros is not importable: the odom -> base_link transform is NOT '
-                'broadcast (odom is still published); install tf2_ros or set '
+                'tf2_msgs is not importable: the odom -> base_link transform is NOT '
+                'broadcast (odom is still published); install tf2_msgs or set '
                 'publish_tf:=false to silence this')
             return None
-        return TransformBroadcaster(self)
+        self._tf_message = TFMessage
+        # tf2_ros's TransformBroadcaster QoS: reliable, volatile, keep last 100
+        return self.create_publisher(TFMessage, '/tf', default_qos(100),
+                                     qos_overriding_options=OVERRIDABLE)
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -360,7 +371,7 @@ class EkfNode(Node):
                 tf.transform.translation.x = pose.x
                 tf.transform.translation.y = pose.y
                 tf.transform.rotation = msg.pose.pose.orientation
-                self._tf.sendTransform(tf)
+                self._tf.publish(self._tf_message(transforms=[tf]))
 
     def _inputs_status(self) -> Tuple[bytes, str, Dict[str, Any]]:
         now = self._now_s()

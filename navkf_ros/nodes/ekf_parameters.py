@@ -132,7 +132,7 @@ CONFIG_PARAMETERS: List[ConfigParameter] = parse_config_table(CONFIG_TABLE)
 #: Every parameter of the node: the frames, the node's own, and the estimator table.
 SPECS: List[ParamSpec] = frame_specs() + [
     ParamSpec('mode', 'ekf', 'Estimator published on odom', choices=list(ESTIMATORS)),
-    ParamSpec('publish_tf', True, 'Broadcast odom_frame -> base_frame (needs tf2_ros)'),
+    ParamSpec('publish_tf', True, 'Broadcast odom_frame -> base_frame on /tf (needs tf2_msgs)'),
     ParamSpec('publish_comparison', False,
               'Also publish every other estimator on odom/<mode> from the same inputs'),
     ParamSpec('publish_on_gyro', True,

@@ -183,7 +183,7 @@ class FakeHardware(Node):
             self._packet_pub = self.create_publisher(Header, '~/gyro_packet_times', 100)
         self._packets_written = 0
         self.create_timer(1.0 / p['ground_truth_rate'], self._publish_ground_truth)
-        self._diag = DiagnosticsPublisher(self, hardware_id='fake_hardware')
+        self._diag = DiagnosticsPublisher(self)
         self._diag.add('devices', self._diag_status)
         self._running = True
         self._loop_error: Optional[str] = None

@@ -35,10 +35,9 @@ from navkf_ros.devices.cruizcore import (
 from navkf_ros.devices.cruizcore_host import CruizCoreHost, HostSample
 from navkf_ros.devices.serial_port import Backoff, PortFailed, PortUnavailable, SerialPort
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, non_empty, OK, ParamSpec, run_node,
-    WARN)
+    declare_parameters, default_qos, DiagnosticsPublisher, ERROR, non_empty, OK, OVERRIDABLE,
+    ParamSpec, run_node, steady_clock, WARN)
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
@@ -114,9 +113,11 @@ class GyroDriver(Node):
         self._raw_template = self._make_template(orientation=False)
         self._data_template = self._make_template(orientation=True)
 
-        qos = QoSProfile(depth=50)
-        self._pub_raw = self.create_publisher(Imu, 'imu/data_raw', qos)
-        self._pub_data = self.create_publisher(Imu, 'imu/data', qos)
+        # REP 2003: a driver publishes with the system default profile
+        self._pub_raw = self.create_publisher(Imu, 'imu/data_raw', default_qos(50),
+                                              qos_overriding_options=OVERRIDABLE)
+        self._pub_data = self.create_publisher(Imu, 'imu/data', default_qos(50),
+                                               qos_overriding_options=OVERRIDABLE)
         self._srv_reset = self.create_service(Trigger, '~/reset', self._on_reset)
 
         self._port = SerialPort(p['port'], p['baud'])
@@ -134,7 +135,8 @@ class GyroDriver(Node):
 
         self._diag = DiagnosticsPublisher(self, hardware_id=f'CruizCore R1001E on {p["port"]}')
         self._diag.add('gyro', self._diagnostics)
-        self._timer = self.create_timer(1.0 / p['read_rate'], self._tick)
+        # Serial reads on a steady clock: with use_sim_time and no /clock they must not stall.
+        self._timer = self.create_timer(1.0 / p['read_rate'], self._tick, clock=steady_clock())
         self._wake_stop = threading.Event()
         self._wake_served = threading.Event()
         self._wake_served.set()
@@ -173,7 +175,9 @@ class GyroDriver(Node):
         return msg
 
     def _publish(self, sample: HostSample) -> None:
-        stamp = Time(nanoseconds=sample.stamp_ns).to_msg()
+        # A sample is stamped a little before its arrival; under use_sim_time before the
+        # first /clock the ROS clock reads 0, and a stamp cannot go below it.
+        stamp = Time(nanoseconds=max(0, sample.stamp_ns)).to_msg()
         raw = Imu()
         raw.header.stamp = stamp
         raw.header.frame_id = self._raw_template.header.frame_id

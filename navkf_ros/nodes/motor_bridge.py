@@ -31,8 +31,9 @@ from navkf_ros.devices.motor_bridge_logic import (
 from navkf_ros.devices.serial_port import PortFailed, PortUnavailable, SerialPort
 from navkf_ros.devices.wheel_encoders import WheelState
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs,
-    non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, run_node, WARN)
+    cmd_vel_stamped_spec, declare_parameters, default_qos, DiagnosticsPublisher, encoder_specs,
+    ERROR, frame_specs, geometry_specs, non_empty, OK, OVERRIDABLE, ParameterError, ParamSpec,
+    pid_rate_spec, run_node, steady_clock, WARN)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -82,8 +83,7 @@ def parameter_specs():
                   'A stopped silent board still not answering after this long is lost: '
                   'the port is closed and reopened', 's',
                   min_value=0.0, max_value=60.0, exclusive_min=True),
-        ParamSpec('cmd_vel_stamped', False,
-                  'cmd_vel is geometry_msgs/TwistStamped instead of Twist'),
+        cmd_vel_stamped_spec(),
     ]
 
 
@@ -114,18 +114,21 @@ class MotorBridge(Node):
         #: throttle key -> when a line of it was last logged [s, monotonic]
         self._throttled: Dict[str, float] = {}
 
-        self._js_pub = self.create_publisher(JointState, 'joint_states', 10)
+        qos = {'qos_profile': default_qos(), 'qos_overriding_options': OVERRIDABLE}
+        self._js_pub = self.create_publisher(JointState, 'joint_states', **qos)
         self.create_subscription(Float64MultiArray, 'wheel_commands', self._on_wheel_command,
-                                 10)
+                                 **qos)
         if p['cmd_vel_stamped']:
             self.create_subscription(TwistStamped, 'cmd_vel',
-                                     lambda m: self._on_twist(m.twist), 10)
+                                     lambda m: self._on_twist(m.twist), **qos)
         else:
-            self.create_subscription(Twist, 'cmd_vel', self._on_twist, 10)
+            self.create_subscription(Twist, 'cmd_vel', self._on_twist, **qos)
         self._diagnostics = DiagnosticsPublisher(self, hardware_id=p['port'])
         self._diagnostics.add('motor board', self._diagnose)
-        self.create_timer(IO_PERIOD_S, self._io_step)
-        self.create_timer(1.0 / p['poll_rate'], self._control_step)
+        # Serial I/O on a steady clock: with use_sim_time and no /clock it must not stall.
+        steady = steady_clock()
+        self.create_timer(IO_PERIOD_S, self._io_step, clock=steady)
+        self.create_timer(1.0 / p['poll_rate'], self._control_step, clock=steady)
         self.get_logger().info(
             f"motor_bridge: {p['port']} at {p['baud']} baud, ticks_per_rev "
             f"{p['ticks_per_rev']}, pid_rate {p['pid_rate']} Hz, poll_rate "
