@@ -97,5 +97,7 @@ quadratic_controller:
     odom_timeout: 0.5            # [s] odometry older than this -> zero wheel commands
     allow_reverse: false         # drive a goal path backwards when that needs less turning
     publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
+    cmd_vel_stamped: false       # cmd_vel as TwistStamped (Jazzy's diff_drive_controller)
+    navigate_to_pose_action: navigate_to_pose  # nav2_msgs NavigateToPose server ('': none)
     min_linear_speed: 0.01       # [m/s] speed floor near the goal (>= 1 encoder count per PID frame)
     min_angular_speed: 0.05      # [rad/s] yaw-rate floor of the final turn

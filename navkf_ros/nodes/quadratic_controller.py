@@ -14,45 +14,60 @@ of the paper's 3.1, with a velocity profile, goal tolerances and a final rotate-
   is the goal heading (a zero quaternion there: arrive along the last segment).
 * ``odom`` (nav_msgs/Odometry): the pose the controller tracks with.
 * publishes ``wheel_commands`` (std_msgs/Float64MultiArray [left, right] rad/s) at
-  ``control_rate`` while a goal is active, ``cmd_vel`` (geometry_msgs/Twist) alongside when
-  ``publish_cmd_vel``; zeros when the odometry is older than ``odom_timeout``, and for a
-  few periods after a goal ended (reached, cancelled, aborted); nothing while idle, so
-  teleoperation through ``cmd_vel`` is not fought. While the odometry is stale the goal
-  is held (not aborted): it resumes from rest when odometry returns, and the outage does
-  not count against its time budget.
+  ``control_rate`` while a goal is active, ``cmd_vel`` alongside when
+  ``publish_cmd_vel`` (geometry_msgs/Twist, or TwistStamped when ``cmd_vel_stamped``, as
+  Jazzy's diff_drive_controller takes it); zeros when the odometry is older than
+  ``odom_timeout``, and for a few periods after a goal ended (reached, cancelled,
+  aborted); nothing while idle, so teleoperation through ``cmd_vel`` is not fought.
+  While the odometry is stale the goal is held (not aborted): it resumes from rest when
+  odometry returns, and the outage does not count against its time budget.
 * ``~/reference_path`` (nav_msgs/Path, latched), ``~/goal_status`` (action_msgs/GoalStatus,
   latched; each goal has a UUID in goal_info), ``/diagnostics``.
 * service ``~/cancel`` (std_srvs/Trigger).
+* action ``navigate_to_pose`` (nav2_msgs/action/NavigateToPose, name
+  ``navigate_to_pose_action``) when nav2_msgs imports:
+  :class:`navkf_ros.nodes.controller_goals.NavigateToPoseServer`.
+
+QoS (REP 2003): ``odom`` is subscribed with the sensor-data profile (best-effort and
+reliable publishers both reach it), the other endpoints use the system default; every
+endpoint can be overridden from the parameters file (``qos_overrides./odom.subscription.
+reliability`` and so on). On SIGINT or SIGTERM the node publishes a zero command (and waits,
+briefly, for it to be acknowledged) before the context shuts down.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Optional, Tuple
-import uuid
+from typing import Any, Dict, Optional, Tuple
 
-from action_msgs.msg import GoalInfo, GoalStatus
-from geometry_msgs.msg import PoseStamped, Twist
+from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from navkf_ros.core.controller import (
     MotionLimits, PathTracker, TrackerConfig, TrackerStatus)
 from navkf_ros.core.controller.path import PathError
 from navkf_ros.core.controller.tracker import LAWS
-from navkf_ros.core.kinematics import inverse_kinematics, Pose2D, yaw_from_quaternion
+from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
 from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, frame_specs, geometry_specs, OK,
-    ParameterError, ParamSpec, run_node, WARN)
+    cmd_vel_stamped_spec, declare_parameters, default_qos, DiagnosticsPublisher, frame_specs,
+    geometry_specs, OK, OVERRIDABLE, ParameterError, ParamSpec, run_node, sensor_qos, WARN)
+from navkf_ros.nodes.controller_goals import (
+    ControllerGoal, finish, GoalRejected, NavigateToPoseServer, planar,
+    pose_from_msg, quaternion_yaw)
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from rclpy.time import Time
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from unique_identifier_msgs.msg import UUID
 
 # Zero commands sent after a goal ends, so that a lost message does not leave the wheels
 # turning until the motor bridge's own command timeout.
 STOP_REPEATS = 5
 REFERENCE_PATH_SPACING_M = 0.05
+#: how long close() waits for the subscribers to acknowledge the stop command
+STOP_ACK_TIMEOUT_S = 0.5
 
 #: the one source of the controller's defaults (the bench's closed loop uses them too)
 _DEFAULTS = TrackerConfig()
@@ -122,7 +137,12 @@ SPECS += [
               min_value=0.0, max_value=10.0, exclusive_min=True),
     ParamSpec('allow_reverse', _default('allow_reverse'),
               'Drive goal paths backwards when that needs less turning'),
-    ParamSpec('publish_cmd_vel', False, 'Also publish the command as cmd_vel (Twist)'),
+    ParamSpec('publish_cmd_vel', False,
+              'Also publish the command on cmd_vel (Twist, or TwistStamped: cmd_vel_stamped)'),
+    cmd_vel_stamped_spec(),
+    ParamSpec('navigate_to_pose_action', 'navigate_to_pose',
+              'Name of the nav2_msgs/action/NavigateToPose server (relative, as '
+              "bt_navigator's); empty: no action server"),
     ParamSpec('law', _default('law'), 'Steering law (pure_pursuit: the baseline)',
               choices=sorted(LAWS)),
     ParamSpec('min_linear_speed', _default('min_linear_speed'),
@@ -142,50 +162,6 @@ _STATUS_CODES = {
 }
 
 
-class GoalRejected(ValueError):
-    """A goal message the controller will not execute (the reason is the message)."""
-
-
-def _goal_yaw(x: float, y: float, z: float, w: float) -> float:
-    """Yaw of a goal's quaternion; a bad quaternion rejects the goal."""
-    try:
-        return yaw_from_quaternion(x, y, z, w)
-    except ValueError as exc:
-        raise GoalRejected(str(exc)) from exc
-
-
-def _pose_from_msg(pose: Any) -> Pose2D:
-    p = pose.position
-    if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
-        raise GoalRejected('position is not finite')
-    o = pose.orientation
-    return Pose2D(p.x, p.y, _goal_yaw(o.x, o.y, o.z, o.w))
-
-
-def _planar(pose: Pose2D, tx: float, ty: float, yaw: float) -> Pose2D:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return Pose2D(tx + c * pose.x - s * pose.y, ty + s * pose.x + c * pose.y, pose.yaw + yaw)
-
-
-class _Goal:
-    """The goal being executed (or waiting for odometry), with its id."""
-
-    def __init__(self, stamp: Any, pose: Optional[Pose2D] = None,
-                 waypoints: Optional[List[Tuple[float, float]]] = None,
-                 goal_yaw: Optional[float] = None) -> None:
-        self.info = GoalInfo()
-        self.info.goal_id = UUID(uuid=list(uuid.uuid4().bytes))
-        self.info.stamp = stamp
-        self.pose = pose
-        self.waypoints = waypoints
-        self.goal_yaw = goal_yaw
-        self.started = False
-
-    @property
-    def id_text(self) -> str:
-        return str(uuid.UUID(bytes=bytes(self.info.goal_id.uuid)))
-
-
 class QuadraticController(Node):
     """The quadratic_controller node (see the module docstring)."""
 
@@ -199,7 +175,7 @@ class QuadraticController(Node):
             raise ParameterError(str(exc)) from exc
         self._tracker = PathTracker(config)
         self._odom_frame = p['odom_frame']
-        self._goal: Optional[_Goal] = None
+        self._goal: Optional[ControllerGoal] = None
         self._odom: Optional[Tuple[Pose2D, Tuple[float, float]]] = None
         self._odom_rx_ns: Optional[int] = None
         self._odom_timeout_ns = int(p['odom_timeout'] * 1e9)
@@ -210,26 +186,35 @@ class QuadraticController(Node):
 
         latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._wheel_pub = self.create_publisher(Float64MultiArray, 'wheel_commands', 10)
-        self._cmd_vel_pub = self.create_publisher(Twist, 'cmd_vel', 10) \
+        qos = {'qos_profile': default_qos(), 'qos_overriding_options': OVERRIDABLE}
+        self._wheel_pub = self.create_publisher(Float64MultiArray, 'wheel_commands', **qos)
+        self._cmd_vel_type = TwistStamped if p['cmd_vel_stamped'] else Twist
+        self._cmd_vel_pub = self.create_publisher(self._cmd_vel_type, 'cmd_vel', **qos) \
             if p['publish_cmd_vel'] else None
-        self._path_pub = self.create_publisher(Path, '~/reference_path', latched)
-        self._status_pub = self.create_publisher(GoalStatus, '~/goal_status', latched)
-        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
-        self.create_subscription(Path, 'plan', self._on_plan, 10)
-        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self._path_pub = self.create_publisher(Path, '~/reference_path', latched,
+                                               qos_overriding_options=OVERRIDABLE)
+        self._status_pub = self.create_publisher(GoalStatus, '~/goal_status', latched,
+                                                 qos_overriding_options=OVERRIDABLE)
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, **qos)
+        self.create_subscription(Path, 'plan', self._on_plan, **qos)
+        self.create_subscription(Odometry, 'odom', self._on_odom, sensor_qos(),
+                                 qos_overriding_options=OVERRIDABLE)
         self.create_service(Trigger, '~/cancel', self._on_cancel)
+        self._nav_server = NavigateToPoseServer.create(
+            self, p['navigate_to_pose_action'], self._start_action_goal) \
+            if p['navigate_to_pose_action'] else None
         self.create_timer(1.0 / p['control_rate'], self._control)
-        self._diag = DiagnosticsPublisher(self, hardware_id='quadratic_controller')
+        self._diag = DiagnosticsPublisher(self)
         self._diag.add('controller', self._diag_status)
 
         self._tf_buffer = None
         try:
             import tf2_ros
         except ImportError:
-            self.get_logger().info(
-                f"tf2_ros is not importable: goals must be in '{self._odom_frame}' "
-                '(or have an empty frame_id); others are rejected')
+            self.get_logger().warning(
+                'tf2_ros is not importable: goals (goal_pose, plan) must be in '
+                f"'{self._odom_frame}' or have an empty frame_id; goals in any other frame "
+                "(such as 'map') are rejected, as they cannot be transformed")
         else:
             self._tf_buffer = tf2_ros.Buffer()
             self._tf_listener = tf2_ros.TransformListener(self._tf_buffer, self)
@@ -238,7 +223,19 @@ class QuadraticController(Node):
             f"{p['max_linear_speed']:g} m/s, w <= {p['max_angular_speed']:g} rad/s, "
             f"tolerances {p['xy_goal_tolerance']:g} m / {p['yaw_goal_tolerance']:g} rad")
 
-    # --- inputs ------------------------------------------------------------------------
+    def _start_action_goal(self, handle: Any) -> ControllerGoal:
+        """Accept a NavigateToPose goal as the current goal (raises GoalRejected)."""
+        msg = handle.request.pose
+        pose = self._to_odom(msg.header.frame_id, pose_from_msg(msg.pose))
+        goal = ControllerGoal(self.get_clock().now().to_msg(), pose=pose)
+        goal.info.goal_id = handle.goal_id
+        goal.action = handle
+        goal.done = Future()
+        self._accept(goal)
+        self.get_logger().info(
+            f'NavigateToPose goal {goal.id_text}: ({pose.x:.3f}, {pose.y:.3f}, '
+            f'{math.degrees(pose.yaw):.1f} deg) in {self._odom_frame}')
+        return goal
 
     def _to_odom(self, frame_id: str, pose: Pose2D) -> Pose2D:
         if frame_id in ('', self._odom_frame):
@@ -253,15 +250,15 @@ class QuadraticController(Node):
             raise GoalRejected(
                 f"no transform from '{frame_id}' to '{self._odom_frame}': {exc}") from exc
         t, q = tf.transform.translation, tf.transform.rotation
-        return _planar(pose, t.x, t.y, _goal_yaw(q.x, q.y, q.z, q.w))
+        return planar(pose, t.x, t.y, quaternion_yaw(q.x, q.y, q.z, q.w))
 
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
-            pose = self._to_odom(msg.header.frame_id, _pose_from_msg(msg.pose))
+            pose = self._to_odom(msg.header.frame_id, pose_from_msg(msg.pose))
         except GoalRejected as exc:
             self.get_logger().warning(f'goal_pose rejected: {exc}')
             return
-        self._accept(_Goal(self.get_clock().now().to_msg(), pose=pose))
+        self._accept(ControllerGoal(self.get_clock().now().to_msg(), pose=pose))
         self.get_logger().info(
             f'goal {self._goal.id_text}: ({pose.x:.3f}, {pose.y:.3f}, '
             f'{math.degrees(pose.yaw):.1f} deg) in {self._odom_frame}')
@@ -283,22 +280,22 @@ class QuadraticController(Node):
             if not all(math.isfinite(v) for v in (o.x, o.y, o.z, o.w)):
                 raise GoalRejected('the last orientation is not finite')
             if math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) > 1e-6:
-                goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, _goal_yaw(
+                goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, quaternion_yaw(
                     o.x, o.y, o.z, o.w))).yaw
         except GoalRejected as exc:
             self.get_logger().warning(f'plan rejected: {exc}')
             return
         if len(points) == 1:
-            self._accept(_Goal(self.get_clock().now().to_msg(), pose=Pose2D(
+            self._accept(ControllerGoal(self.get_clock().now().to_msg(), pose=Pose2D(
                 points[0][0], points[0][1], goal_yaw if goal_yaw is not None else 0.0)))
         else:
-            self._accept(_Goal(self.get_clock().now().to_msg(), waypoints=points,
-                               goal_yaw=goal_yaw))
+            self._accept(ControllerGoal(self.get_clock().now().to_msg(), waypoints=points,
+                                        goal_yaw=goal_yaw))
         self.get_logger().info(f'plan {self._goal.id_text}: {len(points)} waypoints')
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
-            pose = _pose_from_msg(msg.pose.pose)
+            pose = pose_from_msg(msg.pose.pose)
         except GoalRejected as exc:
             self.get_logger().warning(f'odom ignored: {exc}', throttle_duration_sec=5.0)
             return
@@ -329,15 +326,18 @@ class QuadraticController(Node):
 
     # --- goals -------------------------------------------------------------------------
 
-    def _accept(self, goal: _Goal) -> None:
-        if self._goal is not None:
-            self._publish_status(self._goal, GoalStatus.STATUS_CANCELED)
-            self.get_logger().info(f'goal {self._goal.id_text} replaced')
+    def _accept(self, goal: ControllerGoal) -> None:
+        old = self._goal
+        if old is not None:
+            self._publish_status(old, GoalStatus.STATUS_CANCELED)
+            self.get_logger().info(f'goal {old.id_text} replaced')
+            finish(old, GoalStatus.STATUS_ABORTED, f'preempted by goal {goal.id_text}')
+        goal.start_ns = self.get_clock().now().nanoseconds
         self._goal = goal
         self._stop_repeats = 0
         self._publish_status(goal, GoalStatus.STATUS_EXECUTING)
 
-    def _start(self, goal: _Goal, pose: Pose2D, t_s: float) -> bool:
+    def _start(self, goal: ControllerGoal, pose: Pose2D, t_s: float) -> bool:
         try:
             if goal.pose is not None:
                 path = self._tracker.set_goal(goal.pose, pose, t_s)
@@ -360,6 +360,7 @@ class QuadraticController(Node):
         if goal is not None:
             self._publish_status(goal, code)
             self.get_logger().info(f'goal {goal.id_text}: {reason}')
+            finish(goal, code, reason)
         self._stop_repeats = STOP_REPEATS
         self._send(0.0, 0.0)
 
@@ -377,6 +378,10 @@ class QuadraticController(Node):
                 self._send(0.0, 0.0)
             return
         now_ns = self.get_clock().now().nanoseconds
+        if goal.action is not None and goal.action.is_cancel_requested:
+            self._tracker.cancel()
+            self._end(GoalStatus.STATUS_CANCELED, 'canceled by the action client')
+            return
         if not self._odom_fresh(now_ns):
             if not self._stale:
                 self._stale = True
@@ -408,6 +413,13 @@ class QuadraticController(Node):
         if path is not self._published_path:
             self._publish_path(path)    # re-planned
         self._send(v, w)
+        if goal.action is not None and self._nav_server is not None:
+            debug = self._tracker.debug
+            remaining = debug.remaining_m if debug is not None else math.hypot(
+                goal.pose.x - pose.x, goal.pose.y - pose.y)
+            self._nav_server.feedback(goal, pose, self._odom_frame, remaining,
+                                      remaining / self._params['max_linear_speed'],
+                                      self._tracker.replans)
 
     # --- outputs -----------------------------------------------------------------------
 
@@ -416,12 +428,17 @@ class QuadraticController(Node):
                                          self._params['wheel_separation'])
         self._wheel_pub.publish(Float64MultiArray(data=[left, right]))
         if self._cmd_vel_pub is not None:
-            msg = Twist()
-            msg.linear.x = v
-            msg.angular.z = w
+            msg = self._cmd_vel_type()
+            twist = msg
+            if isinstance(msg, TwistStamped):
+                msg.header.stamp = self.get_clock().now().to_msg()
+                msg.header.frame_id = self._params['base_frame']
+                twist = msg.twist
+            twist.linear.x = v
+            twist.angular.z = w
             self._cmd_vel_pub.publish(msg)
 
-    def _publish_status(self, goal: _Goal, code: int) -> None:
+    def _publish_status(self, goal: ControllerGoal, code: int) -> None:
         self._status_pub.publish(GoalStatus(goal_info=goal.info, status=code))
 
     def _publish_path(self, path: Any) -> None:
@@ -457,11 +474,15 @@ class QuadraticController(Node):
         return OK, 'executing' if self._goal is not None else 'idle', values
 
     def close(self) -> None:
-        """Stop the wheels on the way out."""
-        try:
-            self._send(0.0, 0.0)
-        except Exception:  # noqa: B902 - the context may already be shutting down
-            pass
+        """Stop the wheels on the way out (run_node calls it before the context goes)."""
+        if not self.context.ok():
+            self.get_logger().warning('context already shut down: no stop command sent')
+            return
+        self._send(0.0, 0.0)
+        wait = Duration(seconds=STOP_ACK_TIMEOUT_S)
+        for pub in (self._wheel_pub, self._cmd_vel_pub):
+            if pub is not None and not pub.wait_for_all_acked(wait):
+                self.get_logger().warning(f'stop on {pub.topic_name} not acknowledged')
 
 
 def main(args=None) -> int:
