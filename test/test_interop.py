@@ -384,3 +384,27 @@ def test_package_xml_declares_every_import():
     used = {ROSDEP_KEYS.get(m, m) for m in imported_packages(os.path.join(repo, 'navkf_ros'))}
     assert 'tf2_msgs' in used and 'rcl_interfaces' in used
     assert not used - declared, f'package.xml does not declare {sorted(used - declared)}'
+
+
+@pytest.mark.timeout(60)
+def test_qos_overridden_from_the_params_file(ros, domain_id, scratch):
+    """qos_overrides in the params file change a subscription's and a publisher's QoS."""
+    import yaml
+    path = os.path.join(scratch, 'qos.yaml')
+    with open(path, 'w') as fh:
+        yaml.safe_dump({'ekf_node': {'ros__parameters': {'qos_overrides': {
+            '/joint_states': {'subscription': {'reliability': 'reliable', 'depth': 7}},
+            '/odom': {'publisher': {'reliability': 'best_effort'}}}}}}, fh)
+    node = NodeProcess('ekf_node', ros_args(EKF, params_file=path), domain_id)
+    try:
+        assert wait_until(lambda: ros.node.get_subscriptions_info_by_topic('/joint_states')
+                          and ros.node.get_publishers_info_by_topic('/odom'), 20.0), \
+            node.output()
+        sub = ros.node.get_subscriptions_info_by_topic('/joint_states')[0].qos_profile
+        assert sub.reliability == ReliabilityPolicy.RELIABLE   # (depth is not discovered)
+        pub = ros.node.get_publishers_info_by_topic('/odom')[0].qos_profile
+        assert pub.reliability == ReliabilityPolicy.BEST_EFFORT
+        imu = ros.node.get_subscriptions_info_by_topic('/imu/data')[0].qos_profile
+        assert imu.reliability == ReliabilityPolicy.BEST_EFFORT   # not overridden
+    finally:
+        node.stop()
