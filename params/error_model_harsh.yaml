@@ -16,3 +16,4 @@ estimator:                       # what the filters are told about this gyro (it
   gyro_arw_rad_per_sqrt_s: 0.00017453292519943296  # 0.1 deg/s per 100 Hz sample
   gyro_scale_std: 0.02                             # "scale factor within 2 %"
   gyro_bias_walk_rad_s_per_sqrt_s: 7.27220521664304e-06  # 3 x 30 deg/h per sqrt(h)
+  gyro_bias_std_rad_s: 8.726646259971648e-03    # turn-on bias within 0.5 deg/s

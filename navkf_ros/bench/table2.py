@@ -350,12 +350,14 @@ def calibrate(model: ErrorModel, config: EstimatorConfig, seed: int = 1
     Run the spin test; return what the filters are then told, and the test.
 
     The configuration's ``wheelbase_scale_std`` becomes ``SPIN_WHEELBASE_STD`` unless
-    the error model's ``estimator:`` section sets it; pass the test's ``separation_m`` to
-    :func:`run_benchmark` or :func:`simulate_run`.
+    the error model's ``estimator:`` section sets it, and so does ``ekf_turn_slip_std``
+    (the spin test showed how this base reads its turns); pass the test's
+    ``separation_m`` to :func:`run_benchmark` or :func:`simulate_run`.
     """
     spin = spin_test(model, seed)
-    if 'wheelbase_scale_std' not in dict(model.estimator):
-        config = replace(config, wheelbase_scale_std=SPIN_WHEELBASE_STD)
+    for name in ('wheelbase_scale_std', 'ekf_turn_slip_std'):
+        if name not in dict(model.estimator):
+            config = replace(config, **{name: SPIN_WHEELBASE_STD})
     return config, spin
 
 

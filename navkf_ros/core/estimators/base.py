@@ -123,6 +123,14 @@ class EstimatorConfig:
         ``a_max`` and ``W_max`` of the paper's process noise matrix G (eq. 9).
     kf_heading_noise_rad
         Standard deviation of the paper's measurement (encoder minus gyro heading).
+    ekf_turn_slip_std
+        What slip can do to the encoders' heading in a turn, as a fraction of the turn
+        (standard deviation) beyond what the wheelbase state explains: a skid-steer or
+        slipping base reads every turn by its own, yaw-rate dependent factor. Added to
+        the noise of every comparison that contains a turn.
+    ekf_max_jump_m
+        Largest position change one EKF update applies at once [m]; the rest of a larger
+        correction is spread over the following wheel steps, at most this much each.
 
     """
 
@@ -137,7 +145,7 @@ class EstimatorConfig:
     wheel_diameter_ratio_std: float = 0.005
     wheelbase_scale_std: float = 0.02
     gyro_arw_rad_per_sqrt_s: float = 8.727e-5     # 0.05 deg/s per 100 Hz sample
-    gyro_bias_std_rad_s: float = 8.727e-3         # 0.5 deg/s
+    gyro_bias_std_rad_s: float = 1.454e-4         # 30 deg/h: 3 x the data sheet's drift
     gyro_bias_walk_rad_s_per_sqrt_s: float = 2.424e-6   # 3 x 10 deg/h per sqrt(h)
     gyro_scale_std: float = 0.005
     gyro_angle_lsb_rad: float = 0.01 * _DEG
@@ -150,6 +158,8 @@ class EstimatorConfig:
     kf_max_accel_m_s2: float = 0.5
     kf_max_yaw_rate_rad_s: float = 2.0
     kf_heading_noise_rad: float = 8.727e-3        # 0.5 deg
+    ekf_turn_slip_std: float = 0.3
+    ekf_max_jump_m: float = 0.01
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the bad one."""
@@ -166,7 +176,7 @@ class EstimatorConfig:
             positive = f.name in ('wheel_radius_m', 'wheel_separation_m', 'ticks_per_rev',
                                   'gyro_timeout_s', 'gate_chi2', 'kf_heading_noise_rad',
                                   'ekf_window_s', 'ekf_max_window_s',
-                                  'wheel_speed_limit_rad_s')
+                                  'wheel_speed_limit_rad_s', 'ekf_max_jump_m')
             if positive and value <= 0.0:
                 raise ValueError(f'{f.name} must be > 0, got {value!r}')
             if value < 0.0:

@@ -141,7 +141,10 @@ class ExtendedKalmanFilter(Estimator):
         self._zupt_updates = 0
         self._updates = 0
         self._nis = 0.0
+        self._spread_updates = 0
         self._step_turned = False
+        # Position correction still to apply (see ekf_max_jump_m).
+        self._pending_xy = (0.0, 0.0)
         self._new_window()
 
     def _new_window(self) -> None:
@@ -160,6 +163,7 @@ class ExtendedKalmanFilter(Estimator):
 
     def _set_pose(self, pose: Pose2D, cov: Matrix) -> None:
         self._x[X], self._x[Y], self._x[T] = pose
+        self._pending_xy = (0.0, 0.0)
         # The new pose is independent of what was learned about the sensors.
         self._P[:3, :] = 0.0
         self._P[:, :3] = 0.0
@@ -279,6 +283,8 @@ class ExtendedKalmanFilter(Estimator):
         p_new[B, B] += cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * dt
         self._x = x_new
         self._P = p_new
+        if self._pending_xy != (0.0, 0.0):
+            self._apply_position(*self._pending_xy)
 
         self._win_zupt = zupt
         self._win_steps += 1
@@ -319,6 +325,8 @@ class ExtendedKalmanFilter(Estimator):
             tick_m = self._r * cfg.tick_rad
             r_var = self._win_slip + 8.0 * tick_m * tick_m / 12.0 * inv_l * inv_l
             a_lin = self._win_turn
+            # What slip or a skid-steer base can do to the encoders' reading of a turn.
+            r_var += (cfg.ekf_turn_slip_std * a_lin) ** 2
         if cfg.gyro_input == 'angle':
             r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
         h = np.zeros(N)
@@ -335,7 +343,15 @@ class ExtendedKalmanFilter(Estimator):
             self._gated += 1
         else:
             k = ph / s_var
-            self._x = [xi + ki * innovation for xi, ki in zip(x, k.tolist())]
+            if self._win_zupt:
+                # A stop tells the rates and the bias, not where the robot stands.
+                k[X] = 0.0
+                k[Y] = 0.0
+            dx = [ki * innovation for ki in k.tolist()]
+            pending = (self._pending_xy[0] + dx[X], self._pending_xy[1] + dx[Y])
+            dx[X] = dx[Y] = 0.0
+            self._x = [xi + di for xi, di in zip(x, dx)]
+            self._apply_position(*pending)
             # Joseph form (I - K H) P (I - K H)^T + K R K^T: stays symmetric positive
             # semi-definite under rounding, which the short form P - K H P does not
             # guarantee once the calibration variances are tiny after a long run.
@@ -346,6 +362,17 @@ class ExtendedKalmanFilter(Estimator):
                 self._zupt_updates += 1
         self._new_window()
 
+    def _apply_position(self, dx: float, dy: float) -> None:
+        """Move the position by (dx, dy), at most ``ekf_max_jump_m`` now; keep the rest."""
+        size = math.hypot(dx, dy)
+        limit = self.config.ekf_max_jump_m
+        scale = 1.0 if size <= limit else limit / size
+        self._x[X] += scale * dx
+        self._x[Y] += scale * dy
+        self._pending_xy = ((1.0 - scale) * dx, (1.0 - scale) * dy)
+        if scale < 1.0:
+            self._spread_updates += 1
+
     def _extra_stats(self) -> Dict[str, Any]:
         x = self._x
         p = self._P
@@ -354,6 +381,7 @@ class ExtendedKalmanFilter(Estimator):
             'gated': self._gated,
             'zupt_updates': self._zupt_updates,
             'last_nis': self._nis,
+            'spread_updates': self._spread_updates,
             'gyro_bias_rad_s': x[B],
             'gyro_bias_std_rad_s': math.sqrt(max(float(p[B, B]), 0.0)),
             'gyro_scale': 1.0 + x[S],

@@ -1,0 +1,262 @@
+"""
+Every estimator through the cases real robots and real logs bring, and the EKF's honesty.
+
+For each case of :mod:`navkf_ros.sim_robustness_scenarios` (a log that starts while
+driving, a skid-steer base, a slip in the first second, other rates and a late IMU,
+messages out of stamp order, a long stop, wheel-count spikes), ``--seeds`` robots of the
+family (errors drawn from the priors the filters are told) drive the same course; every
+estimator gets the same messages, in ``--orders`` arrival orders, fused in stamp order
+through the core's reorder buffer (``--feed stamp``, as ``ekf_node`` does) or as they
+arrive (``--feed arrival``: what a node without the buffer does).
+
+Printed per case: mean final position error [cm] and heading error [deg] of every
+estimator, the largest single-update pose jump of the EKF (the change of its pose
+between consecutive outputs minus the true motion between them) and the spread of its
+end point across the arrival orders (largest distance between two, in % of the distance
+driven); then the targets checked: EKF position error at most 1.1 x the best of
+``gyro``, ``gyrodometry`` and ``kf``, no jump above 5 cm, spread under 0.5 %.
+
+Then the normalised estimation error squared (NEES) of the EKF's final x, y, yaw (each
+alone and the three together) over ``--nees-runs`` nominal runs, with its two-sided 95 %
+band (chi-square, Wilson-Hilferty): inside the band, ``odom``'s covariance says what
+its error is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing
+import sys
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from navkf_ros.core.estimators import ESTIMATORS, EstimatorConfig, make_estimator
+from navkf_ros.core.kinematics import angle_diff
+from navkf_ros.sim_robustness_feed import arrival_order, feed, FEEDS, Output, simulate_world
+from navkf_ros.sim_robustness_scenarios import SCENARIOS, SCENARIOS_BY_KEY
+
+BASELINES = ('gyro', 'gyrodometry', 'kf')
+RATIO_TARGET = 1.1
+JUMP_TARGET_M = 0.05
+SPREAD_TARGET = 0.005
+#: Arrival jitter of the orders after the first (inside the reorder buffer's delay).
+ORDER_JITTER_S = 0.03
+_NEES_LABELS = ('x', 'y', 'yaw', 'x, y, yaw')
+
+
+def max_jump_m(outputs: Sequence[Output], truth: Mapping[float, Any]) -> float:
+    """Largest ``|estimated - true|`` position change between consecutive outputs [m]."""
+    worst = 0.0
+    prev: Optional[Output] = None
+    for out in outputs:
+        if prev is not None:
+            q0, q1 = truth[prev.t_s], truth[out.t_s]
+            dx = (out.pose.x - prev.pose.x) - (q1.x - q0.x)
+            dy = (out.pose.y - prev.pose.y) - (q1.y - q0.y)
+            worst = max(worst, math.hypot(dx, dy))
+        prev = out
+    return worst
+
+
+def run_case(key: str, seed: int, orders: int, how: str,
+             config: EstimatorConfig = EstimatorConfig()) -> Dict[str, Any]:
+    """
+    Run one robot (``seed``) through one case in ``orders`` arrival orders.
+
+    Returns per estimator the final position and heading error and the largest jump
+    (the worst over the orders; errors of order 0), the EKF's end points per order, and
+    the distance driven.
+    """
+    world = simulate_world(SCENARIOS_BY_KEY[key], seed, config)
+    pos: Dict[str, float] = {}
+    yaw: Dict[str, float] = {}
+    jump: Dict[str, float] = {name: 0.0 for name in ESTIMATORS}
+    ends: List[Tuple[float, float]] = []
+    for order in range(orders):
+        estimators = {name: make_estimator(name, config) for name in ESTIMATORS}
+        first = next(m.t_s for m in world.messages if m.kind == 'wheels')
+        for est in estimators.values():
+            est.reset(world.start, first)
+        jitter = ORDER_JITTER_S if order else 0.0
+        outputs = feed(estimators, arrival_order(world, order, jitter), how)
+        for name, est in estimators.items():
+            outs = outputs[name]
+            jump[name] = max(jump[name], max_jump_m(outs, world.truth))
+            if order == 0:
+                truth = world.truth[outs[-1].t_s]
+                p = est.pose
+                pos[name] = math.hypot(p.x - truth.x, p.y - truth.y)
+                yaw[name] = abs(angle_diff(p.yaw, truth.yaw))
+        p = estimators['ekf'].pose
+        ends.append((p.x, p.y))
+    return {'key': key, 'seed': seed, 'position_m': pos, 'heading_rad': yaw, 'jump_m': jump,
+            'ends': ends, 'distance_m': world.distance_m}
+
+
+def spread_m(ends: Sequence[Tuple[float, float]]) -> float:
+    """Largest distance between two end points [m]."""
+    return max((math.hypot(a[0] - b[0], a[1] - b[1]) for a in ends for b in ends),
+               default=0.0)
+
+
+def nees_run(seed: int, config: EstimatorConfig = EstimatorConfig(),
+             key: str = 'nominal') -> Tuple[float, float, float, float]:
+    """Return the EKF's final NEES of x, y, yaw (alone) and of the three together."""
+    import numpy as np
+    world = simulate_world(SCENARIOS_BY_KEY[key], seed, config)
+    est = make_estimator('ekf', config)
+    first = next(m.t_s for m in world.messages if m.kind == 'wheels')
+    est.reset(world.start, first)
+    outs = feed({'ekf': est}, arrival_order(world, 0), 'stamp')['ekf']
+    truth = world.truth[outs[-1].t_s]
+    p = est.pose
+    e = np.array([p.x - truth.x, p.y - truth.y, angle_diff(p.yaw, truth.yaw)])
+    cov = np.array(est.pose_covariance)
+    alone = [float(e[i] * e[i] / cov[i, i]) for i in range(3)]
+    return alone[0], alone[1], alone[2], float(e @ np.linalg.solve(cov, e))
+
+
+def chi2_band(dof: int, runs: int) -> Tuple[float, float]:
+    """
+    Two-sided 95 % band of the mean of ``runs`` chi-square(``dof``) values.
+
+    The sum is chi-square with ``dof * runs`` degrees of freedom; its 2.5 % and 97.5 %
+    points from the Wilson-Hilferty cube approximation, divided by ``runs``.
+    """
+    k = dof * runs
+    out = []
+    for z in (-1.959964, 1.959964):
+        c = 1.0 - 2.0 / (9.0 * k) + z * math.sqrt(2.0 / (9.0 * k))
+        out.append(k * c ** 3 / runs)
+    return out[0], out[1]
+
+
+def _case_task(job: Tuple[str, int, int, str]) -> Dict[str, Any]:
+    return run_case(*job)
+
+
+def _nees_task(seed: int) -> Tuple[float, float, float, float]:
+    return nees_run(seed)
+
+
+def _map(fn, jobs: Sequence, workers: int) -> List:
+    if workers > 1 and len(jobs) > 1:
+        with multiprocessing.get_context('spawn').Pool(workers) as pool:
+            return list(pool.map(fn, jobs, chunksize=1))
+    return [fn(j) for j in jobs]
+
+
+def summarise(results: Sequence[Mapping[str, Any]]) -> Dict[str, Dict[str, Any]]:
+    """Per case: mean errors per estimator, worst jump, worst spread in % of the distance."""
+    by_key: Dict[str, List[Mapping[str, Any]]] = {}
+    for r in results:
+        by_key.setdefault(r['key'], []).append(r)
+    out: Dict[str, Dict[str, Any]] = {}
+    for key, runs in by_key.items():
+        n = len(runs)
+        out[key] = {
+            'position_cm': {c: 100.0 * sum(r['position_m'][c] for r in runs) / n
+                            for c in ESTIMATORS},
+            'heading_deg': {c: math.degrees(sum(r['heading_rad'][c] for r in runs) / n)
+                            for c in ESTIMATORS},
+            'jump_cm': {c: 100.0 * max(r['jump_m'][c] for r in runs) for c in ESTIMATORS},
+            'spread_pct': max(100.0 * spread_m(r['ends']) / max(r['distance_m'], 1e-9)
+                              for r in runs),
+            'distance_m': sum(r['distance_m'] for r in runs) / n,
+            'runs': n,
+        }
+    return out
+
+
+def check_targets(summary: Mapping[str, Mapping[str, Any]]) -> List[Tuple[str, bool, str]]:
+    """The issue's targets per case: ``(target, ok, detail)``."""
+    checks = []
+    for key, s in summary.items():
+        pos = s['position_cm']
+        best = min(pos[c] for c in BASELINES)
+        ratio = pos['ekf'] / best if best > 0.0 else math.inf
+        checks.append((f'{key}: ekf <= {RATIO_TARGET} x best of {"/".join(BASELINES)}',
+                       ratio <= RATIO_TARGET, f'{ratio:.2f} x ({pos["ekf"]:.1f} cm)'))
+        jump = s['jump_cm']['ekf']
+        checks.append((f'{key}: ekf jump <= {100 * JUMP_TARGET_M:.0f} cm',
+                       jump <= 100.0 * JUMP_TARGET_M, f'{jump:.2f} cm'))
+        spread = s['spread_pct']
+        checks.append((f'{key}: ekf spread across orders < {100 * SPREAD_TARGET:.1f} %',
+                       spread < 100.0 * SPREAD_TARGET, f'{spread:.3f} %'))
+    return checks
+
+
+def format_table(summary: Mapping[str, Mapping[str, Any]]) -> str:
+    """A markdown table: one row per case."""
+    cols = list(ESTIMATORS)
+    head = ('| case | dist [m] | ' + ' | '.join(f'{c} cm / deg' for c in cols)
+            + ' | ekf max jump [cm] | ekf order spread [%] |')
+    lines = [head, '|---|' + '---:|' * (len(cols) + 3)]
+    for key, s in summary.items():
+        cells = [f'{s["position_cm"][c]:.1f} / {s["heading_deg"][c]:.2f}' for c in cols]
+        lines.append(f'| {key} | {s["distance_m"]:.1f} | ' + ' | '.join(cells)
+                     + f' | {s["jump_cm"]["ekf"]:.2f} | {s["spread_pct"]:.3f} |')
+    return '\n'.join(lines)
+
+
+def nees_summary(values: Sequence[Tuple[float, float, float, float]]
+                 ) -> List[Tuple[str, float, float, float, bool]]:
+    """Per component: ``(label, mean NEES, band low, band high, inside)``."""
+    n = len(values)
+    out = []
+    for i, label in enumerate(_NEES_LABELS):
+        dof = 3 if i == 3 else 1
+        mean = sum(v[i] for v in values) / n
+        lo, hi = chi2_band(dof, n)
+        out.append((label, mean, lo, hi, lo <= mean <= hi))
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the robustness options."""
+    parser.add_argument('--seeds', type=int, default=5,
+                        help='robots (seeds) per case (default 5)')
+    parser.add_argument('--seed', type=int, default=1, help='first seed (default 1)')
+    parser.add_argument('--orders', type=int, default=3,
+                        help='arrival orders per run for the spread (default 3)')
+    parser.add_argument('--cases', nargs='+', default=None, metavar='CASE',
+                        choices=[s.key for s in SCENARIOS],
+                        help='cases to run (default all: %s)' % ', '.join(
+                            s.key for s in SCENARIOS))
+    parser.add_argument('--feed', choices=FEEDS, default='stamp',
+                        help="'stamp' (default): through the reorder buffer; 'arrival': "
+                             'as the messages arrive')
+    parser.add_argument('--nees-runs', type=int, default=100,
+                        help='nominal runs for the NEES (default 100; 0 skips it)')
+    parser.add_argument('--workers', type=int, default=2, help='worker processes (default 2)')
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the cases and the NEES; print the table and the targets; 0 unless misused."""
+    if args.seeds < 1 or args.orders < 1 or args.nees_runs < 0:
+        print('robustness: --seeds and --orders must be >= 1, --nees-runs >= 0',
+              file=sys.stderr)
+        return 2
+    keys = args.cases or [s.key for s in SCENARIOS]
+    jobs = [(key, args.seed + i, args.orders, args.feed)
+            for key in keys for i in range(args.seeds)]
+    summary = summarise(_map(_case_task, jobs, max(1, args.workers)))
+    summary = {k: summary[k] for k in keys}
+    print(f'robustness: {args.seeds} robots per case, {args.orders} arrival orders, '
+          f'feed={args.feed}, first seed {args.seed}')
+    print('final position error [cm] / heading error [deg], means over the robots')
+    print()
+    print(format_table(summary))
+    print()
+    print('Targets:')
+    for name, ok, detail in check_targets(summary):
+        print(f'- [{"x" if ok else " "}] {name}: {detail}')
+    if args.nees_runs:
+        seeds = list(range(args.seed, args.seed + args.nees_runs))
+        values = _map(_nees_task, seeds, max(1, args.workers))
+        print()
+        print(f'NEES of the EKF at the end of {args.nees_runs} nominal runs '
+              f'(mean; two-sided 95 % band):')
+        for label, mean, lo, hi, ok in nees_summary(values):
+            print(f'- [{"x" if ok else " "}] {label}: {mean:.2f} in [{lo:.2f}, {hi:.2f}]')
+    return 0
