@@ -120,7 +120,8 @@ def simulate_world(scenario: RobustnessScenario, seed: int,
     sim = RobotSimulator(geometry, motor, OdometryErrorModel.ideal(), seed=seed)
     sensor = GyroSensorModel(gyro_errors, seed=seed + 7919)
     rng = random.Random(seed * 31 + 5)
-    r_nom, b_nom, tpr = geometry.wheel_radius_m, geometry.wheel_separation_m, geometry.ticks_per_rev
+    r_nom, b_nom = geometry.wheel_radius_m, geometry.wheel_separation_m
+    tpr = geometry.ticks_per_rev
     r_left, r_right = odometry.true_wheel_radii_m(r_nom)
     b_true = b_nom * odometry.e_b
     slip_k = odometry.slip_variance_m2_per_m

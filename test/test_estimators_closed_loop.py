@@ -97,5 +97,6 @@ def test_without_a_stop_the_heading_error_stays_inside_its_covariance():
     # 0.02 deg: what the encoders' first heading steps carry before the gyro's track
     # covers a wheel interval (the covariance starts at zero).
     assert all(abs(err) <= 3.0 * std + 0.02 * DEG for err, std in samples)
-    # It knows that it does not know: the yaw std grows by degrees along the run.
-    assert max(std for _, std in samples) > 1.0 * DEG
+    # It knows that it does not know: the yaw std grows along the run (by tenths of a
+    # degree: the bias prior is the data sheet's 30 deg/h, issue 17; it was 0.5 deg/s).
+    assert max(std for _, std in samples) > 0.1 * DEG

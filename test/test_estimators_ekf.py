@@ -12,9 +12,14 @@ import pytest
 GEOMETRY = RobotGeometry()
 BIAS = math.radians(0.1)       # 360 deg/h
 SCALE = 0.02
-# A calibrated robot: the wheelbase is known to 0.1 %, so a turn tells the gyro's scale.
+# The gyro of these tests is ten times worse than the data sheet's (BIAS): the filter is
+# told so, as a user of such a gyro would set gyro_bias_std.
+WIDE_BIAS_PRIOR = math.radians(0.5)
+# A calibrated robot: the wheelbase is known to 0.1 %, so a turn tells the gyro's scale
+# (and the base turns as it was calibrated: no skid-steer slip in its turns).
 CALIBRATED = EstimatorConfig(wheelbase_scale_std=0.001, radius_scale_std=0.001,
-                             gyro_scale_std=0.03)
+                             gyro_scale_std=0.03, gyro_bias_std_rad_s=WIDE_BIAS_PRIOR,
+                             ekf_turn_slip_std=0.001)
 
 
 def run(est, segments, gyro_errors, odometry=OdometryErrorModel.ideal(), seed=3,
@@ -50,7 +55,8 @@ def test_bias_is_learned_while_standing_still(gyro_input):
     """20 s at rest: the bias estimate lands within 3 sigma of the truth, sigma shrinks."""
     errors = GyroErrorModel(bias_rad_s=BIAS, bias_drift_rad_s_per_sqrt_s=0.0,
                             rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=0.0)
-    est = make_estimator('ekf', EstimatorConfig(gyro_input=gyro_input))
+    est = make_estimator('ekf', EstimatorConfig(gyro_input=gyro_input,
+                                                gyro_bias_std_rad_s=WIDE_BIAS_PRIOR))
     run(est, [(20.0, 0.0, 0.0)], errors, gyro_input=gyro_input)
     stats = est.stats
     assert stats['zupt_updates'] >= 3   # one per ekf_max_window_s standing
@@ -165,7 +171,7 @@ def test_one_turn_splits_a_scale_disagreement_by_the_priors(seed):
                                   slip_variance_m2_per_m=0.0)
     errors = GyroErrorModel(bias_rad_s=0.0, bias_drift_rad_s_per_sqrt_s=0.0,
                             rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=SCALE)
-    est = make_estimator('ekf', EstimatorConfig(gyro_scale_std=0.02))
+    est = make_estimator('ekf', EstimatorConfig(gyro_scale_std=0.02, ekf_turn_slip_std=0.0))
     assert est.config.wheelbase_scale_std == pytest.approx(0.02)
     sim = turn_in_place(est, math.pi / 4, odometry, errors, seed)
     stats = est.stats
@@ -191,7 +197,8 @@ def test_one_turn_tells_a_calibrated_robot_the_gyro_scale():
                             rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=0.005)
     raw_gyro_error = 0.005 * math.pi / 4
     for seed in range(4):
-        est = make_estimator('ekf', EstimatorConfig(wheelbase_scale_std=0.0005))
+        est = make_estimator('ekf', EstimatorConfig(wheelbase_scale_std=0.0005,
+                                                    ekf_turn_slip_std=0.0005))
         sim = turn_in_place(est, math.pi / 4, odometry, errors, seed)
         assert est.stats['gyro_scale'] == pytest.approx(1.005, abs=0.0015)
         assert abs(est.pose.yaw - sim.pose.yaw) < 0.35 * raw_gyro_error
@@ -218,7 +225,7 @@ def test_a_stop_teaches_the_bias_also_when_the_gyro_comes_up_late():
                             rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=0.0)
     sensor = GyroSensorModel(errors, seed=5)
     tpr = GEOMETRY.ticks_per_rev
-    est = make_estimator('ekf')
+    est = make_estimator('ekf', EstimatorConfig(gyro_bias_std_rad_s=WIDE_BIAS_PRIOR))
     for k in range(1, 501):                       # 5 s at 100 Hz, standing
         t_s = k / 100.0
         reading = sensor.sample(0.01, 0.0)

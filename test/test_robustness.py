@@ -4,7 +4,7 @@ import math
 
 from navkf_ros.bench import cli
 from navkf_ros.bench.robustness import chi2_band, max_jump_m
-from navkf_ros.core.estimators import ESTIMATORS, EstimatorConfig, make_estimator
+from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
 from navkf_ros.core.estimators.reorder import GYRO, StampOrderBuffer, WHEELS
 from navkf_ros.sim_robustness_feed import arrival_order, feed, simulate_world
 from navkf_ros.sim_robustness_scenarios import RobustnessScenario, SCENARIOS_BY_KEY
@@ -14,12 +14,12 @@ CONFIG = EstimatorConfig()
 
 
 def world(key, seed=1):
-    """One simulated run of a named case."""
+    """Simulate one run of a named case."""
     return simulate_world(SCENARIOS_BY_KEY[key], seed, CONFIG)
 
 
 def run_ekf(w, order=0, jitter=0.0, how='stamp', config=CONFIG):
-    """The EKF through one arrival order of a world; return it and its outputs."""
+    """Run the EKF through one arrival order of a world; return it and its outputs."""
     est = make_estimator('ekf', config)
     est.reset(w.start, next(m.t_s for m in w.messages if m.kind == WHEELS))
     outs = feed({'ekf': est}, arrival_order(w, order, jitter), how)['ekf']
@@ -30,8 +30,8 @@ def run_ekf(w, order=0, jitter=0.0, how='stamp', config=CONFIG):
 
 def test_buffer_releases_in_stamp_order_and_a_wheel_after_the_gyro_sample_past_it():
     """Whatever the arrival order, the released sequence is the same."""
-    stamps = [(GYRO, 0.01 * i) for i in range(1, 30)] + [(WHEELS, 0.007 + 0.02 * i)
-                                                          for i in range(14)]
+    stamps = [(GYRO, 0.01 * i) for i in range(1, 30)]
+    stamps += [(WHEELS, 0.007 + 0.02 * i) for i in range(14)]
     sequences = []
     for shuffle in (lambda s: sorted(s, key=lambda m: m[1]),
                     lambda s: sorted(s, key=lambda m: m[1] + (0.03 if m[0] == GYRO else 0.0)),
@@ -63,7 +63,7 @@ def test_buffer_drops_late_and_duplicate_messages_and_does_not_wait_for_a_dead_g
     for i in range(1, 40):
         released += buf.push_wheels(0.02 * i, 0.0, 0.0)
     assert released and all(r.kind == WHEELS for r in released)
-    assert released[-1].t_s >= 0.78 - 0.05 - 0.1 - 1e-9
+    assert released[-1].t_s >= 0.78 - 0.05 - 0.1 - 0.02   # one wheel period
     assert buf.push_wheels(released[-1].t_s, 0.0, 0.0) == [] and buf.duplicates == 1
     assert buf.push_wheels(0.1, 0.0, 0.0) == [] and buf.late == 1
     with pytest.raises(ValueError):

@@ -30,7 +30,7 @@ import multiprocessing
 import sys
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from navkf_ros.core.estimators import ESTIMATORS, EstimatorConfig, make_estimator
+from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
 from navkf_ros.core.kinematics import angle_diff
 from navkf_ros.sim_robustness_feed import arrival_order, feed, FEEDS, Output, simulate_world
 from navkf_ros.sim_robustness_scenarios import SCENARIOS, SCENARIOS_BY_KEY
@@ -70,7 +70,7 @@ def run_case(key: str, seed: int, orders: int, how: str,
     world = simulate_world(SCENARIOS_BY_KEY[key], seed, config)
     pos: Dict[str, float] = {}
     yaw: Dict[str, float] = {}
-    jump: Dict[str, float] = {name: 0.0 for name in ESTIMATORS}
+    jump: Dict[str, float] = dict.fromkeys(ESTIMATORS, 0.0)
     ends: List[Tuple[float, float]] = []
     for order in range(orders):
         estimators = {name: make_estimator(name, config) for name in ESTIMATORS}
@@ -169,7 +169,7 @@ def summarise(results: Sequence[Mapping[str, Any]]) -> Dict[str, Dict[str, Any]]
 
 
 def check_targets(summary: Mapping[str, Mapping[str, Any]]) -> List[Tuple[str, bool, str]]:
-    """The issue's targets per case: ``(target, ok, detail)``."""
+    """Check the issue's targets per case; return ``(target, ok, detail)`` each."""
     checks = []
     for key, s in summary.items():
         pos = s['position_cm']
@@ -187,7 +187,7 @@ def check_targets(summary: Mapping[str, Mapping[str, Any]]) -> List[Tuple[str, b
 
 
 def format_table(summary: Mapping[str, Mapping[str, Any]]) -> str:
-    """A markdown table: one row per case."""
+    """Return a markdown table, one row per case."""
     cols = list(ESTIMATORS)
     head = ('| case | dist [m] | ' + ' | '.join(f'{c} cm / deg' for c in cols)
             + ' | ekf max jump [cm] | ekf order spread [%] |')

@@ -158,7 +158,7 @@ class EstimatorConfig:
     kf_max_accel_m_s2: float = 0.5
     kf_max_yaw_rate_rad_s: float = 2.0
     kf_heading_noise_rad: float = 8.727e-3        # 0.5 deg
-    ekf_turn_slip_std: float = 0.3
+    ekf_turn_slip_std: float = 0.5
     ekf_max_jump_m: float = 0.01
 
     def __post_init__(self) -> None:
