@@ -11,8 +11,8 @@ and a seed into the stamped message streams and the ground truth; ``navkf_bench
 robustness`` runs every estimator through them.
 
 All cases drive the same course (:data:`COURSE`: straight runs, curves both ways, turns in
-place), 20 m in about 80 s, with the robot's errors drawn per seed from the priors the
-filters are told (a robot of the family, not a tuned one).
+place), with the robot's errors drawn per seed from the priors the filters are told (a
+robot of the family, not a tuned one).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ WIDE_BIAS_PRIOR = math.radians(0.5)
 # (and the base turns as it was calibrated: no skid-steer slip in its turns).
 CALIBRATED = EstimatorConfig(wheelbase_scale_std=0.001, radius_scale_std=0.001,
                              gyro_scale_std=0.03, gyro_bias_std_rad_s=WIDE_BIAS_PRIOR,
-                             ekf_turn_slip_std=0.001)
+                             ekf_turn_slip_std=0.001, ekf_wheelbase_walk_per_sqrt_rad=0.0)
 
 
 def run(est, segments, gyro_errors, odometry=OdometryErrorModel.ideal(), seed=3,
@@ -171,7 +171,8 @@ def test_one_turn_splits_a_scale_disagreement_by_the_priors(seed):
                                   slip_variance_m2_per_m=0.0)
     errors = GyroErrorModel(bias_rad_s=0.0, bias_drift_rad_s_per_sqrt_s=0.0,
                             rate_noise_std_rad_s=math.radians(0.05), scale_factor_error=SCALE)
-    est = make_estimator('ekf', EstimatorConfig(gyro_scale_std=0.02, ekf_turn_slip_std=0.0))
+    est = make_estimator('ekf', EstimatorConfig(gyro_scale_std=0.02, ekf_turn_slip_std=0.0,
+                                                ekf_wheelbase_walk_per_sqrt_rad=0.0))
     assert est.config.wheelbase_scale_std == pytest.approx(0.02)
     sim = turn_in_place(est, math.pi / 4, odometry, errors, seed)
     stats = est.stats
@@ -198,7 +199,8 @@ def test_one_turn_tells_a_calibrated_robot_the_gyro_scale():
     raw_gyro_error = 0.005 * math.pi / 4
     for seed in range(4):
         est = make_estimator('ekf', EstimatorConfig(wheelbase_scale_std=0.0005,
-                                                    ekf_turn_slip_std=0.0005))
+                                                    ekf_turn_slip_std=0.0005,
+                                                    ekf_wheelbase_walk_per_sqrt_rad=0.0))
         sim = turn_in_place(est, math.pi / 4, odometry, errors, seed)
         assert est.stats['gyro_scale'] == pytest.approx(1.005, abs=0.0015)
         assert abs(est.pose.yaw - sim.pose.yaw) < 0.35 * raw_gyro_error

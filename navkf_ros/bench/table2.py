@@ -351,13 +351,17 @@ def calibrate(model: ErrorModel, config: EstimatorConfig, seed: int = 1
 
     The configuration's ``wheelbase_scale_std`` becomes ``SPIN_WHEELBASE_STD`` unless
     the error model's ``estimator:`` section sets it, and so does ``ekf_turn_slip_std``
-    (the spin test showed how this base reads its turns); pass the test's
+    (the spin test showed how this base reads its turns; ``ekf_wheelbase_walk_per_sqrt_rad``
+    becomes 0: its wheelbase does not change with the turn); pass the test's
     ``separation_m`` to :func:`run_benchmark` or :func:`simulate_run`.
     """
     spin = spin_test(model, seed)
-    for name in ('wheelbase_scale_std', 'ekf_turn_slip_std'):
-        if name not in dict(model.estimator):
-            config = replace(config, **{name: SPIN_WHEELBASE_STD})
+    told = dict(model.estimator)
+    for name, value in (('wheelbase_scale_std', SPIN_WHEELBASE_STD),
+                        ('ekf_turn_slip_std', SPIN_WHEELBASE_STD),
+                        ('ekf_wheelbase_walk_per_sqrt_rad', 0.0)):
+        if name not in told:
+            config = replace(config, **{name: value})
     return config, spin
 
 

@@ -128,6 +128,10 @@ class EstimatorConfig:
         (standard deviation) beyond what the wheelbase state explains: a skid-steer or
         slipping base reads every turn by its own, yaw-rate dependent factor. Added to
         the noise of every comparison that contains a turn.
+    ekf_wheelbase_walk_per_sqrt_rad
+        Random walk of the EKF's effective-wheelbase state per radian turned: a
+        skid-steer base's effective wheelbase depends on the turn; 0 for a
+        differential-drive base whose wheelbase was calibrated (a spin test).
     ekf_max_jump_m
         Largest position change one EKF update applies at once [m]; the rest of a larger
         correction is spread over the following wheel steps, at most this much each.
@@ -158,7 +162,8 @@ class EstimatorConfig:
     kf_max_accel_m_s2: float = 0.5
     kf_max_yaw_rate_rad_s: float = 2.0
     kf_heading_noise_rad: float = 8.727e-3        # 0.5 deg
-    ekf_turn_slip_std: float = 0.5
+    ekf_turn_slip_std: float = 0.2
+    ekf_wheelbase_walk_per_sqrt_rad: float = 0.1
     ekf_max_jump_m: float = 0.01
 
     def __post_init__(self) -> None:

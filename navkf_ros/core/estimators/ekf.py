@@ -59,16 +59,31 @@ pushes the scale states one way on every straight window.
 
 Zero-velocity update: a window in which the wheels have not turned for ``zupt_hold_s``
 is a stop: ``Z = 0`` is then known almost exactly, so the gyro's whole output in the
-window is bias. This is how ``b`` is learned.
+window is bias. This is how ``b`` is learned. A stop tells the rates and the bias, not
+where the robot stands: its gain on ``x``, ``y`` is zero (the Joseph form keeps ``P``
+right for any gain), so a bias corrected at a stop does not move the standing robot
+through the lever of the run behind it.
 
 Without a stop since the reset, ``b`` is only known to its prior, and on a straight run
 at constant speed it is the same observable as ``eps`` (both are a constant heading rate
 between the gyro and the encoders): the filter splits the encoders' E_d drift between
-the two by their priors (with the defaults and E_d = 1.003 about 0.1 deg/s goes to the
-bias, and the heading drifts by that, inside its covariance), and resolves it when the
-speed changes, correcting the heading and, through the lever of the run behind it, the
-position at once. Stand still for ``zupt_hold_s`` plus a window after a reset before
-driving (``ekf_node`` does from bring-up; ``stats['zupt_updates']`` tells).
+the two by their priors. The bias prior and its random walk are the gyro's data-sheet
+figures (``gyro_bias_std_rad_s``, ``gyro_bias_walk_rad_s_per_sqrt_s``), so the bias
+moves only as fast as the physics allows: a slipping first second, or wheels that
+misread every turn, cannot teach a gyro of the CruizCore class a bias of degrees per
+second. A worse gyro needs its own (wider) figures in the parameters.
+
+Turns: a skid-steer or slipping base reads each turn by its own factor (the effective
+wheelbase widens with the yaw rate), which no constant state explains. A comparison that
+contains a turn has ``(ekf_turn_slip_std * turn)^2`` more noise, and ``eta`` takes a
+random walk of ``ekf_wheelbase_walk_per_sqrt_rad`` per square-root radian turned, so the
+state follows a skid-steer base while the gyro's scale (a data-sheet constant) is not
+pulled by it. On a differential-drive base whose wheelbase was calibrated by a spin
+test both are set near zero, and then a turn tells the gyro's scale.
+
+No jumps: the position part of an update is applied at most ``ekf_max_jump_m`` at once;
+the rest follows over the next wheel steps, at most that much each (the state's other
+parts and ``P`` take the whole update at once).
 
 Without a gyro, ``delta`` comes from the encoders (corrected by ``eps``, ``eta``,
 ``rho``) and no window is compared; the gyro is picked up again at its next sample.
@@ -281,6 +296,9 @@ class ExtendedKalmanFilter(Estimator):
         p_new[Y, X] += var_ds * cm * sm
         p_new[Y, Y] += var_ds * sm * sm
         p_new[B, B] += cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * dt
+        # A skid-steer base's effective wheelbase changes with the turn (random walk per
+        # radian turned), so the state can follow it.
+        p_new[W, W] += cfg.ekf_wheelbase_walk_per_sqrt_rad ** 2 * abs(delta)
         self._x = x_new
         self._P = p_new
         if self._pending_xy != (0.0, 0.0):
