@@ -67,7 +67,7 @@ ekf_node:
     wheel_diameter_ratio_std: 0.005  # prior of UMBmark E_d - 1
     wheelbase_scale_std: 0.02    # prior of the wheelbase/radius error (0.0005 after a spin test)
     gyro_noise_density: 8.727e-5 # [rad/sqrt(s)] 0.05 deg/s per 100 Hz sample
-    gyro_bias_std: 8.727e-3      # [rad/s] prior of the gyro bias (0.5 deg/s)
+    gyro_bias_std: 1.454e-4      # [rad/s] prior of the gyro bias (30 deg/h: 3 x the drift)
     gyro_bias_walk: 2.424e-6     # [rad/s/sqrt(s)] bias random walk (3 x 10 deg/h/sqrt(h))
     gyro_scale_std: 0.005        # prior of the gyro scale factor error (0.5 %)
     zupt_hold: 0.5               # [s] wheels still this long: zero-velocity update

@@ -16,8 +16,12 @@ importable (one log line when it is not); ``/diagnostics``.
 moves every estimate; ``~/reset`` (std_srvs/Trigger) starts every estimator over at the
 origin.
 
-Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`): duplicates and
-out-of-order messages are dropped and counted, a stamp that jumps back by more than
+Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`). Both streams are
+fused in stamp order through the short hold of
+:class:`~navkf_ros.core.estimators.reorder.StampOrderBuffer` (so the result does not depend
+on the order messages arrive in; everything held is fused when no message arrived for
+``REORDER_FLUSH_S``); duplicates and messages older than what was already fused are
+dropped and counted, a stamp that jumps back by more than
 ``time_jump_threshold`` resets with a warning, NaN/inf inputs are dropped and counted. A
 gyro silent for ``gyro_timeout`` (stamp time) makes the estimators fall back to the
 encoders' heading (diagnostics WARN); they take the gyro back at its next samples.
@@ -32,6 +36,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import (
     Estimator, EstimatorConfig, EstimatorError, ESTIMATORS, GYRO_INPUTS, make_estimator)
+from navkf_ros.core.estimators.reorder import GYRO, Released, StampOrderBuffer, WHEELS
 from navkf_ros.core.estimators.stamps import (
     ACCEPT, DUPLICATE, JUMP_BACK, NOT_FINITE, OUT_OF_ORDER, StampGuard)
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
@@ -50,6 +55,9 @@ UNESTIMATED_VARIANCE = 1e6
 WHEELS_STALE_S = 1.0
 #: Input rates are measured over this many seconds of arrivals.
 RATE_WINDOW_S = 2.0
+#: Messages held in the stamp-order buffer are all released when nothing arrived for
+#: this long (wall time): the end of a stream, or a pause.
+REORDER_FLUSH_S = 0.2
 
 
 _D = EstimatorConfig()   # the estimators' defaults are the node's defaults
@@ -206,6 +214,11 @@ class EkfNode(Node):
         self._last_pub_s = -math.inf  # stamp of the newest odom published (primary)
         self._wheel_guard = StampGuard(p['time_jump_threshold'])
         self._gyro_guard = StampGuard(p['time_jump_threshold'])
+        # Fused in stamp order (core.estimators.reorder); the guards see released stamps.
+        self._buffer = StampOrderBuffer()
+        self._held_stamps: Dict[Tuple[str, float], Any] = {}
+        self._last_arrival_s = -math.inf
+        self.create_timer(0.05, self._flush_stale)
         self._counts: Dict[str, int] = {
             'wheel_messages': 0, 'gyro_messages': 0, 'duplicates': 0, 'out_of_order': 0,
             'not_finite': 0, 'missing_joints': 0, 'time_jumps': 0, 'resets': 0,
@@ -298,7 +311,34 @@ class EkfNode(Node):
             return
         if not self._check_stamp(self._wheel_guard, t_s):
             return
-        self._wheel_guard.accept(t_s)
+        self._hold(WHEELS, t_s, msg.header.stamp, self._buffer.push_wheels, left, right)
+
+    def _hold(self, kind: str, t_s: float, stamp: Any, push: Any, a: Optional[float],
+              b: Optional[float]) -> None:
+        duplicates = self._buffer.duplicates
+        self._held_stamps[(kind, t_s)] = stamp
+        self._last_arrival_s = self._now_s()
+        released = push(t_s, a, b)
+        self._counts['duplicates'] += self._buffer.duplicates - duplicates
+        self._take(released)
+
+    def _flush_stale(self) -> None:
+        if len(self._buffer) and self._now_s() - self._last_arrival_s > REORDER_FLUSH_S:
+            self._take(self._buffer.flush())
+
+    def _take(self, released: List[Released]) -> None:
+        for r in released:
+            stamp = self._held_stamps.pop((r.kind, r.t_s), None)
+            if stamp is None:
+                continue   # dropped by a reset while held
+            if r.kind == GYRO:
+                self._gyro_guard.accept(r.t_s)
+                self._take_gyro(r.t_s, r.a, r.b, stamp)
+            else:
+                self._wheel_guard.accept(r.t_s)
+                self._take_wheels(r.t_s, r.a, r.b, stamp)
+
+    def _take_wheels(self, t_s: float, left: float, right: float, stamp: Any) -> None:
         advanced = {}
         try:
             for mode, est in self._estimators.items():
@@ -312,7 +352,7 @@ class EkfNode(Node):
                             f"wheel_speed_limit {self._p['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
         self._watch_gyro()
-        self._publish(msg.header.stamp, advanced, t_s)
+        self._publish(stamp, advanced, t_s)
 
     def _on_imu(self, msg: Imu) -> None:
         self._gyro_rate.tick(self._now_s())
@@ -339,10 +379,14 @@ class EkfNode(Node):
             return
         if not self._check_stamp(self._gyro_guard, t_s):
             return
-        self._gyro_guard.accept(t_s)
+        self._hold(GYRO, t_s, msg.header.stamp, self._buffer.push_gyro,
+                   kwargs.get('yaw_rad'), kwargs.get('yaw_rate_rad_s'))
+
+    def _take_gyro(self, t_s: float, yaw_rad: Optional[float], yaw_rate_rad_s: Optional[float],
+                   stamp: Any) -> None:
         try:
             for est in self._estimators.values():
-                est.update_gyro(t_s, **kwargs)
+                est.update_gyro(t_s, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate_rad_s)
         except EstimatorError as exc:
             self._counts['not_finite'] += 1
             self.get_logger().warning(f'gyro sample rejected: {exc}')
@@ -352,7 +396,7 @@ class EkfNode(Node):
             # Odometry at the gyro's time, so the heading reaches the controller without
             # waiting up to a whole wheel poll period (only the primary estimator: the
             # comparison topics stay at the wheel rate).
-            self._publish_one(self._mode, self._primary.pose_at(t_s), msg.header.stamp, t_s)
+            self._publish_one(self._mode, self._primary.pose_at(t_s), stamp, t_s)
 
     def _watch_gyro(self) -> None:
         uses = [e for e in self._estimators.values() if e.uses_gyro]
@@ -401,6 +445,8 @@ class EkfNode(Node):
             est.reset()
         self._wheel_guard.reset()
         self._gyro_guard.reset()
+        self._buffer.clear()
+        self._held_stamps.clear()
         self._gyro_was_in_use = None
         self._last_pub_s = -math.inf
         self._counts['resets'] += 1
