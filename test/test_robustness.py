@@ -6,8 +6,8 @@ from navkf_ros.bench import cli
 from navkf_ros.bench.robustness import chi2_band, max_jump_m
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
 from navkf_ros.core.estimators.reorder import GYRO, StampOrderBuffer, WHEELS
-from navkf_ros.sim_robustness_feed import arrival_order, feed, simulate_world
-from navkf_ros.sim_robustness_scenarios import RobustnessScenario, SCENARIOS_BY_KEY
+from navkf_ros.sim.robustness_scenarios import RobustnessScenario, SCENARIOS_BY_KEY, simulate_world
+from navkf_ros.sim.sensor_feed import replay
 import pytest
 
 CONFIG = EstimatorConfig()
@@ -21,8 +21,8 @@ def world(key, seed=1):
 def run_ekf(w, order=0, jitter=0.0, how='stamp', config=CONFIG):
     """Run the EKF through one arrival order of a world; return it and its outputs."""
     est = make_estimator('ekf', config)
-    est.reset(w.start, next(m.t_s for m in w.messages if m.kind == WHEELS))
-    outs = feed({'ekf': est}, arrival_order(w, order, jitter), how)['ekf']
+    est.reset(w.start, w.start_t_s)
+    outs = replay({'ekf': est}, w.arrivals(order, jitter), how)['ekf']
     return est, outs
 
 
@@ -76,7 +76,7 @@ def test_arrival_order_within_the_tolerance_gives_the_same_end_point():
     ends = [run_ekf(w, order, jitter)[0].pose for order, jitter in ((0, 0.0), (1, 0.03),
                                                                     (2, 0.03))]
     assert ends[0] == ends[1] == ends[2]
-    raw = arrival_order(w, 1, 0.03)
+    raw = w.arrivals(1, 0.03)
     assert [m.t_s for m in raw] != sorted(m.t_s for m in raw)   # it was reordered
 
 
@@ -88,7 +88,7 @@ def test_cases_are_what_their_names_say():
     n_g = sum(m.kind == GYRO for m in w.messages)
     n_w = sum(m.kind == WHEELS for m in w.messages)
     assert n_g / n_w == pytest.approx(3.0, rel=0.02)
-    late = arrival_order(w, 0)
+    late = w.arrivals(0)
     gyro_first = next(m for m in late if m.kind == GYRO)
     assert late.index(gyro_first) > 0          # the IMU is 25 ms late
 
@@ -116,7 +116,8 @@ def test_cases_are_what_their_names_say():
     stop = world('long_stop')
     stamps = sorted(stop.truth)
     still = [b - a for a, b in zip(stamps, stamps[1:])
-             if stop.truth[a] == stop.truth[b]]
+             if math.hypot(stop.truth[b].x - stop.truth[a].x,
+                           stop.truth[b].y - stop.truth[a].y) < 1e-6]
     assert sum(still) > 9.0
 
     with pytest.raises(ValueError):
@@ -129,9 +130,9 @@ def test_a_slipping_first_second_does_not_teach_a_bias_beyond_the_prior():
     """3 deg of yaw the wheels do not see, in the first second: the bias stays in 3 sigma."""
     w = world('slip_first_second')
     est = make_estimator('ekf', CONFIG)
-    est.reset(w.start, next(m.t_s for m in w.messages if m.kind == WHEELS))
-    early = [m for m in arrival_order(w, 0) if m.t_s < 3.0]
-    feed({'ekf': est}, early)
+    est.reset(w.start, w.start_t_s)
+    early = [m for m in w.arrivals(0) if m.t_s < 3.0]
+    replay({'ekf': est}, early)
     limit = 3.0 * CONFIG.gyro_bias_std_rad_s
     assert abs(est.stats['gyro_bias_rad_s'] - w.gyro.bias_rad_s) < limit
     est, _ = run_ekf(w)
@@ -144,8 +145,11 @@ def test_a_zupt_does_not_move_the_position():
     est, outs = run_ekf(w)
     assert est.stats['zupt_updates'] >= 2
     moved = 0.0
+    still_s = 0.0
     for a, b in zip(outs, outs[1:]):
-        if w.truth[a.t_s] == w.truth[b.t_s]:
+        qa, qb = w.truth[a.t_s], w.truth[b.t_s]
+        still_s = still_s + b.t_s - a.t_s if math.hypot(qb.x - qa.x, qb.y - qa.y) < 1e-9 else 0.0
+        if still_s > 1.0:   # past zupt_hold and the last window that was not a stop
             moved = max(moved, math.hypot(b.pose.x - a.pose.x, b.pose.y - a.pose.y))
     assert moved < 1e-9
 
@@ -178,8 +182,8 @@ def test_on_a_skid_steer_or_moving_start_the_ekf_does_not_fall_behind_the_gyro(k
         w = world(key, seed)
         estimators = {name: make_estimator(name, CONFIG) for name in ('gyro', 'ekf')}
         for est in estimators.values():
-            est.reset(w.start, next(m.t_s for m in w.messages if m.kind == WHEELS))
-        outs = feed(estimators, arrival_order(w, 0))
+            est.reset(w.start, w.start_t_s)
+        outs = replay(estimators, w.arrivals(0))
         err = {}
         for name, est in estimators.items():
             truth = w.truth[outs[name][-1].t_s]

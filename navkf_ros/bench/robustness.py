@@ -1,7 +1,7 @@
 """
 Every estimator through the cases real robots and real logs bring, and the EKF's honesty.
 
-For each case of :mod:`navkf_ros.sim_robustness_scenarios` (a log that starts while
+For each case of :mod:`navkf_ros.sim.robustness_scenarios` (a log that starts while
 driving, a skid-steer base, a slip in the first second, other rates and a late IMU,
 messages out of stamp order, a long stop, wheel-count spikes), ``--seeds`` robots of the
 family (errors drawn from the priors the filters are told) drive the same course; every
@@ -32,8 +32,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
 from navkf_ros.core.kinematics import angle_diff
-from navkf_ros.sim_robustness_feed import arrival_order, feed, FEEDS, Output, simulate_world
-from navkf_ros.sim_robustness_scenarios import SCENARIOS, SCENARIOS_BY_KEY
+from navkf_ros.sim.robustness_scenarios import SCENARIOS, SCENARIOS_BY_KEY, simulate_world
+from navkf_ros.sim.sensor_feed import FEEDS, Output, replay
 
 BASELINES = ('gyro', 'gyrodometry', 'kf')
 RATIO_TARGET = 1.1
@@ -74,11 +74,10 @@ def run_case(key: str, seed: int, orders: int, how: str,
     ends: List[Tuple[float, float]] = []
     for order in range(orders):
         estimators = {name: make_estimator(name, config) for name in ESTIMATORS}
-        first = next(m.t_s for m in world.messages if m.kind == 'wheels')
         for est in estimators.values():
-            est.reset(world.start, first)
+            est.reset(world.start, world.start_t_s)
         jitter = ORDER_JITTER_S if order else 0.0
-        outputs = feed(estimators, arrival_order(world, order, jitter), how)
+        outputs = replay(estimators, world.arrivals(order, jitter), how)
         for name, est in estimators.items():
             outs = outputs[name]
             jump[name] = max(jump[name], max_jump_m(outs, world.truth))
@@ -105,9 +104,8 @@ def nees_run(seed: int, config: EstimatorConfig = EstimatorConfig(),
     import numpy as np
     world = simulate_world(SCENARIOS_BY_KEY[key], seed, config)
     est = make_estimator('ekf', config)
-    first = next(m.t_s for m in world.messages if m.kind == 'wheels')
-    est.reset(world.start, first)
-    outs = feed({'ekf': est}, arrival_order(world, 0), 'stamp')['ekf']
+    est.reset(world.start, world.start_t_s)
+    outs = replay({'ekf': est}, world.arrivals(0), 'stamp')['ekf']
     truth = world.truth[outs[-1].t_s]
     p = est.pose
     e = np.array([p.x - truth.x, p.y - truth.y, angle_diff(p.yaw, truth.yaw)])

@@ -21,12 +21,21 @@ duplicate of a stamp likewise (``duplicates``).
 
 from __future__ import annotations
 
+from enum import Enum
 import heapq
 import math
-from typing import Dict, Iterable, List, NamedTuple, Optional, Tuple
+from typing import Dict, List, NamedTuple, Optional, Tuple
 
-GYRO = 'gyro'
-WHEELS = 'wheels'
+
+class StreamKind(Enum):
+    """The two input streams of the estimators."""
+
+    GYRO = 'gyro'
+    WHEELS = 'wheels'
+
+
+GYRO = StreamKind.GYRO
+WHEELS = StreamKind.WHEELS
 
 
 class Released(NamedTuple):
@@ -37,19 +46,10 @@ class Released(NamedTuple):
     or :data:`WHEELS` (``a``, ``b``: cumulative left and right wheel angles [rad]).
     """
 
-    kind: str
+    kind: StreamKind
     t_s: float
     a: Optional[float]
     b: Optional[float]
-
-    def apply(self, estimators: Iterable) -> None:
-        """Hand the message to each estimator (``update_gyro`` or ``update_wheels``)."""
-        if self.kind == GYRO:
-            for est in estimators:
-                est.update_gyro(self.t_s, yaw_rad=self.a, yaw_rate_rad_s=self.b)
-        else:
-            for est in estimators:
-                est.update_wheels(self.t_s, self.a, self.b)
 
 
 class StampOrderBuffer:
@@ -73,11 +73,11 @@ class StampOrderBuffer:
                 raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
         self._delay_s = float(delay_s)
         self._lag_s = float(max_wheel_lag_s)
-        self._heaps: Dict[str, List[Tuple[float, Optional[float], Optional[float]]]] = {
+        self._heaps: Dict[StreamKind, List[Tuple[float, Optional[float], Optional[float]]]] = {
             GYRO: [], WHEELS: []}
         self._newest: Optional[float] = None
-        self._released: Dict[str, Optional[float]] = {GYRO: None, WHEELS: None}
-        self._pending_stamps: Dict[str, set] = {GYRO: set(), WHEELS: set()}
+        self._released: Dict[StreamKind, Optional[float]] = {GYRO: None, WHEELS: None}
+        self._pending_stamps: Dict[StreamKind, set] = {GYRO: set(), WHEELS: set()}
         self.late = 0
         self.duplicates = 0
 
@@ -111,7 +111,7 @@ class StampOrderBuffer:
         """Release everything held, in stamp order (at the end of a log or a shutdown)."""
         return self._release(math.inf, math.inf)
 
-    def _push(self, kind: str, t_s: float, a: Optional[float], b: Optional[float]
+    def _push(self, kind: StreamKind, t_s: float, a: Optional[float], b: Optional[float]
               ) -> List[Released]:
         if not math.isfinite(t_s):
             raise ValueError(f'stamp must be finite, got {t_s!r}')
@@ -149,7 +149,7 @@ class StampOrderBuffer:
             else:
                 return out
 
-    def _pop(self, kind: str) -> Released:
+    def _pop(self, kind: StreamKind) -> Released:
         t_s, a, b = heapq.heappop(self._heaps[kind])
         self._pending_stamps[kind].discard(t_s)
         self._released[kind] = t_s
