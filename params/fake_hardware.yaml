@@ -78,6 +78,9 @@ ekf_node:
     kf_max_accel: 0.5            # [m/s^2] paper KF: a_max in G
     kf_max_yaw_rate: 2.0         # [rad/s] paper KF: W_max in G
     kf_heading_noise: 8.727e-3   # [rad] paper KF: measurement noise (0.5 deg)
+    turn_slip_std: 0.2           # EKF: turn reading uncertainty (fraction; skid-steer)
+    wheelbase_walk: 0.1          # [1/sqrt(rad)] EKF: effective wheelbase walk per turn
+    max_jump: 0.01               # [m] EKF: largest position correction at once
     diagnostics_period: 1.0      # [s]
 
 # --- quadratic_controller ---

@@ -63,6 +63,14 @@ kf_max_yaw_rate           kf_max_yaw_rate_rad_s            rad/s          [0, 10
     Paper KF: W_max of the process noise G
 kf_heading_noise          kf_heading_noise_rad             rad            (0, 10]
     Paper KF: std of the encoder-minus-gyro heading measurement
+turn_slip_std             ekf_turn_slip_std                -              [0, 1]
+    EKF: what slip can do to the encoders reading of a turn (fraction of the turn; 0.0005
+    after a spin test)
+wheelbase_walk            ekf_wheelbase_walk_per_sqrt_rad  1/sqrt(rad)    [0, 1]
+    EKF: random walk of the effective wheelbase per radian turned (skid-steer; 0 after a
+    spin test)
+max_jump                  ekf_max_jump_m                   m              (0, 10]
+    EKF: largest position correction applied at once; the rest follows step by step
 """
 
 _RANGE = re.compile(r'^([\[(])\s*([^,\s]+)\s*,\s*([^\]\s]+)\s*\]$')
