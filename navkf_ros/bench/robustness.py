@@ -210,13 +210,20 @@ def nees_summary(values: Sequence[Tuple[float, float, float, float]]
     return out
 
 
+#: The integer options: (flag, default, help).
+_COUNTS = (
+    ('--seeds', 5, 'robots (seeds) per case'),
+    ('--seed', 1, 'first seed'),
+    ('--orders', 3, 'arrival orders per run for the spread'),
+    ('--nees-runs', 100, 'nominal runs for the NEES (0 skips it)'),
+    ('--workers', 2, 'worker processes'),
+)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the robustness options."""
-    parser.add_argument('--seeds', type=int, default=5,
-                        help='robots (seeds) per case (default 5)')
-    parser.add_argument('--seed', type=int, default=1, help='first seed (default 1)')
-    parser.add_argument('--orders', type=int, default=3,
-                        help='arrival orders per run for the spread (default 3)')
+    for flag, default, text in _COUNTS:
+        parser.add_argument(flag, type=int, default=default, help=f'{text} (default {default})')
     parser.add_argument('--cases', nargs='+', default=None, metavar='CASE',
                         choices=[s.key for s in SCENARIOS],
                         help='cases to run (default all: %s)' % ', '.join(
@@ -224,9 +231,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--feed', choices=FEEDS, default='stamp',
                         help="'stamp' (default): through the reorder buffer; 'arrival': "
                              'as the messages arrive')
-    parser.add_argument('--nees-runs', type=int, default=100,
-                        help='nominal runs for the NEES (default 100; 0 skips it)')
-    parser.add_argument('--workers', type=int, default=2, help='worker processes (default 2)')
 
 
 def run(args: argparse.Namespace) -> int:

@@ -82,6 +82,7 @@ class RobustnessScenario:
 
     key: str
     description: str
+    bumps: int = 0
     wheel_rate_hz: float = 50.0
     imu_rate_hz: float = 100.0
     wheel_offset_s: float = 0.007
@@ -94,7 +95,6 @@ class RobustnessScenario:
     start_slip_rad: float = 0.0
     start_slip_s: float = 1.2
     stop_s: float = 0.0
-    bumps: int = 0
 
     def __post_init__(self) -> None:
         """Validate the figures; raise ValueError naming the bad one."""
