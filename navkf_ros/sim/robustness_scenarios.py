@@ -96,6 +96,11 @@ class RobustnessScenario:
     start_slip_s: float = 1.2
     stop_s: float = 0.0
 
+    @property
+    def periods_s(self) -> Tuple[float, float]:
+        """Return the wheel and IMU periods [s], whole milliseconds (30 Hz is 33 ms)."""
+        return _period_s(self.wheel_rate_hz), _period_s(self.imu_rate_hz)
+
     def __post_init__(self) -> None:
         """Validate the figures; raise ValueError naming the bad one."""
         for name in ('wheel_rate_hz', 'imu_rate_hz', 'start_slip_s'):
@@ -201,7 +206,7 @@ def draw_robot(seed: int, config: EstimatorConfig, scenario: RobustnessScenario
         bias_rad_s=rng.gauss(0.0, config.gyro_bias_std_rad_s),
         bias_drift_rad_s_per_sqrt_s=base.bias_drift_rad_s_per_sqrt_s,
         rate_noise_std_rad_s=base.rate_noise_std_rad_s * math.sqrt(
-            0.01 / _period_s(scenario.imu_rate_hz)),
+            0.01 / scenario.periods_s[1]),
         scale_factor_error=rng.gauss(0.0, config.gyro_scale_std))
     return odometry, gyro
 
@@ -263,8 +268,9 @@ def simulate_world(scenario: RobustnessScenario, seed: int,
         travelled[t_s] = sim.distance_m
 
     recorder = MessageRecorder()
-    feed = SensorFeed(sim, [recorder], sensor, gyro_period_s=_period_s(sc.imu_rate_hz),
-                      wheel_period_s=_period_s(sc.wheel_rate_hz),
+    wheel_period_s, imu_period_s = sc.periods_s
+    feed = SensorFeed(sim, [recorder], sensor, gyro_period_s=imu_period_s,
+                      wheel_period_s=wheel_period_s,
                       wheel_offset_s=round(sc.wheel_offset_s * 1000.0) / 1000.0,
                       on_wheels=record_truth, wheel_disturbance=bump)
     r_nom, b_nom = geometry.wheel_radius_m, geometry.wheel_separation_m
