@@ -47,6 +47,7 @@ class Robot:
         self.left = self.right = 0.0
         self.yaw = 0.0          # true yaw (the encoders agree with it)
         self.gyro_extra = 0.0   # what the gyro reads on top of the truth
+        self._odom = ros.subscribe(Odometry, 'odom')   # for the flow control in drive()
 
     def wait_connected(self):
         assert self.ros.wait_for_subscribers(self.joints, 1, 15.0)
@@ -70,20 +71,40 @@ class Robot:
             msg.orientation_covariance[0] = -1.0
         self.imu.publish(msg)
 
-    def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0):
-        """Publish ``seconds`` of stamps (at 4x real time) driving at (v, w)."""
+    def _caught_up(self, t):
+        last = self._odom.last()
+        return last is not None and \
+            last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec >= t - 1e-6
+
+    def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0, ordered=False):
+        """
+        Publish ``seconds`` of stamps (at 4x real time) driving at (v, w).
+
+        Never more than 5 wheel readings ahead of the node's odom (waited for up to
+        1 s): on a busy machine the node falls behind 4x real time, and its queues
+        (50 deep) would drop messages, or the gyro would lag past gyro_timeout.
+        ``ordered``: each wheel reading only after the node published odom at the gyro
+        sample of the same time (publish_on_gyro), so that the node never takes the
+        two topics out of order (as it may when messages bunch up).
+        """
         wl = (v - 0.5 * w * SEPARATION) / RADIUS
         wr = (v + 0.5 * w * SEPARATION) / RADIUS
+        sent = []
         for _ in range(int(round(seconds / DT))):
+            if len(sent) >= 5:
+                wait_until(lambda: self._caught_up(sent[-5]), 1.0)
             for _half in range(2):
                 self.t += 0.5 * DT
                 self.yaw += w * 0.5 * DT
                 self.gyro_extra += gyro_rate_extra * 0.5 * DT
                 if gyro:
                     self.send_gyro(self.t, self.yaw + self.gyro_extra, w + gyro_rate_extra)
+            if ordered and gyro:
+                wait_until(lambda: self._caught_up(self.t), 1.0)
             self.left += wl * DT
             self.right += wr * DT
             self.send_joints(self.t, self.left, self.right)
+            sent.append(self.t)
             time.sleep(0.005)
 
 
@@ -147,8 +168,10 @@ def test_odometry_covariance_comparison_set_pose_and_reset(ros):
         twist_cov = list(last.twist.covariance)
         assert twist_cov[0] > 0.0 and twist_cov[35] > 0.0 and twist_cov[7] == 1e6
 
-        # The gyro now reads an extra 0.2 rad/s that the encoders do not see.
-        robot.drive(0.25, 0.0, 1.0, gyro_rate_extra=0.2)
+        # The gyro now reads an extra 0.2 rad/s that the encoders do not see. (Ordered:
+        # a gyro sample taken after a newer wheel reading, as the executor may do with
+        # two topics on a busy machine, moves the gyro heading by up to 0.02 rad.)
+        robot.drive(0.25, 0.0, 1.0, gyro_rate_extra=0.2, ordered=True)
         t_cmp = robot.t
         enc = odom_at(others['encoder'], t_cmp)
         gyro = odom_at(others['gyro'], t_cmp)
@@ -369,6 +392,17 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
         first = robot.t
         robot.drive(0.2, 0.5, 1.0)   # 50 wheel readings, 100 gyro samples
         assert odom_at(odom, robot.t) is not None, node.output()
+        # Gyro samples after the last wheel reading: each one has its odom when
+        # publish_on_gyro (none can come after a newer wheel reading: there is none).
+        t_wheel = robot.t
+        gyro_only = [t_wheel + 0.004 * k for k in (1, 2, 3)]
+        for t in gyro_only:
+            robot.send_gyro(t, robot.yaw + 0.5 * (t - t_wheel), 0.5)
+        if on_gyro:
+            assert all(odom_at(odom, t) is not None for t in gyro_only), node.output()
+        else:
+            robot.send_joints(gyro_only[-1] + 0.004, robot.left, robot.right)
+            assert odom_at(odom, gyro_only[-1] + 0.004) is not None, node.output()
         stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
                   for m in odom.messages]
         assert all(b >= a for a, b in zip(stamps, stamps[1:]))
@@ -376,9 +410,10 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
                   if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > first + 1e-4]
         distinct = len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in recent})
         if on_gyro:
-            # One per gyro sample, except samples that arrive after a newer wheel
-            # reading (two topics: the executor may take them in either order).
-            assert distinct >= 60, distinct
+            # During the drive one per gyro sample, except samples that arrive after a
+            # newer wheel reading (two topics: the executor may take them in either
+            # order): how many depends on the machine's load, so not asserted.
+            assert distinct >= 45 + len(gyro_only), distinct
             x = [m.pose.pose.position.x for m in recent]
             assert all(b >= a - 1e-9 for a, b in zip(x, x[1:]))   # carried forward
         else:

@@ -20,6 +20,7 @@ from typing import List, Optional
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
+from navkf_ros.tools.ros_client import run_client
 import rclpy
 from rclpy.node import Node
 
@@ -79,7 +80,8 @@ class _GoalSender(Node):
         self.args = args
         self.pub = self.create_publisher(PoseStamped, args.topic, 10)
         self.statuses: List[GoalStatus] = []
-        self.create_subscription(GoalStatus, args.status_topic, self.statuses.append, 10)
+        self.status_sub = self.create_subscription(
+            GoalStatus, args.status_topic, self.statuses.append, 10)
 
 
 def _spin_until(node: Node, predicate, timeout_s: float) -> bool:
@@ -125,11 +127,13 @@ def main(argv: Optional[List[str]] = None) -> int:
     except ValueError as exc:
         print(f'send_goal: {exc}', file=sys.stderr)
         return EXIT_USAGE
-    rclpy.init(args=['send_goal'] + ros_part)
-    node = _GoalSender(args)
-    try:
-        if not _spin_until(node, lambda: node.pub.get_subscription_count() > 0,
-                           args.connect_timeout):
+
+    def send(node: _GoalSender) -> int:
+        # With --wait also the status topic: a goal sent before it is matched can have
+        # its EXECUTING status (naming the goal) published unseen (slow discovery).
+        if not _spin_until(node, lambda: node.pub.get_subscription_count() > 0 and (
+                not args.wait or node.status_sub.get_publisher_count() > 0),
+                args.connect_timeout):
             print(f'send_goal: nobody subscribes to {args.topic} after '
                   f'{args.connect_timeout:.0f} s; publishing anyway', file=sys.stderr)
         sent_ns = node.get_clock().now().nanoseconds
@@ -149,8 +153,6 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(f'send_goal: {_STATUS_NAMES.get(status, status)}', flush=True)
         return {GoalStatus.STATUS_SUCCEEDED: EXIT_SUCCEEDED,
                 GoalStatus.STATUS_ABORTED: EXIT_ABORTED}.get(status, EXIT_CANCELED)
-    except KeyboardInterrupt:
-        return EXIT_CANCELED
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+    return run_client(['send_goal'] + ros_part, lambda: _GoalSender(args), send,
+                      interrupted=EXIT_CANCELED)
