@@ -420,3 +420,42 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
             assert 45 <= distinct <= 52, distinct   # one per wheel reading
     finally:
         node.stop()
+
+
+@pytest.mark.timeout(90)
+def test_messages_out_of_stamp_order_are_fused_in_stamp_order(ros):
+    """A late IMU and swapped joint_states (within the hold) are reordered, not dropped."""
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics', 100)
+    node = start(ros, mode='ekf', publish_on_gyro=False)
+    try:
+        robot = Robot(ros)
+        robot.wait_connected()
+        robot.drive(0.0, 0.0, 0.6)
+        v = 0.25
+        stream = []
+        for k in range(50):   # 1 s straight: wheels at 50 Hz, gyro at 100 Hz
+            for half in (1, 2):
+                t = robot.t + (2 * k + half) * 0.5 * DT
+                stream.append((t + 0.03, 'gyro', t))   # the IMU arrives 30 ms late
+            t = robot.t + (k + 1) * DT
+            # Every other wheel reading arrives after the next one.
+            stream.append((t + (0.025 if k % 2 else 0.0), 'wheels', t))
+        start_t, start_x = robot.t, robot.left
+        for _, kind, t in sorted(stream):
+            if kind == 'gyro':
+                robot.send_gyro(t, 0.0, 0.0)
+            else:
+                angle = start_x + v * (t - start_t) / RADIUS
+                robot.send_joints(t, angle, angle)
+            time.sleep(0.003)
+        robot.t = start_t + 50 * DT
+        last = odom_at(odom, robot.t)
+        assert last is not None, node.output()
+        assert last.pose.pose.position.x == pytest.approx(v * 50 * DT, abs=0.002)
+        _, values = diag_values(diag, 'inputs',
+                                lambda sv: int(sv[1]['wheel_messages']) >= 80)
+        assert int(values['out_of_order']) == 0
+        assert int(values['duplicates']) == 0
+    finally:
+        node.stop()

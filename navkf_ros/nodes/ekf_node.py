@@ -242,16 +242,22 @@ class EkfNode(Node):
             self._take(self._buffer.flush())
 
     def _take(self, released: List[Released]) -> None:
+        gyro_stamps = []
         for r in released:
             stamp = self._held_stamps.pop((r.kind, r.t_s), None)
             if stamp is None:
                 continue   # dropped by a reset while held
             if r.kind == GYRO:
                 self._gyro_guard.accept(r.t_s)
-                self._take_gyro(r.t_s, r.a, r.b, stamp)
+                if self._take_gyro(r.t_s, r.a, r.b):
+                    gyro_stamps.append((r.t_s, stamp))
             else:
                 self._wheel_guard.accept(r.t_s)
                 self._take_wheels(r.t_s, r.a, r.b, stamp)
+        # After the batch: the gyro sample after a wheel reading is released just before
+        # it, and odometry at the gyro's time must not hide the wheel reading's.
+        for t_s, stamp in gyro_stamps:
+            self._publish_at_gyro(t_s, stamp)
 
     def _take_wheels(self, t_s: float, left: float, right: float, stamp: Any) -> None:
         advanced = {}
@@ -297,15 +303,18 @@ class EkfNode(Node):
         self._hold(GYRO, t_s, msg.header.stamp, self._buffer.push_gyro,
                    kwargs.get('yaw_rad'), kwargs.get('yaw_rate_rad_s'))
 
-    def _take_gyro(self, t_s: float, yaw_rad: Optional[float], yaw_rate_rad_s: Optional[float],
-                   stamp: Any) -> None:
+    def _take_gyro(self, t_s: float, yaw_rad: Optional[float], yaw_rate_rad_s: Optional[float]
+                   ) -> bool:
         try:
             for est in self._estimators.values():
                 est.update_gyro(t_s, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate_rad_s)
         except EstimatorError as exc:
             self._counts['not_finite'] += 1
             self.get_logger().warning(f'gyro sample rejected: {exc}')
-            return
+            return False
+        return True
+
+    def _publish_at_gyro(self, t_s: float, stamp: Any) -> None:
         if self._params['publish_on_gyro'] and self._primary.uses_gyro \
                 and self._primary.t_s is not None and t_s > self._last_pub_s:
             # Odometry at the gyro's time, so the heading reaches the controller without
