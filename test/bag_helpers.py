@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
+from navkf_ros.core.estimators.reorder import GYRO, StampOrderBuffer
 from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
 from navkf_ros.sim.gyro_model import GyroSensorModel
 from navkf_ros.sim.sensor_feed import SensorFeed
@@ -40,16 +41,31 @@ class Drive:
 
 
 class _Shifted:
-    """An estimator fed through the feed with the bag's stamps (the epoch added)."""
+    """
+    An estimator fed through the feed with the bag's stamps (the epoch added).
+
+    Through the stamp-order buffer, as ``ekf_node`` fuses (call :meth:`flush` at the end).
+    """
 
     def __init__(self, est) -> None:
         self.est = est
+        self._buffer = StampOrderBuffer()
 
     def update_gyro(self, t_s, yaw_rad=None, yaw_rate_rad_s=None):
-        self.est.update_gyro(EPOCH_S + t_s, yaw_rad=yaw_rad)
+        self._take(self._buffer.push_gyro(EPOCH_S + t_s, yaw_rad))
 
     def update_wheels(self, t_s, left_rad, right_rad):
-        self.est.update_wheels(EPOCH_S + t_s, left_rad, right_rad)
+        self._take(self._buffer.push_wheels(EPOCH_S + t_s, left_rad, right_rad))
+
+    def flush(self):
+        self._take(self._buffer.flush())
+
+    def _take(self, released):
+        for r in released:
+            if r.kind == GYRO:
+                self.est.update_gyro(r.t_s, yaw_rad=r.a)
+            else:
+                self.est.update_wheels(r.t_s, r.a, r.b)
 
 
 class _Tap:
@@ -85,10 +101,13 @@ def simulated_drive(seconds: float = 8.0, seed: int = 3,
         drive.truth.append((EPOCH_S + t_s, p.x, p.y, p.yaw))
 
     # Stamps in whole milliseconds, as table2's clock: exact in binary after the epoch.
-    feed = SensorFeed(sim, [_Tap(drive)] + [_Shifted(e) for e in estimators.values()], sensor,
+    fed = [_Shifted(e) for e in estimators.values()]
+    feed = SensorFeed(sim, [_Tap(drive)] + fed, sensor,
                       'angle',
                       0.01, 0.02, 0.007, on_wheels=on_wheels, clock=lambda: sim.steps / 1000.0)
     feed.run_until(seconds)
+    for f in fed:
+        f.flush()
     drive.final = {m: e.pose for m, e in estimators.items()}
     return drive
 

@@ -4,8 +4,9 @@ Every estimator over a recorded run, in stamp order: the paper's Table 3 for one
 :func:`order_streams` puts a :class:`~navkf_ros.tools.bag_io.RecordedRun`'s wheel and gyro
 samples in stamp order the way ``ekf_node`` treats stamps (a clock that jumps back
 starts the run over; duplicates dropped; late messages put in their place) and notes
-what it found: gaps, rates, jumps. :func:`replay` feeds them, merged by stamp (the gyro
-first at equal stamps), to all five estimators and returns each one's final pose, error
+what it found: gaps, rates, jumps. :func:`replay` feeds them, merged by stamp through the
+stamp-order buffer ``ekf_node`` fuses through (a wheel reading after the gyro sample past
+it), to all five estimators and returns each one's final pose, error
 against the measured end pose, and path. No rclpy: the ``navkf_replay`` command
 (:mod:`navkf_ros.tools.replay`) adds the params file, the printout and the plot.
 """
@@ -19,6 +20,7 @@ from typing import Dict, List, Optional, Sequence, Tuple, TypeVar
 
 from navkf_ros.core.estimators import (
     EstimatorConfig, EstimatorError, ESTIMATORS, make_estimator)
+from navkf_ros.core.estimators.reorder import GYRO, Released, StampOrderBuffer
 from navkf_ros.core.kinematics import angle_diff, Pose2D, wrap_angle
 from navkf_ros.tools.bag_io import GyroSample, PoseSample, RecordedRun, WheelSample
 
@@ -258,26 +260,33 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
     wheel_updates = gyro_updates = 0
     items = list(estimators.items())
     gyro_users = [est for est in estimators.values() if est.uses_gyro]
+    buffer = StampOrderBuffer()
     started = time.perf_counter()
-    for t_s, kind, sample in events:
-        if kind == 0:
-            kwargs = {'yaw_rad': sample.yaw_rad} if use_angle else \
-                {'yaw_rate_rad_s': sample.rate_rad_s}
+
+    def take(released: List[Released]) -> None:
+        nonlocal rejected, wheel_updates, gyro_updates
+        for r in released:
             try:
-                for est in gyro_users:
-                    est.update_gyro(t_s, **kwargs)
-                gyro_updates += 1
+                if r.kind == GYRO:
+                    for est in gyro_users:
+                        est.update_gyro(r.t_s, yaw_rad=r.a, yaw_rate_rad_s=r.b)
+                    gyro_updates += 1
+                    continue
+                for name, est in items:
+                    if est.update_wheels(r.t_s, r.a, r.b):
+                        p = est.pose
+                        tracks[name].append((r.t_s, p.x, p.y, p.yaw))
+                wheel_updates += 1
             except EstimatorError:
                 rejected += 1
-            continue
-        try:
-            for name, est in items:
-                if est.update_wheels(t_s, sample.left_rad, sample.right_rad):
-                    p = est.pose
-                    tracks[name].append((t_s, p.x, p.y, p.yaw))
-            wheel_updates += 1
-        except EstimatorError:
-            rejected += 1
+
+    for t_s, kind, sample in events:
+        if kind == 0:
+            take(buffer.push_gyro(t_s, sample.yaw_rad if use_angle else None,
+                                  None if use_angle else sample.rate_rad_s))
+        else:
+            take(buffer.push_wheels(t_s, sample.left_rad, sample.right_rad))
+    take(buffer.flush())
     wall_s = time.perf_counter() - started
     if rejected:
         notes.append(f'{rejected} sample(s) rejected by the estimators')
