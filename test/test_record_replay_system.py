@@ -20,14 +20,13 @@ import pytest
 
 GOAL = ('0.8', '0.3', '20')
 TOPICS = ['joint_states', 'imu/data', 'imu/data_raw', 'odom', 'odom/*', 'ground_truth/odom']
-#: Live and replayed estimates differ by the order the samples were taken in: the live
-#: node holds them briefly and fuses a wheel reading after the gyro sample past it, the
-#: replay in plain stamp order. A wheel reading taken before the gyro packets of its
-#: instant is integrated with the gyro's heading extrapolated with its latest rate (and
-#: a packet later than the node's hold is dropped); the next step differences against
-#: that same value, so the heading error is undone one step later and only that one
-#: step's position keeps it (its length times the extrapolation error: well under a
-#: millimetre at 0.3 m/s).
+#: Live and replayed estimates fuse the samples alike (the stamp-order buffer: a wheel
+#: reading after the gyro sample past it), but a gyro packet later than the node's hold
+#: is dropped live and fused in the replay: a wheel reading then goes with the gyro's
+#: heading extrapolated with its latest rate; the next step differences against that same
+#: value, so the heading error is undone one step later and only that one step's position
+#: keeps it (its length times the extrapolation error: well under a millimetre at
+#: 0.3 m/s).
 #: But a gyro later than ``gyro_timeout`` makes the live node fall back to the encoders
 #: for that step, and that is not undone: on a loaded 2-core machine the gyro packets
 #: arrive up to half a second late, so the test gives ekf_node a ``gyro_timeout`` above
