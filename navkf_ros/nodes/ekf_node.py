@@ -22,8 +22,12 @@ default; every endpoint can be overridden from the parameters file
 moves every estimate; ``~/reset`` (std_srvs/Trigger) starts every estimator over at the
 origin.
 
-Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`): duplicates and
-out-of-order messages are dropped and counted, a stamp that jumps back by more than
+Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`). Both streams are
+fused in stamp order through the short hold of
+:class:`~navkf_ros.core.estimators.reorder.StampOrderBuffer` (so the result does not depend
+on the order messages arrive in; everything held is fused when no message arrived for
+``REORDER_FLUSH_S``); duplicates and messages older than what was already fused are
+dropped and counted, a stamp that jumps back by more than
 ``time_jump_threshold`` resets with a warning, NaN/inf inputs are dropped and counted. A
 gyro silent for ``gyro_timeout`` (stamp time) makes the estimators fall back to the
 encoders' heading (diagnostics WARN); they take the gyro back at its next samples.
@@ -39,6 +43,8 @@ from typing import Any, Dict, List, Optional, Tuple
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import Estimator, EstimatorError, ESTIMATORS, make_estimator
+from navkf_ros.core.estimators.reorder import (
+    GYRO, Released, StampOrderBuffer, StreamKind, WHEELS)
 from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
@@ -56,6 +62,9 @@ UNESTIMATED_VARIANCE = 1e6
 WHEELS_STALE_S = 1.0
 #: Input rates are measured over this many seconds of arrivals.
 RATE_WINDOW_S = 2.0
+#: Messages held in the stamp-order buffer are all released when nothing arrived for
+#: this long (wall time): the end of a stream, or a pause.
+REORDER_FLUSH_S = 0.2
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -125,6 +134,11 @@ class EkfNode(Node):
         self._last_pub_s = -math.inf  # stamp of the newest odom published (primary)
         self._wheel_guard = StampGuard(p['time_jump_threshold'])
         self._gyro_guard = StampGuard(p['time_jump_threshold'])
+        # Fused in stamp order (core.estimators.reorder); the guards see released stamps.
+        self._buffer = StampOrderBuffer()
+        self._held_stamps: Dict[Tuple[StreamKind, float], Any] = {}
+        self._last_arrival_s = -math.inf
+        self.create_timer(0.05, self._flush_stale)
         self._counts: Dict[str, int] = {
             'wheel_messages': 0, 'gyro_messages': 0, 'duplicates': 0, 'out_of_order': 0,
             'not_finite': 0, 'missing_joints': 0, 'time_jumps': 0, 'resets': 0,
@@ -223,7 +237,40 @@ class EkfNode(Node):
             return
         if not self._check_stamp(self._wheel_guard, t_s):
             return
-        self._wheel_guard.accept(t_s)
+        self._hold(WHEELS, t_s, msg.header.stamp, self._buffer.push_wheels, left, right)
+
+    def _hold(self, kind: StreamKind, t_s: float, stamp: Any, push: Any, a: Optional[float],
+              b: Optional[float]) -> None:
+        duplicates = self._buffer.duplicates
+        self._held_stamps[(kind, t_s)] = stamp
+        self._last_arrival_s = self._now_s()
+        released = push(t_s, a, b)
+        self._counts['duplicates'] += self._buffer.duplicates - duplicates
+        self._take(released)
+
+    def _flush_stale(self) -> None:
+        if len(self._buffer) and self._now_s() - self._last_arrival_s > REORDER_FLUSH_S:
+            self._take(self._buffer.flush())
+
+    def _take(self, released: List[Released]) -> None:
+        gyro_stamps = []
+        for r in released:
+            stamp = self._held_stamps.pop((r.kind, r.t_s), None)
+            if stamp is None:
+                continue   # dropped by a reset while held
+            if r.kind == GYRO:
+                self._gyro_guard.accept(r.t_s)
+                if self._take_gyro(r.t_s, r.a, r.b):
+                    gyro_stamps.append((r.t_s, stamp))
+            else:
+                self._wheel_guard.accept(r.t_s)
+                self._take_wheels(r.t_s, r.a, r.b, stamp)
+        # After the batch: the gyro sample after a wheel reading is released just before
+        # it, and odometry at the gyro's time must not hide the wheel reading's.
+        for t_s, stamp in gyro_stamps:
+            self._publish_at_gyro(t_s, stamp)
+
+    def _take_wheels(self, t_s: float, left: float, right: float, stamp: Any) -> None:
         advanced = {}
         try:
             for mode, est in self._estimators.items():
@@ -237,7 +284,7 @@ class EkfNode(Node):
                             f"wheel_speed_limit {self._params['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
         self._watch_gyro()
-        self._publish(msg.header.stamp, advanced, t_s)
+        self._publish(stamp, advanced, t_s)
 
     def _on_imu(self, msg: Imu) -> None:
         self._gyro_rate.tick(self._now_s())
@@ -264,20 +311,27 @@ class EkfNode(Node):
             return
         if not self._check_stamp(self._gyro_guard, t_s):
             return
-        self._gyro_guard.accept(t_s)
+        self._hold(GYRO, t_s, msg.header.stamp, self._buffer.push_gyro,
+                   kwargs.get('yaw_rad'), kwargs.get('yaw_rate_rad_s'))
+
+    def _take_gyro(self, t_s: float, yaw_rad: Optional[float], yaw_rate_rad_s: Optional[float]
+                   ) -> bool:
         try:
             for est in self._estimators.values():
-                est.update_gyro(t_s, **kwargs)
+                est.update_gyro(t_s, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate_rad_s)
         except EstimatorError as exc:
             self._counts['not_finite'] += 1
             self.get_logger().warning(f'gyro sample rejected: {exc}')
-            return
+            return False
+        return True
+
+    def _publish_at_gyro(self, t_s: float, stamp: Any) -> None:
         if self._params['publish_on_gyro'] and self._primary.uses_gyro \
                 and self._primary.t_s is not None and t_s > self._last_pub_s:
             # Odometry at the gyro's time, so the heading reaches the controller without
             # waiting up to a whole wheel poll period (only the primary estimator: the
             # comparison topics stay at the wheel rate).
-            self._publish_one(self._mode, self._primary.pose_at(t_s), msg.header.stamp, t_s)
+            self._publish_one(self._mode, self._primary.pose_at(t_s), stamp, t_s)
 
     def _watch_gyro(self) -> None:
         uses = [e for e in self._estimators.values() if e.uses_gyro]
@@ -326,6 +380,8 @@ class EkfNode(Node):
             est.reset()
         self._wheel_guard.reset()
         self._gyro_guard.reset()
+        self._buffer.clear()
+        self._held_stamps.clear()
         self._gyro_was_in_use = None
         self._last_pub_s = -math.inf
         self._counts['resets'] += 1

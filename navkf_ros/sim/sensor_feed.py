@@ -4,18 +4,30 @@ The simulated robot's sensors feeding estimators: the one loop benchmarks and te
 simulator -> gyro model -> REP 103 sign -> estimators, at the rates of the real robot
 (the gyro streams at 100 Hz, the bridge reads the encoders at 50 Hz), through the same
 ``update_gyro`` / ``update_wheels`` interface ``ekf_node`` uses.
+
+A feed can also be recorded (:class:`MessageRecorder`) as stamped messages, given the
+order they would arrive at a node in (:func:`arrival_order`: latency per stream and a
+seeded jitter) and replayed into estimators (:func:`replay`) as they arrive, or in stamp
+order through the reorder buffer ``ekf_node`` uses.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Callable, Optional, Protocol, Sequence, Tuple
+import random
+from typing import Callable, Dict, List, Mapping, NamedTuple, Optional, Protocol, Sequence, Tuple
 
-from navkf_ros.core.kinematics import ticks_to_angle
+from navkf_ros.core.estimators.reorder import (
+    GYRO, Released, StampOrderBuffer, StreamKind, WHEELS)
+from navkf_ros.core.kinematics import Pose2D, ticks_to_angle
 from navkf_ros.sim.gyro_model import GyroSensorModel
 from navkf_ros.sim.simulator import RobotSimulator
 
-__all__ = ['SensorFeed']
+__all__ = ['arrival_order', 'FEEDS', 'Message', 'MessageRecorder', 'Output', 'replay',
+           'SensorFeed']
+
+#: How :func:`replay` hands messages over: in stamp order (the buffer), or as they arrive.
+FEEDS = ('stamp', 'arrival')
 
 #: ``(t_s, left_rad, right_rad)`` of a wheel sample.
 WheelCallback = Callable[[float, float, float], None]
@@ -160,3 +172,92 @@ class SensorFeed:
             est.update_wheels(stamp, left, right)
         if self._on_wheels is not None:
             self._on_wheels(t_s, left, right)
+
+
+class Message(NamedTuple):
+    """One stamped message: ``kind`` and ``a``, ``b`` as in the reorder buffer's Released."""
+
+    kind: StreamKind
+    t_s: float
+    a: Optional[float]
+    b: Optional[float]
+
+
+class MessageRecorder:
+    """An estimator stand-in for :class:`SensorFeed` that keeps what it is fed."""
+
+    def __init__(self) -> None:
+        self.messages: List[Message] = []
+
+    def update_gyro(self, t_s: float, yaw_rad: Optional[float] = None,
+                    yaw_rate_rad_s: Optional[float] = None) -> None:
+        """Record a gyro reading."""
+        self.messages.append(Message(GYRO, t_s, yaw_rad, yaw_rate_rad_s))
+
+    def update_wheels(self, t_s: float, left_rad: float, right_rad: float) -> None:
+        """Record a wheel reading."""
+        self.messages.append(Message(WHEELS, t_s, left_rad, right_rad))
+
+
+def arrival_order(messages: Sequence[Message], latency_s: Mapping[StreamKind, float],
+                  jitter_s: float, seed: int) -> List[Message]:
+    """
+    Return ``messages`` in the order they arrive at a node.
+
+    Each arrives at its stamp plus its stream's ``latency_s[kind]`` plus a uniform
+    jitter in ``[0, jitter_s]`` drawn with ``seed``.
+    """
+    rng = random.Random(seed)
+    keyed = sorted((m.t_s + latency_s.get(m.kind, 0.0) + rng.uniform(0.0, jitter_s), i)
+                   for i, m in enumerate(messages))
+    return [messages[i] for _, i in keyed]
+
+
+class Output(NamedTuple):
+    """An estimator's pose right after a wheel update that advanced it."""
+
+    t_s: float
+    pose: Pose2D
+
+
+def replay(estimators: Mapping[str, Estimator], messages: Sequence[Message],
+           how: str = 'stamp', buffer: Optional[StampOrderBuffer] = None
+           ) -> Dict[str, List[Output]]:
+    """
+    Hand ``messages`` (in arrival order) to every estimator; return their outputs.
+
+    ``how='stamp'``: through a :class:`StampOrderBuffer` (``buffer``, or a default one),
+    as ``ekf_node`` does; ``'arrival'``: as they arrive, a message not newer than the last
+    of its stream dropped (a node's stamp guard without the buffer). The outputs are each
+    estimator's pose after every wheel update that advanced it.
+    """
+    if how not in FEEDS:
+        raise ValueError(f'how must be one of {FEEDS}, got {how!r}')
+    outputs: Dict[str, List[Output]] = {name: [] for name in estimators}
+    items = list(estimators.items())
+
+    def deliver(m: Released) -> None:
+        if m.kind == GYRO:
+            for _, est in items:
+                est.update_gyro(m.t_s, yaw_rad=m.a, yaw_rate_rad_s=m.b)
+            return
+        for name, est in items:
+            if est.update_wheels(m.t_s, m.a, m.b):
+                outputs[name].append(Output(m.t_s, est.pose))
+
+    if how == 'stamp':
+        buf = buffer if buffer is not None else StampOrderBuffer()
+        for m in messages:
+            push = buf.push_gyro if m.kind == GYRO else buf.push_wheels
+            for r in push(m.t_s, m.a, m.b):
+                deliver(r)
+        for r in buf.flush():
+            deliver(r)
+        return outputs
+    last: Dict[StreamKind, float] = {}
+    for m in messages:
+        if m.t_s <= last.get(m.kind, -math.inf):
+            continue
+        last[m.kind] = m.t_s
+        deliver(Released(*m))
+    return outputs

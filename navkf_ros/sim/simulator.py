@@ -26,191 +26,19 @@ millions of steps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
 import math
 from numbers import Integral
-from typing import Mapping, NamedTuple, Optional, Tuple
+from typing import NamedTuple, Optional, Tuple
 
 from navkf_ros.core.kinematics import angle_to_ticks, Pose2D
+from navkf_ros.sim.robot_model import (
+    MotorModel, OdometryErrorModel, require_positive, RobotGeometry)
 import numpy as np
+
+__all__ = ['GyroTruth', 'MotorModel', 'OdometryErrorModel', 'RobotGeometry', 'RobotSimulator']
 
 # Standard normal draws fetched from the generator at once (two per internal step).
 _NOISE_BLOCK = 8192
-
-
-def _require_positive(name: str, value: float, allow_inf: bool = False) -> None:
-    ok_inf = allow_inf and value == math.inf
-    if isinstance(value, bool) or not (ok_inf or math.isfinite(value)) or not value > 0.0:
-        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
-
-
-def _require_non_negative(name: str, value: float) -> None:
-    if isinstance(value, bool) or not math.isfinite(value) or value < 0.0:
-        raise ValueError(f'{name} must be a non-negative finite number, got {value!r}')
-
-
-@dataclass(frozen=True)
-class RobotGeometry:
-    """
-    Nominal robot geometry: what the robot's software believes.
-
-    Attributes
-    ----------
-    wheel_radius_m
-        Nominal wheel radius [m]; default 0.033 (a 66 mm hobby-robot wheel).
-    wheel_separation_m
-        Nominal distance between the wheel contact points [m]; default 0.16.
-    ticks_per_rev
-        Encoder counts per wheel revolution (CPR x quadrature x gear ratio); default 1320
-        (a common 11 CPR motor, x4 quadrature, 30:1 gearbox).
-
-    """
-
-    wheel_radius_m: float = 0.033
-    wheel_separation_m: float = 0.16
-    ticks_per_rev: int = 1320
-
-    def __post_init__(self) -> None:
-        """Validate the geometry; raise ValueError naming the bad value."""
-        _require_positive('wheel_radius_m', self.wheel_radius_m)
-        _require_positive('wheel_separation_m', self.wheel_separation_m)
-        if (isinstance(self.ticks_per_rev, bool) or not isinstance(self.ticks_per_rev, Integral)
-                or self.ticks_per_rev <= 0):
-            raise ValueError(
-                f'ticks_per_rev must be a positive integer, got {self.ticks_per_rev!r}')
-
-
-@dataclass(frozen=True)
-class MotorModel:
-    """
-    A PID-held wheel: first-order lag towards the target plus an acceleration limit.
-
-    Attributes
-    ----------
-    time_constant_s
-        Time constant of the speed loop [s]; default 0.05 (a hobby gear motor under a
-        30 Hz PID settles in a few frames). 0 means no lag (the acceleration limit only).
-    max_accel_rad_s2
-        Largest wheel angular acceleration [rad/s^2]; default 60 (0 to 10 rad/s, about
-        0.33 m/s with a 33 mm wheel, in 1/6 s). ``math.inf`` disables the limit.
-
-    The lag is discretised exactly (``1 - exp(-dt / tau)`` of the error per step), so an
-    unlimited step response reaches 63.2 % of the step after ``tau`` whatever the step.
-
-    """
-
-    time_constant_s: float = 0.05
-    max_accel_rad_s2: float = 60.0
-
-    def __post_init__(self) -> None:
-        """Validate the model; raise ValueError naming the bad value."""
-        _require_non_negative('time_constant_s', self.time_constant_s)
-        _require_positive('max_accel_rad_s2', self.max_accel_rad_s2, allow_inf=True)
-
-    def discrete_coefficients(self, dt_s: float) -> Tuple[float, float]:
-        """
-        Return ``(alpha, max_change_rad_s)`` of one step of length ``dt_s``.
-
-        One step moves the speed by ``alpha * (target - current)``, clamped to
-        ``+-max_change_rad_s``. :meth:`step` and the simulator both use these numbers.
-        """
-        _require_positive('dt_s', dt_s)
-        if self.time_constant_s > 0.0:
-            alpha = -math.expm1(-dt_s / self.time_constant_s)
-        else:
-            alpha = 1.0
-        return alpha, self.max_accel_rad_s2 * dt_s
-
-    def step(self, current_rad_s: float, target_rad_s: float, dt_s: float) -> float:
-        """Advance a wheel speed [rad/s] towards ``target_rad_s`` by ``dt_s`` [s]."""
-        alpha, max_change = self.discrete_coefficients(dt_s)
-        change = alpha * (target_rad_s - current_rad_s)
-        if change > max_change:
-            change = max_change
-        elif change < -max_change:
-            change = -max_change
-        return current_rad_s + change
-
-
-@dataclass(frozen=True)
-class OdometryErrorModel:
-    """
-    UMBmark-style systematic and random odometry errors of the simulated robot.
-
-    Attributes
-    ----------
-    e_d
-        True right/left wheel diameter ratio ``D_R / D_L`` [-]; default 1.003. With the
-        mean diameter ``D`` (see ``radius_scale``), ``D_L = 2 D / (e_d + 1)`` and
-        ``D_R = 2 D e_d / (e_d + 1)``. ``e_d > 1`` (right wheel larger) makes a robot
-        commanded straight curve left, on a circle of radius
-        ``R = (b / 2) (e_d + 1) / (e_d - 1)``. UMBmark reports E_d of a few 0.1 % on
-        uncalibrated robots; 0.3 % gives R = 53 m with b = 0.16 m, about 0.9 m of lateral
-        drift over 10 m of encoder-only dead reckoning.
-    e_b
-        True/nominal wheelbase ratio ``b_actual / b_nominal`` [-]; default 1.01. A turn the
-        software believes to be ``theta`` is really ``theta / e_b``. UMBmark finds the
-        wheelbase uncertain by around 1 % (wide or soft tyres touch the floor across a
-        band, not at a point).
-    radius_scale
-        Mean true wheel radius / nominal radius [-]; default 0.998 (tyres compress under
-        the robot's weight, so the rolling radius is a little below the nominal one). A
-        pure distance scale error: it does not bend the path.
-    slip_variance_m2_per_m
-        Variance of the zero-mean Gaussian slip noise on each wheel's ground travel, per
-        metre that wheel rolls [m^2/m]; default 1e-8. Each internal step adds noise with
-        variance ``slip_variance_m2_per_m * |travel|`` to each wheel independently. The
-        along-track error is tiny (std ``sqrt(k L / 2)``); what matters is the heading
-        random walk it causes, which gives a lateral error of std
-        ``sqrt(2 k L^3 / (3 b^2))``: 1.6 cm after a 10 m straight run with b = 0.16 m.
-
-    """
-
-    e_d: float = 1.003
-    e_b: float = 1.01
-    radius_scale: float = 0.998
-    slip_variance_m2_per_m: float = 1e-8
-
-    def __post_init__(self) -> None:
-        """Validate the model; raise ValueError naming the bad value."""
-        _require_positive('e_d', self.e_d)
-        _require_positive('e_b', self.e_b)
-        _require_positive('radius_scale', self.radius_scale)
-        _require_non_negative('slip_variance_m2_per_m', self.slip_variance_m2_per_m)
-
-    @classmethod
-    def ideal(cls) -> 'OdometryErrorModel':
-        """No systematic and no random odometry error: true geometry = nominal."""
-        return cls(e_d=1.0, e_b=1.0, radius_scale=1.0, slip_variance_m2_per_m=0.0)
-
-    @classmethod
-    def from_mapping(cls, d: Mapping[str, float]) -> 'OdometryErrorModel':
-        """
-        Build from a mapping of field names to values; missing fields keep the defaults.
-
-        Raises
-        ------
-        ValueError
-            On an unknown key or a value that is not a valid number for its field.
-
-        """
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(
-                f'unknown odometry error parameter(s) {unknown}; known: {sorted(names)}')
-        values = {}
-        for key, value in d.items():
-            try:
-                values[key] = float(value)
-            except (TypeError, ValueError):
-                raise ValueError(f'{key} must be a number, got {value!r}') from None
-        return cls(**values)
-
-    def true_wheel_radii_m(self, nominal_radius_m: float) -> Tuple[float, float]:
-        """Return the true ``(left, right)`` wheel radii [m] for a nominal radius."""
-        mean = nominal_radius_m * self.radius_scale
-        return 2.0 * mean / (self.e_d + 1.0), 2.0 * mean * self.e_d / (self.e_d + 1.0)
 
 
 class GyroTruth(NamedTuple):
@@ -270,7 +98,7 @@ class RobotSimulator:
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, Integral)
                                  or seed < 0):
             raise ValueError(f'seed must be None or a non-negative integer, got {seed!r}')
-        _require_positive('step_s', step_s)
+        require_positive('step_s', step_s)
         if step_s > 0.1:
             raise ValueError(f'step_s must be at most 0.1 s, got {step_s!r}')
         try:
@@ -304,6 +132,7 @@ class RobotSimulator:
         self._distance_m = 0.0
         self._noise: list = []
         self._noise_index = 0
+        self._external_yaw_rate = 0.0
 
     # ------------------------------------------------------------------ commands
 
@@ -314,6 +143,12 @@ class RobotSimulator:
                 raise ValueError(f'{name} must be a finite number, got {value!r}')
         self._target_left = float(left_rad_s)
         self._target_right = float(right_rad_s)
+
+    def set_external_yaw_rate(self, yaw_rate_rad_s: float) -> None:
+        """Turn the base by this rate [rad/s] besides what its wheels do (pushed, slipping)."""
+        if isinstance(yaw_rate_rad_s, bool) or not math.isfinite(yaw_rate_rad_s):
+            raise ValueError(f'yaw_rate_rad_s must be a finite number, got {yaw_rate_rad_s!r}')
+        self._external_yaw_rate = float(yaw_rate_rad_s)
 
     def advance(self, duration_s: float) -> None:
         """
@@ -350,6 +185,10 @@ class RobotSimulator:
         radius_left, radius_right = self._radius_left_m, self._radius_right_m
         inv_separation = 1.0 / self._separation_m
         slip_k = self._errors.slip_variance_m2_per_m
+        skid0 = self._errors.skid_widening
+        skid1 = self._errors.skid_widening_per_rad_s / dt
+        skid = skid0 > 0.0 or skid1 > 0.0
+        external = self._external_yaw_rate * dt
         target_left, target_right = self._target_left, self._target_right
         speed_left, speed_right = self._speed_left, self._speed_right
         angle_left, angle_right = self._angle_left, self._angle_right
@@ -388,6 +227,11 @@ class RobotSimulator:
                 index += 2
             ds = 0.5 * (travel_left + travel_right)
             dyaw = (travel_right - travel_left) * inv_separation
+            if skid:
+                widen = skid0 + skid1 * abs(dyaw)
+                dyaw /= 1.0 + (widen if widen < 0.5 else 0.5)
+            if external:
+                dyaw += external
             half = 0.5 * dyaw
             if -1e-6 < half < 1e-6:
                 chord = ds * (1.0 - half * half / 6.0)

@@ -108,6 +108,9 @@ class ExtendedKalmanFilter(Estimator):
         self._S = 1.0   # its variance [rad^2]
         self._nis = 0.0
         self._step_turned = False
+        # Position correction still to apply (ekf_max_jump_m), and how often one was spread.
+        self._pending_xy = (0.0, 0.0)
+        self._spread_updates = 0
         self._new_window()
 
     def _new_window(self) -> None:
@@ -118,6 +121,7 @@ class ExtendedKalmanFilter(Estimator):
 
     def _set_pose(self, pose: Pose2D, cov: Matrix) -> None:
         self._x[STATE_X], self._x[STATE_Y], self._x[STATE_YAW] = pose
+        self._pending_xy = (0.0, 0.0)
         # The new pose is independent of what was learned about the sensors.
         self._P[:3, :] = 0.0
         self._P[:, :3] = 0.0
@@ -245,8 +249,14 @@ class ExtendedKalmanFilter(Estimator):
         p_new[STATE_Y, STATE_Y] += var_ds * sm * sm
         p_new[STATE_GYRO_BIAS, STATE_GYRO_BIAS] += \
             cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * dt
+        # A skid-steer base's effective wheelbase changes with the turn (a random walk per
+        # radian turned), so the state can follow it.
+        p_new[STATE_WHEELBASE_SCALE, STATE_WHEELBASE_SCALE] += \
+            cfg.ekf_wheelbase_walk_per_sqrt_rad ** 2 * abs(delta)
         self._x = x_new
         self._P = p_new
+        if self._pending_xy != (0.0, 0.0):
+            self._apply_position(*self._pending_xy)
 
         win.zupt = zupt
         win.steps += 1
@@ -288,6 +298,8 @@ class ExtendedKalmanFilter(Estimator):
             tick_m = self._r * cfg.tick_rad
             r_var = win.slip_variance + 8.0 * tick_m * tick_m / 12.0 * inv_l * inv_l
             a_lin = win.turn_rad
+            # What slip or a skid-steer base can do to the encoders' reading of a turn.
+            r_var += (cfg.ekf_turn_slip_std * a_lin) ** 2
         if cfg.gyro_input == 'angle':
             r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
         # Z = (1 + eta) A - eps S / L, linearised (H) at the window's turn for eta.
@@ -297,17 +309,23 @@ class ExtendedKalmanFilter(Estimator):
         h[STATE_WHEEL_DIAMETER_RATIO] = -win.distance_m * inv_l
         z_hat = (g * x[STATE_WINDOW_HEADING]
                  - x[STATE_WHEEL_DIAMETER_RATIO] * win.distance_m * inv_l)
-        if self._update(win.encoder_heading_rad, z_hat, h, r_var) and win.zupt:
+        # A stop tells the rates and the bias, not where the robot stands.
+        updated = self._update(win.encoder_heading_rad, z_hat, h, r_var,
+                               move_position=not win.zupt)
+        if updated and win.zupt:
             self._zupt_updates += 1
         self._new_window()
 
-    def _update(self, z: float, z_hat: float, h: np.ndarray, r_var: float) -> bool:
+    def _update(self, z: float, z_hat: float, h: np.ndarray, r_var: float,
+                move_position: bool = True) -> bool:
         """
         Scalar update with measurement ``z`` [rad], its prediction, ``H`` and ``R``.
 
         ``h`` has shape ``(STATE_SIZE,)``. The innovation is wrapped; an update whose
         normalised innovation squared exceeds ``gate_chi2`` is rejected (counted).
-        Returns whether the state was updated.
+        ``move_position`` False zeroes the gain on x, y (the Joseph form below keeps P
+        right for any gain). The position part is applied through
+        :meth:`_apply_position`. Returns whether the state was updated.
         """
         x = self._x
         p = self._P
@@ -320,7 +338,14 @@ class ExtendedKalmanFilter(Estimator):
             self._gated += 1
             return False
         k = ph / self._S
-        self._x = [xi + ki * self._y for xi, ki in zip(x, k.tolist())]
+        if not move_position:
+            k[STATE_X] = 0.0
+            k[STATE_Y] = 0.0
+        dx = [ki * self._y for ki in k.tolist()]
+        pending = (self._pending_xy[0] + dx[STATE_X], self._pending_xy[1] + dx[STATE_Y])
+        dx[STATE_X] = dx[STATE_Y] = 0.0
+        self._x = [xi + di for xi, di in zip(x, dx)]
+        self._apply_position(*pending)
         # Joseph form (I - K H) P (I - K H)^T + K R K^T: stays symmetric positive
         # semi-definite under rounding, which the short form P - K H P does not
         # guarantee once the calibration variances are tiny after a long run.
@@ -328,6 +353,17 @@ class ExtendedKalmanFilter(Estimator):
         self._P = a @ p @ a.T + r_var * np.outer(k, k)
         self._updates += 1
         return True
+
+    def _apply_position(self, dx_m: float, dy_m: float) -> None:
+        """Move the position by (dx, dy), at most ``ekf_max_jump_m`` now; keep the rest."""
+        size = math.hypot(dx_m, dy_m)
+        limit = self.config.ekf_max_jump_m
+        scale = 1.0 if size <= limit else limit / size
+        self._x[STATE_X] += scale * dx_m
+        self._x[STATE_Y] += scale * dy_m
+        self._pending_xy = ((1.0 - scale) * dx_m, (1.0 - scale) * dy_m)
+        if scale < 1.0:
+            self._spread_updates += 1
 
     def _extra_stats(self) -> Dict[str, Any]:
         x = self._x
@@ -337,6 +373,7 @@ class ExtendedKalmanFilter(Estimator):
             'gated': self._gated,
             'zupt_updates': self._zupt_updates,
             'last_nis': self._nis,
+            'spread_updates': self._spread_updates,
             'gyro_bias_rad_s': x[STATE_GYRO_BIAS],
             'gyro_bias_std_rad_s': math.sqrt(max(float(p[STATE_GYRO_BIAS, STATE_GYRO_BIAS]),
                                                  0.0)),
