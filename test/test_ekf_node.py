@@ -136,6 +136,24 @@ def diag_values(collector, task, predicate=lambda s: True, timeout=10.0):
     return found['status']
 
 
+def newest_status_after(collector, task, after_ns, timeout=10.0):
+    """Key/values of the first '<node>: <task>' status in a message stamped after after_ns."""
+    found = {}
+
+    def check():
+        for msg in collector.messages:
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if stamp_ns <= after_ns:
+                continue
+            for s in msg.status:
+                if s.name == f'ekf_node: {task}':
+                    found['values'] = {kv.key: kv.value for kv in s.values}
+                    return True
+        return False
+    assert wait_until(check, timeout), f'no {task} status after the messages were sent'
+    return found['values']
+
+
 def start(ros, **params):
     merged = dict(BASE)
     merged.update(params)
@@ -453,11 +471,14 @@ def test_messages_out_of_stamp_order_are_fused_in_stamp_order(ros):
                 robot.send_joints(t, angle, angle)
             time.sleep(0.003)
         robot.t = start_t + 50 * DT
+        sent_ns = time.time_ns()
         last = odom_at(odom, robot.t)
         assert last is not None, node.output()
         assert last.pose.pose.position.x == pytest.approx(v * 50 * DT, abs=0.002)
-        _, values = diag_values(diag, 'inputs',
-                                lambda sv: int(sv[1]['wheel_messages']) >= 80)
+        # The first inputs status stamped after the last message was sent and fused (a
+        # count of messages received would depend on what a loaded machine lets through
+        # the best-effort subscription).
+        values = newest_status_after(diag, 'inputs', sent_ns + 200_000_000)
         assert int(values['out_of_order']) == 0
         assert int(values['duplicates']) == 0
     finally:
