@@ -174,7 +174,11 @@ def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, sys
         sender.stop()
     time.sleep(0.5)
     pos_err, yaw_err = final_error(truth.last(), goal)
-    assert pos_err < 0.05 and yaw_err < 2.0, (pos_err, yaw_err)
+    # On encoders alone from 0.3 m on: the fake robot's wheels differ by E_d = 1.003, which
+    # 0.3 m beside the gyro barely teaches the ekf, and that alone turns the encoders'
+    # heading by 0.003 / 0.16 m = 1.07 deg per metre over the remaining ~1.8 m, plus 1 % of
+    # the turning (wheelbase): about 2-2.5 deg is what the physics allows, not 2.0.
+    assert pos_err < 0.05 and yaw_err < 3.0, (pos_err, yaw_err)
     codes = launcher.exit_codes()
     assert codes.pop('gyro_driver') is not None
     assert all(code is None for code in codes.values()), codes
