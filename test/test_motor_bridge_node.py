@@ -196,11 +196,21 @@ def reading_at_rest(rig):
     an older reading still in delivery on a busy machine.
     """
     assert stopped(rig)
-    t_rest = time.time() + 0.1   # a reply asked for a little later: surely at rest
-    found = rig.states.wait_for(
-        lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > t_rest, 5.0)
-    assert found is not None, rig.log()
-    return found
+    t_rest = time.time() + 0.1   # replies asked for a little later than the stop
+    found = {}
+
+    def two_equal_readings():
+        # The wheels coast a little after the stop (longer when the board emulator's
+        # process waits for a CPU): at rest means two readings with the same counts.
+        late = [m for m in list(rig.states.messages)
+                if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > t_rest]
+        for a, b in zip(late, late[1:]):
+            if list(a.position) == list(b.position):
+                found['reading'] = b
+                return True
+        return False
+    assert wait_until(two_equal_readings, 5.0), rig.log()
+    return found['reading']
 
 
 @pytest.mark.timeout(60)
