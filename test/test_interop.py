@@ -397,8 +397,10 @@ def test_qos_overridden_from_the_params_file(ros, domain_id, scratch):
             '/odom': {'publisher': {'reliability': 'best_effort'}}}}}}, fh)
     node = NodeProcess('ekf_node', ros_args(EKF, params_file=path), domain_id)
     try:
+        # Endpoints are discovered one by one: wait for all three that are read below.
         assert wait_until(lambda: ros.node.get_subscriptions_info_by_topic('/joint_states')
-                          and ros.node.get_publishers_info_by_topic('/odom'), 20.0), \
+                          and ros.node.get_publishers_info_by_topic('/odom')
+                          and ros.node.get_subscriptions_info_by_topic('/imu/data'), 20.0), \
             node.output()
         sub = ros.node.get_subscriptions_info_by_topic('/joint_states')[0].qos_profile
         assert sub.reliability == ReliabilityPolicy.RELIABLE   # (depth is not discovered)
