@@ -2,10 +2,11 @@
 navkf_record on the running fake-hardware system, navkf_replay on what it recorded.
 
 The five executables run as processes (ekf_node with ``publish_comparison``), the
-recorder as a sixth; the robot drives to a goal and stands. The replay of the bag must
-end where the live ``odom`` and ``odom/<mode>`` ended (the tolerance is explained at
-:data:`LIVE_TOLERANCE_M`), in MCAP and in sqlite3; a recorder killed with SIGKILL leaves
-a bag that is still replayed up to its last flush.
+recorders beside them; the robot drives to a goal and stands. One live run is recorded by
+three recorders at once (:func:`recorded_run`, shared by the tests: a live run is the
+slow part). The replay of each bag must end where the live ``odom`` and ``odom/<mode>``
+ended (the tolerance is explained at :data:`LIVE_TOLERANCE_M`), in MCAP and in sqlite3;
+the recorder killed with SIGKILL leaves a bag that is still replayed up to its last flush.
 """
 
 import json
@@ -53,34 +54,65 @@ def _params(scratch):
         'quadratic_controller': {'xy_goal_tolerance': 0.03, 'yaw_goal_tolerance': 0.03}})
 
 
-def _drive_and_record(ros, domain_id, scratch, storage, kill=False):
+#: The bags one live run writes: two closed ones (MCAP, sqlite3) and one whose recorder
+#: is killed with SIGKILL (MCAP, never closed).
+BAGS = ('mcap', 'sqlite3', 'mcap_killed')
+
+
+def _drive_and_record(ros, domain_id, scratch):
+    """Drive one goal with three recorders running; return their bags and the params."""
     params = _params(scratch)
-    bag = os.path.join(scratch, f'run_{storage}')
-    # Not goal_pose: a recorder subscribed to it lets send_goal publish before the
-    # controller's subscription is matched (send_goal waits for any subscriber).
-    recorder = NodeProcess('navkf_record', [bag, '--storage', storage, '--topics'] + TOPICS,
-                           domain_id=domain_id)
+    bags = {name: os.path.join(scratch, f'run_{name}') for name in BAGS}
     launcher = SystemLauncher(params, os.path.join(scratch, 'logs'), env=ros_env(domain_id))
+    recorders = {}
     try:
+        # Not goal_pose: a recorder subscribed to it lets send_goal publish before the
+        # controller's subscription is matched (send_goal waits for any subscriber).
+        for name, bag in bags.items():
+            storage = name.split('_')[0]
+            recorders[name] = NodeProcess(
+                'navkf_record', [bag, '--storage', storage, '--topics'] + TOPICS,
+                domain_id=domain_id)
         launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0, timeout_s=40.0)
-        assert wait_until(lambda: 'recording /odom/encoder' in recorder.output(), 20.0), \
-            recorder.output()
+        for recorder in recorders.values():
+            assert wait_until(lambda: 'recording /odom/encoder' in recorder.output(), 20.0), \
+                recorder.output()
         time.sleep(2.0)   # stand: the EKF learns the gyro bias
         done = run_to_exit('send_goal', list(GOAL) + ['--wait', '--timeout', '120'],
                            domain_id=domain_id, timeout=150)
         assert done.returncode == 0, done.stdout + done.stderr
         time.sleep(2.0)   # standing: no heading extrapolated at the last live message
-        if kill:
-            time.sleep(1.5)  # at least one flush after the stop
-            recorder.send_signal(signal.SIGKILL)
-            recorder.wait(timeout=10.0)
-        else:
+        time.sleep(1.5)   # at least one flush after the stop, for the killed recorder
+        killed = recorders['mcap_killed']
+        killed.send_signal(signal.SIGKILL)
+        killed.wait(timeout=10.0)
+        for name in ('mcap', 'sqlite3'):
+            recorder = recorders[name]
             assert recorder.stop(signal.SIGINT, timeout=20.0) == 0, recorder.output()
             assert 'messages in' in recorder.output()
     finally:
-        recorder.stop()
+        for recorder in recorders.values():
+            recorder.stop()
         launcher.stop_all()
-    return bag, params
+    return bags, params
+
+
+@pytest.fixture(scope='module')
+def recorded_run(tmp_path_factory):
+    """
+    One live run recorded into every bag of :data:`BAGS` (shared by the tests below).
+
+    A failure here fails each test that uses it, with the same message.
+    """
+    from harness import RosTestContext, unique_domain_id
+    scratch = str(tmp_path_factory.mktemp('recorded'))
+    domain_id = unique_domain_id()
+    ros = RosTestContext(domain_id)
+    try:
+        bags, params = _drive_and_record(ros, domain_id, scratch)
+    finally:
+        ros.close()
+    return bags, params
 
 
 def _replay(bag, params, scratch):
@@ -106,11 +138,12 @@ def _check_against_live(figures):
     assert abs(figures['estimators']['ekf']['x'] - 0.8) < 0.1
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(300)   # the first test also runs the shared live run
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_recorded_run_replays_to_the_live_estimates(ros, domain_id, scratch, storage):
+def test_recorded_run_replays_to_the_live_estimates(recorded_run, scratch, storage):
     """A run recorded by navkf_record replays to what ekf_node published live."""
-    bag, params = _drive_and_record(ros, domain_id, scratch, storage)
+    bags, params = recorded_run
+    bag = bags[storage]
     assert os.path.isfile(os.path.join(bag, 'metadata.yaml'))
     figures, text = _replay(bag, params, scratch)
     _check_against_live(figures)
@@ -118,10 +151,11 @@ def test_recorded_run_replays_to_the_live_estimates(ros, domain_id, scratch, sto
     assert os.path.getsize(os.path.join(scratch, 'replay.png')) > 1000
 
 
-@pytest.mark.timeout(240)
-def test_killed_recorder_leaves_a_replayable_bag(ros, domain_id, scratch):
+@pytest.mark.timeout(300)
+def test_killed_recorder_leaves_a_replayable_bag(recorded_run, scratch):
     """SIGKILL: no metadata, no MCAP summary; the replay recovers up to the last flush."""
-    bag, params = _drive_and_record(ros, domain_id, scratch, 'mcap', kill=True)
+    bags, params = recorded_run
+    bag = bags['mcap_killed']
     assert not os.path.exists(os.path.join(bag, 'metadata.yaml'))
     figures, text = _replay(bag, params, scratch)
     assert 'was not closed' in text and 'metadata.yaml was missing' in text

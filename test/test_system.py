@@ -16,6 +16,7 @@ from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from harness import NodeProcess, ros_env, run_to_exit, wait_until
 from nav_msgs.msg import Odometry
+from navkf_ros.nodes.common import sensor_qos
 from navkf_ros.tools.demo import sample_of
 from navkf_ros.tools.launcher import default_params_file, SystemLauncher, write_params
 import pytest
@@ -158,6 +159,7 @@ def _ekf_levels(diagnostics):
 def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, system):
     """Without the gyro the ekf warns and runs on encoders; the goal is still reached."""
     truth = ros.subscribe(Odometry, 'ground_truth/odom')
+    odom = ros.subscribe(Odometry, 'odom', sensor_qos(1000))
     diagnostics = ros.subscribe(DiagnosticArray, '/diagnostics')
     launcher = system()
     goal = (2.0, -0.5, -20.0)
@@ -166,6 +168,7 @@ def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, sys
     try:
         assert truth.wait_for(lambda m: math.hypot(*sample_of(m)[:2]) > 0.3, 30.0)
         launcher.kill('gyro_driver', signal.SIGKILL)
+        at_kill = (sample_of(truth.last()), sample_of(odom.last()) if odom.last() else None)
         diagnostics.clear()
         assert wait_until(lambda: DiagnosticStatus.WARN in _ekf_levels(diagnostics), 10.0), \
             launcher.tail('ekf_node')
@@ -178,7 +181,10 @@ def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, sys
     # 0.3 m beside the gyro barely teaches the ekf, and that alone turns the encoders'
     # heading by 0.003 / 0.16 m = 1.07 deg per metre over the remaining ~1.8 m, plus 1 % of
     # the turning (wheelbase): about 2-2.5 deg is what the physics allows, not 2.0.
-    assert pos_err < 0.05 and yaw_err < 3.0, (pos_err, yaw_err)
+    # On failure, say where the heading error came from: (true, estimated) x, y, yaw at
+    # the kill and at the end.
+    assert pos_err < 0.05 and yaw_err < 3.0, (
+        pos_err, yaw_err, at_kill, sample_of(truth.last()), sample_of(odom.last()))
     codes = launcher.exit_codes()
     assert codes.pop('gyro_driver') is not None
     assert all(code is None for code in codes.values()), codes
