@@ -2,10 +2,9 @@
 
 import math
 
-import pytest
-
 from navkf_ros.sim.firmware_pid import c_div, FirmwarePid, PidWheelDrive
 from navkf_ros.sim.simulator import RobotSimulator
+import pytest
 
 FRAME_S = 0.033   # PID_RATE 30: 1000 // 30 ms
 

@@ -4,9 +4,9 @@ import math
 
 from hypothesis import given, strategies as st
 from navkf_ros.devices.motor_board import (
-    CommandOutOfRange, InvalidCommandReply, MalformedReply,
-    MotorBoardError, MotorBoardProtocol, ReplyFramer, ROSArduinoBridgeProtocol,
-    round_half_away, wrap_counter)
+    check_pid_gains, CommandOutOfRange, executable_counts, InvalidCommandReply,
+    MalformedReply, MotorBoardError, MotorBoardProtocol, ReplyFramer,
+    ROSArduinoBridgeProtocol, round_half_away, wrap_counter)
 import pytest
 
 INT32 = st.integers(min_value=-2**31, max_value=2**31 - 1)
@@ -34,12 +34,46 @@ def test_command_bytes(proto):
 
 
 def test_wheel_speed_to_m_arguments(proto):
-    """The m argument is round(w / 2pi * ticks_per_rev / pid_rate), left then right."""
-    # 2 pi rad/s = 1 rev/s = 1320 counts/s = 44 counts per 30 Hz frame
+    """The m argument is round(w / 2pi * ticks_per_rev * frame), frame = 1000 // PID_RATE ms."""
+    # 2 pi rad/s = 1 rev/s = 1320 counts/s = 43.56 counts per 33 ms frame (PID_RATE 30)
+    assert proto.frame_s == pytest.approx(0.033)
     assert proto.encode_wheel_speeds(2 * math.pi, -math.pi) == b'm 44 -22\r'
-    assert proto.wheel_speed_to_counts_per_frame(1.0) == round(1320 / (2 * math.pi) / 30)
-    other = ROSArduinoBridgeProtocol(ticks_per_rev=4000, pid_rate_hz=50.0)
+    assert proto.exact_counts_per_frame(2 * math.pi) == pytest.approx(43.56)
+    assert proto.wheel_speed_to_counts_per_frame(10.0) == round(10 * 1320 / (2 * math.pi) * 0.033)
+    assert proto.counts_per_frame_to_wheel_speed(33) == pytest.approx(1000 * 2 * math.pi / 1320)
+    other = ROSArduinoBridgeProtocol(ticks_per_rev=4000, pid_rate_hz=50.0)   # 20 ms frames
     assert other.encode_wheel_speeds(math.pi, 0.5 * math.pi) == b'm 40 20\r'
+    # PID_RATE 7: 1000 // 7 = 142 ms
+    assert ROSArduinoBridgeProtocol(1000, 7.0).frame_s == pytest.approx(0.142)
+
+
+@pytest.mark.parametrize('exact, expected', [
+    (0.0, 0), (0.4, 0), (1.49, 0), (1.5, 3), (2.2, 3), (2.6, 3), (3.4, 3), (3.6, 4),
+    (-1.49, 0), (-1.5, -3), (-2.9, -3), (-7.4, -7)])
+def test_targets_below_the_board_minimum_are_raised_or_zeroed(exact, expected):
+    """min_counts 3: at least half of it is raised to it, less is 0; the sign is kept."""
+    assert executable_counts(exact, 3) == expected
+    assert executable_counts(exact, 0) == round_half_away(exact)
+
+
+def test_the_codec_applies_the_board_minimum():
+    """Speeds the board could not start become 0 or the minimum, in m and in the quantiser."""
+    proto = ROSArduinoBridgeProtocol(1320, 30.0, min_counts=3)
+    one_count = proto.counts_per_frame_to_wheel_speed(1.0)
+    assert proto.encode_wheel_speeds(2.0 * one_count, -1.0 * one_count) == b'm 3 0\r'
+    assert proto.quantize_wheel_speeds(2.0 * one_count, -1.6 * one_count) == (
+        pytest.approx(3 * one_count), pytest.approx(-3 * one_count))
+    with pytest.raises(ValueError, match='min_counts'):
+        ROSArduinoBridgeProtocol(1320, 30.0, min_counts=-1)
+
+
+def test_pid_gains_are_checked():
+    """Four ints in the firmware's int range, Ko positive (it divides)."""
+    assert check_pid_gains([20, 12, 0, 50]) == (20, 12, 0, 50)
+    for bad in ([20, 12, 0], [20, 12, 0, 0], [20.0, 12, 0, 50], [40000, 0, 0, 1],
+                [True, 0, 0, 1], [20, 12, 0, -50]):
+        with pytest.raises(ValueError):
+            check_pid_gains(bad)
 
 
 def test_rounding_is_symmetric():
@@ -67,7 +101,7 @@ def test_out_of_range_commands(proto):
         proto.encode_motor_counts(40000, 0)
     with pytest.raises(TypeError):
         proto.encode_motor_counts(1.5, 0)
-    assert proto.max_wheel_speed_rad_s() == pytest.approx(32767 * 30 * 2 * math.pi / 1320)
+    assert proto.max_wheel_speed_rad_s() == pytest.approx(32767 / 0.033 * 2 * math.pi / 1320)
 
 
 def test_bad_configuration():

@@ -11,6 +11,7 @@ import pytest
 
 TPR = 1320
 PID_HZ = 30.0
+FRAME_S = 0.033         # the firmware's PID_INTERVAL for PID_RATE 30: 1000 // 30 ms
 
 
 def make_board(**kwargs):
@@ -37,15 +38,17 @@ def ask(board, line, t_s):
 
 
 def test_m_sets_wheel_targets_from_next_pid_frame():
-    """A command m L R gives L * pid_rate * 2 pi / ticks_per_rev rad/s, applied at a PID frame."""
-    board = make_board()
+    """Ideal PID: m L R gives L * 2 pi / ticks_per_rev / 33 ms rad/s, from the next frame."""
+    board = make_board(firmware_pid=False)
     board.tick(0.0)                     # first PID frame at t = 0
     assert ask(board, b'm 44 -22\r', 0.01) == b'OK\r\n'
     assert board.plant.wheel_targets_rad_s == (0.0, 0.0)
-    board.tick(1.0 / PID_HZ)
+    board.tick(0.0329)
+    assert board.plant.wheel_targets_rad_s == (0.0, 0.0)
+    board.tick(FRAME_S)
     left, right = board.plant.wheel_targets_rad_s
-    assert left == pytest.approx(44 * PID_HZ * 2 * math.pi / TPR)
-    assert right == pytest.approx(-22 * PID_HZ * 2 * math.pi / TPR)
+    assert left == pytest.approx(44 / FRAME_S * 2 * math.pi / TPR)
+    assert right == pytest.approx(-22 / FRAME_S * 2 * math.pi / TPR)
     assert board.target_counts_per_frame == (44, -22)
     assert board.motor_commands == [(0.01, 44, -22)]
 
@@ -62,16 +65,112 @@ def test_m_zero_stops_at_once():
 
 
 def test_wheel_speed_follows_the_quantised_target():
-    """Counts per frame measured on the encoders match the m argument after the lag."""
-    board = make_board()
+    """Ideal PID: counts per 33 ms frame on the encoders match the m argument after the lag."""
+    board = make_board(firmware_pid=False)
     board.tick(0.0)
     ask(board, b'm 20 -35\r', 0.0)
     t = run(board, 1.0)
     start = board.plant.encoder_counts
     t = run(board, 1.0, t)
     end = board.plant.encoder_counts
-    assert (end[0] - start[0]) / PID_HZ == pytest.approx(20, abs=0.1)
-    assert (end[1] - start[1]) / PID_HZ == pytest.approx(-35, abs=0.1)
+    assert (end[0] - start[0]) * FRAME_S == pytest.approx(20, abs=0.1)
+    assert (end[1] - start[1]) * FRAME_S == pytest.approx(-35, abs=0.1)
+
+
+def test_pid_frames_are_whole_milliseconds():
+    """PID_RATE 30 runs 1000 // 30 = 33 ms frames: 30.30 per second, not 30."""
+    board = make_board()
+    board.tick(0.0)
+    run(board, 3.31, dt_s=0.001)
+    assert board.frame_s == pytest.approx(0.033)
+    assert board.pid_frames == 101           # frames at 0, 33 ms, ..., 3300 ms
+
+
+def _moved_from_rest(board, line, seconds=2.0):
+    """Send one m line to a board at rest, run it; return the counts moved (via e)."""
+    proto = ROSArduinoBridgeProtocol(TPR, PID_HZ)
+    board.tick(0.0)
+    start = proto.parse_encoders(ask(board, b'e\r', 0.0))
+    assert ask(board, line, 0.0) == b'OK\r\n'
+    t = run(board, seconds)
+    end = proto.parse_encoders(ask(board, b'e\r', t))
+    return end[0] - start[0], end[1] - start[1]
+
+
+def test_two_counts_per_frame_do_not_start_a_wheel_from_rest():
+    """As on the firmware: m 2 2 changes no PWM (20 * 2 / 50 = 0), the wheels stay still."""
+    board = make_board()
+    assert _moved_from_rest(board, b'm 2 2\r') == (0, 0)
+    assert board.pwm == (0, 0)
+    assert board.target_counts_per_frame == (2, 2)
+
+
+def test_three_counts_per_frame_do():
+    """As on the firmware: m 3 3 (and m 3 4) move both wheels forward."""
+    for line in (b'm 3 3\r', b'm 3 4\r', b'm -3 -3\r'):
+        board = make_board()
+        left, right = _moved_from_rest(board, line)
+        sign = -1 if line.startswith(b'm -') else 1
+        assert sign * left > 0 and sign * right > 0, line
+
+
+def test_running_wheels_settle_near_the_target_and_lag_a_stop_command():
+    """The PID holds a running wheel within about 2 counts per frame of its target."""
+    board = make_board()
+    board.tick(0.0)
+    ask(board, b'm 30 -30\r', 0.0)
+    t = run(board, 1.5)
+    ask(board, b'm 30 -30\r', t)          # a host repeats its m within the 2 s auto-stop
+    t = run(board, 0.5, t)
+    start = board.plant.encoder_counts
+    t = run(board, 1.0, t)
+    end = board.plant.encoder_counts
+    per_frame = [(e - s) * FRAME_S for e, s in zip(end, start)]
+    assert abs(per_frame[0] - 30) < 2.5 and abs(per_frame[1] + 30) < 2.5
+    # a lower target is followed only as fast as the error drives the PWM down
+    pwm_before = board.pwm
+    ask(board, b'm 5 -5\r', t)
+    t = run(board, 2 * FRAME_S, t)
+    assert 0 < pwm_before[0] - board.pwm[0] < pwm_before[0] - 5
+
+
+def test_u_sets_the_gains_until_the_next_reset():
+    """The gains of u Kp:Kd:Ki:Ko take effect; a power cycle goes back to the power-up gains."""
+    board = make_board()
+    board.tick(0.0)
+    assert ask(board, b'u 60:0:0:50\r', 0.0) == b'OK\r\n'
+    assert board.pid_gains == (60, 0, 0, 50)
+    # with Kp 60, 1 count per frame of error moves the PWM (60 / 50 = 1)
+    ask(board, b'm 1 1\r', 0.0)
+    t = run(board, 2.0)
+    assert min(board.plant.encoder_counts) > 0
+    assert ask(board, b'u 1:1:1:0\r', t) == b'Invalid Command\r\n'   # would divide by 0
+    board.power_cycle(t)
+    assert board.pid_gains == (20, 12, 0, 50)
+    t = run(board, 1.2, t)                  # the wheels coast to rest while it boots
+    before = board.plant.encoder_counts
+    ask(board, b'm 2 2\r', t)
+    t = run(board, 2.0, t)
+    assert board.plant.encoder_counts == before
+
+
+def test_power_up_gains_are_a_parameter():
+    """The firmware's compiled-in gains differ between robots."""
+    board = make_board(pid_gains=(100, 0, 0, 50))
+    assert board.pid_gains == (100, 0, 0, 50)
+    left, right = _moved_from_rest(board, b'm 1 1\r')
+    assert left > 0 and right > 0
+
+
+def test_motors_held_stopped_until_the_first_m_after_a_reset():
+    """Encoder reads and u after a reset move nothing; only an m does."""
+    board = make_board(boot_s=0.0)
+    board.tick(0.0)
+    for i in range(20):
+        ask(board, b'e\r', 0.1 * i)
+        ask(board, b'u 20:12:0:50\r', 0.1 * i)
+    run(board, 2.0)
+    assert board.plant.encoder_counts == (0, 0) and board.pwm == (0, 0)
 
 
 def test_e_replies_the_plant_counts():
@@ -212,15 +311,17 @@ def test_random_garbage_and_drops_are_seeded():
 
 
 def test_power_cycle():
-    """A reset board forgets its counts and targets and is deaf while it boots."""
-    board = make_board(boot_s=0.5)
+    """A reset board forgets its counts and targets and is deaf while it boots (1 s)."""
+    board = make_board()
     board.tick(0.0)
     ask(board, b'm 30 30\r', 0.0)
     t = run(board, 0.5)
     board.power_cycle(t)
     assert board.plant.wheel_targets_rad_s == (0.0, 0.0)
     assert ask(board, b'e\r', t + 0.1) == b''
-    assert ask(board, b'e\r', t + 0.6) == b'0 0\r\n'
+    assert ask(board, b'm 30 30\r', t + 0.9) == b''
+    assert board.target_counts_per_frame == (0, 0)
+    assert ask(board, b'e\r', t + 1.01) == b'0 0\r\n'
 
 
 def test_bad_construction():

@@ -192,7 +192,7 @@ def angle_to_ticks(angle_rad: float, ticks_per_rev: float) -> float:
 
 def wheel_speed_to_ticks_per_frame(
         wheel_speed_rad_s: float, ticks_per_rev: float, pid_rate_hz: float) -> float:
-    """Convert a wheel speed [rad/s] to encoder counts per PID frame (unrounded)."""
+    """Convert a wheel speed [rad/s] to counts per frame at pid_rate_hz frames/s (unrounded)."""
     _check_ticks(ticks_per_rev)
     if not (math.isfinite(pid_rate_hz) and pid_rate_hz > 0):
         raise ValueError(f'pid_rate must be positive, got {pid_rate_hz!r}')
@@ -201,11 +201,38 @@ def wheel_speed_to_ticks_per_frame(
 
 def ticks_per_frame_to_wheel_speed(
         ticks_per_frame: float, ticks_per_rev: float, pid_rate_hz: float) -> float:
-    """Convert encoder counts per PID frame to wheel speed [rad/s]."""
+    """Convert counts per frame of ``pid_rate_hz`` frames per second to wheel speed [rad/s]."""
     _check_ticks(ticks_per_rev)
     if not (math.isfinite(pid_rate_hz) and pid_rate_hz > 0):
         raise ValueError(f'pid_rate must be positive, got {pid_rate_hz!r}')
     return ticks_per_frame * pid_rate_hz * TWO_PI / ticks_per_rev
+
+
+def pid_frame_s(pid_rate: float) -> float:
+    """
+    Return the ROSArduinoBridge firmware's PID frame [s] for its ``PID_RATE``.
+
+    The firmware computes ``PID_INTERVAL = 1000 / PID_RATE`` in integer milliseconds, so
+    ``PID_RATE`` 30 gives 33 ms frames (30.30 frames per second), not 1/30 s.
+    """
+    if not (isinstance(pid_rate, (int, float)) and math.isfinite(pid_rate)
+            and 0 < pid_rate <= 1000):
+        raise ValueError(f'pid_rate (PID_RATE) must be in (0, 1000], got {pid_rate!r}')
+    return math.floor(1000.0 / pid_rate + 1e-9) / 1000.0
+
+
+def wheel_speed_to_counts_per_pid_frame(
+        wheel_speed_rad_s: float, ticks_per_rev: float, pid_rate: float) -> float:
+    """Convert a wheel speed [rad/s] to counts per firmware PID frame (unrounded)."""
+    return wheel_speed_to_ticks_per_frame(
+        wheel_speed_rad_s, ticks_per_rev, 1.0 / pid_frame_s(pid_rate))
+
+
+def counts_per_pid_frame_to_wheel_speed(
+        counts_per_frame: float, ticks_per_rev: float, pid_rate: float) -> float:
+    """Convert counts per firmware PID frame (``m`` units) to wheel speed [rad/s]."""
+    return ticks_per_frame_to_wheel_speed(
+        counts_per_frame, ticks_per_rev, 1.0 / pid_frame_s(pid_rate))
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:

@@ -19,7 +19,11 @@ import re
 from typing import List, Tuple
 
 from navkf_ros.core.kinematics import (
-    ticks_per_frame_to_wheel_speed, ticks_to_angle, wheel_speed_to_ticks_per_frame)
+    counts_per_pid_frame_to_wheel_speed, pid_frame_s, ticks_to_angle,
+    wheel_speed_to_counts_per_pid_frame)
+
+#: the ROSArduinoBridge firmware's default PID gains Kp, Kd, Ki, Ko (``diff_controller.h``)
+FIRMWARE_PID_GAINS: Tuple[int, int, int, int] = (20, 12, 0, 50)
 
 
 class MotorBoardError(Exception):
@@ -49,6 +53,39 @@ def round_half_away(value: float) -> int:
     if not math.isfinite(value):
         raise CommandOutOfRange(f'cannot round a non-finite value {value!r}')
     return int(math.copysign(math.floor(abs(value) + 0.5), value))
+
+
+def executable_counts(counts_per_frame: float, min_counts: int) -> int:
+    """
+    Round a wheel target [counts per frame] to one the board can execute.
+
+    The firmware's integer PID does not start a wheel from rest below ``min_counts``
+    counts per frame (with Kp 20, Ko 50: ``20 * 2 / 50 = 0``). The rule: a target whose
+    magnitude is at least ``min_counts / 2`` is rounded and raised to at least
+    ``min_counts``; a smaller one becomes 0 (that wheel is held still). The sign is kept.
+    ``min_counts`` 0 or 1 is plain rounding (halves away from zero).
+    """
+    if isinstance(min_counts, bool) or not isinstance(min_counts, int) or min_counts < 0:
+        raise ValueError(f'min_counts must be an integer >= 0, got {min_counts!r}')
+    rounded = round_half_away(counts_per_frame)
+    if min_counts <= 1 or abs(rounded) >= min_counts:
+        return rounded
+    if abs(counts_per_frame) < min_counts / 2.0:
+        return 0
+    return int(math.copysign(min_counts, counts_per_frame))
+
+
+def check_pid_gains(gains) -> Tuple[int, int, int, int]:
+    """Return ``gains`` as four ints Kp, Kd, Ki, Ko in the firmware's int range (Ko > 0)."""
+    values = tuple(gains)
+    if len(values) != 4 or not all(isinstance(g, int) and not isinstance(g, bool)
+                                   for g in values):
+        raise ValueError(f'PID gains must be four integers Kp, Kd, Ki, Ko, got {gains!r}')
+    if not all(_ARG_MIN <= g <= _ARG_MAX for g in values):
+        raise ValueError(f'PID gains must be in [{_ARG_MIN}, {_ARG_MAX}], got {gains!r}')
+    if values[3] <= 0:
+        raise ValueError(f'PID gain Ko must be positive (the PID divides by it), got {gains!r}')
+    return values  # type: ignore[return-value]
 
 
 def wrap_counter(count: int, bits: int = 32) -> int:
@@ -199,15 +236,20 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
         Encoder counts per wheel revolution (CPR x quadrature x gear ratio); must match
         the board and the wheels.
     pid_rate_hz
-        The firmware's ``PID_RATE``: ``m`` arguments are counts per PID frame of
-        ``1 / pid_rate_hz`` seconds.
+        The firmware's ``PID_RATE``: ``m`` arguments are counts per PID frame, and the
+        firmware's frame is ``1000 // PID_RATE`` integer milliseconds
+        (:func:`~navkf_ros.core.kinematics.pid_frame_s`: 33 ms for 30).
+    min_counts
+        The smallest wheel target [counts per frame] the board starts a wheel with;
+        smaller targets follow :func:`executable_counts` (0: plain rounding).
 
     """
 
     INVALID_COMMAND = b'Invalid Command'
     OK = b'OK'
 
-    def __init__(self, ticks_per_rev: int, pid_rate_hz: float = 30.0) -> None:
+    def __init__(self, ticks_per_rev: int, pid_rate_hz: float = 30.0,
+                 min_counts: int = 0) -> None:
         if isinstance(ticks_per_rev, bool) or not isinstance(ticks_per_rev, int) \
                 or ticks_per_rev <= 0:
             raise ValueError(f'ticks_per_rev must be a positive integer, got {ticks_per_rev!r}')
@@ -215,19 +257,28 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
             raise ValueError(f'pid_rate must be a positive number [Hz], got {pid_rate_hz!r}')
         self.ticks_per_rev = ticks_per_rev
         self.pid_rate_hz = float(pid_rate_hz)
+        #: the firmware's PID frame [s] (1000 // PID_RATE ms)
+        self.frame_s = pid_frame_s(self.pid_rate_hz)
+        executable_counts(0.0, min_counts)  # validates
+        self.min_counts = min_counts
 
     # -- conversions ---------------------------------------------------------------
 
-    def wheel_speed_to_counts_per_frame(self, wheel_speed_rad_s: float) -> int:
-        """``round(w / (2 pi) * ticks_per_rev / pid_rate)``, the ``m`` argument."""
+    def exact_counts_per_frame(self, wheel_speed_rad_s: float) -> float:
+        """``w / (2 pi) * ticks_per_rev * frame_s``, unrounded."""
         if not math.isfinite(wheel_speed_rad_s):
             raise CommandOutOfRange(f'wheel speed must be finite, got {wheel_speed_rad_s!r}')
-        return round_half_away(wheel_speed_to_ticks_per_frame(
-            wheel_speed_rad_s, self.ticks_per_rev, self.pid_rate_hz))
+        return wheel_speed_to_counts_per_pid_frame(
+            wheel_speed_rad_s, self.ticks_per_rev, self.pid_rate_hz)
+
+    def wheel_speed_to_counts_per_frame(self, wheel_speed_rad_s: float) -> int:
+        """Return the ``m`` argument: the exact counts, by :func:`executable_counts`."""
+        return executable_counts(self.exact_counts_per_frame(wheel_speed_rad_s),
+                                 self.min_counts)
 
     def counts_per_frame_to_wheel_speed(self, counts_per_frame: float) -> float:
         """Convert counts per PID frame to wheel speed [rad/s]."""
-        return ticks_per_frame_to_wheel_speed(
+        return counts_per_pid_frame_to_wheel_speed(
             counts_per_frame, self.ticks_per_rev, self.pid_rate_hz)
 
     def max_wheel_speed_rad_s(self) -> float:
@@ -296,6 +347,8 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
                 raise TypeError(f'PID gains must be ints, got {gains!r}')
             if not _ARG_MIN <= value <= _ARG_MAX:
                 raise CommandOutOfRange(f'PID gain {value} outside the firmware int range')
+        if ko <= 0:
+            raise CommandOutOfRange(f'PID gain Ko must be positive, got {ko}')
         return b'u ' + ':'.join(str(g) for g in gains).encode('ascii') + b'\r'
 
     # -- replies -------------------------------------------------------------------

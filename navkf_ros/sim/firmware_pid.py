@@ -74,7 +74,7 @@ class FirmwarePid:
 
     @property
     def prev_input(self) -> int:
-        """Counts the wheel moved in the last frame (the firmware's ``PrevInput``)."""
+        """Return the counts the wheel moved in the last frame (the firmware's ``PrevInput``)."""
         return self._prev_input
 
     def reset(self, encoder: int) -> None:
@@ -143,7 +143,7 @@ class PidWheelDrive:
         return self.wheels[0].gains
 
     def set_gains(self, gains) -> None:
-        """The ``u`` command: new gains for both wheels."""
+        """Set new gains for both wheels (the ``u`` command)."""
         for pid in self.wheels:
             pid.set_gains(gains)
 
@@ -165,7 +165,7 @@ class PidWheelDrive:
         self._apply()
 
     def set_targets(self, left: int, right: int) -> None:
-        """The ``m L R`` command: ``m 0 0`` stops and resets the PID, anything else moves."""
+        """Set the targets (``m L R``): ``m 0 0`` stops and resets the PID, anything else moves."""
         if left == 0 and right == 0:
             self.stop()
             return
@@ -179,7 +179,7 @@ class PidWheelDrive:
         self.reset()
 
     def frame(self) -> None:
-        """Run one PID frame (``updatePID``) on the plant's encoder counts now."""
+        """Run one PID frame, the firmware's ``updatePID``, on the plant's encoder counts now."""
         self.frames += 1
         counts = self.plant.encoder_counts
         if not self.moving:

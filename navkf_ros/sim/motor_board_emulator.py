@@ -9,25 +9,35 @@ between the emulator and a serial port (a pseudo-terminal in the tests and in
 
 What it reproduces of the firmware (``doc/protocols/motor_board.md``):
 
-- ``m L R`` sets the wheel speed targets, in counts per PID frame, from the next PID frame
-  on; ``m 0 0`` stops at once. The plant's motor model (first-order lag + acceleration
-  limit) stands in for the PID-held wheel; the integer arguments quantise the speed to
-  whole counts per frame.
+- The PID frame is ``PID_INTERVAL = 1000 / PID_RATE`` integer milliseconds (33 ms for
+  30: 30.30 frames per second), :func:`navkf_ros.core.kinematics.pid_frame_s`.
+- ``m L R`` sets the wheel targets, in counts per PID frame, for the firmware's integer
+  PID (:class:`navkf_ros.sim.firmware_pid.PidWheelDrive`: gains, ``Ko``, the output
+  accumulated and clamped to +-255, and the deadband that follows: from rest, ``m 2 2``
+  does not move a wheel with the default gains, ``m 3 3`` does). The PWM drives the
+  plant's motor model (``full_pwm_speed_rad_s`` at full PWM, nothing below
+  ``static_pwm``). ``m 0 0`` stops at once and resets the PID. With
+  ``firmware_pid=False`` the plant's motor model stands in for an ideal PID instead:
+  the wheel speed target is exactly ``m``'s counts per frame.
+- Before the first ``m`` after a reset the motors are held stopped; no ``m`` for
+  ``auto_stop_s`` (2000 ms) stops them.
 - ``e`` answers the plant's integer encoder counts, wrapped to signed 32 bit.
 - ``r`` resets both counts (an offset on the plant's counts) and the PID (stop).
-- ``u Kp:Kd:Ki:Ko`` is accepted (the gains are stored, the plant's motor model is not
-  changed); ``b`` answers the baud rate.
+- ``u Kp:Kd:Ki:Ko`` sets the PID gains until the next reset (:meth:`power_cycle` goes
+  back to the power-up gains); ``Ko`` 0, on which the firmware would divide by zero, is
+  answered ``Invalid Command``. ``b`` answers the baud rate.
 - Anything else, including wrong argument counts, non-integers, an empty line and
   arguments outside the firmware's 16-bit ``int``, gets ``Invalid Command``. The raw-PWM
   command ``o`` of some forks is not supported (``Invalid Command``).
-- No ``m`` for ``auto_stop_s`` (2000 ms) stops the motors.
+- An Arduino resets when its port is opened: its owner calls :meth:`power_cycle` then
+  (``fake_hardware`` does, on :meth:`navkf_ros.sim.pty_device.PtyDevice.take_opened`);
+  the bootloader ignores every byte for ``boot_s`` (about 1 s).
 
 Fault injection: :attr:`no_reply` (commands run, nothing is answered: a dead TX line),
 :attr:`garbage_reply_rate` and :meth:`inject_garbage` (a reply replaced by non-ASCII
 bytes), :attr:`drop_reply_rate` (a reply lost), :meth:`power_cycle` (the board resets:
-counts zero, motors stopped, deaf for ``boot_s``; what an Arduino does when its USB port
-is re-opened). Losing the port itself is the pseudo-terminal's business
-(``navkf_ros.sim.pty_device``).
+counts zero, motors stopped, power-up gains, deaf for ``boot_s``). Losing the port
+itself is the pseudo-terminal's business (``navkf_ros.sim.pty_device``).
 """
 
 from __future__ import annotations
@@ -38,8 +48,9 @@ import random
 import re
 from typing import Deque, List, Optional, Tuple
 
-from navkf_ros.core.kinematics import ticks_per_frame_to_wheel_speed
+from navkf_ros.core.kinematics import counts_per_pid_frame_to_wheel_speed, pid_frame_s
 from navkf_ros.devices.motor_board import wrap_counter
+from navkf_ros.sim.firmware_pid import DEFAULT_GAINS, PidWheelDrive
 
 _INT = r'-?[0-9]+'
 _M_RE = re.compile(rf'm ({_INT}) ({_INT})\Z')
@@ -62,7 +73,8 @@ class MotorBoardEmulator:
     ticks_per_rev
         Encoder counts per wheel revolution of the plant (must match the plant).
     pid_rate_hz
-        The firmware's PID_RATE; ``m`` arguments are counts per frame of this rate.
+        The firmware's PID_RATE; ``m`` arguments are counts per frame of
+        ``1000 // PID_RATE`` ms.
     auto_stop_s
         Motors stop when no ``m`` arrived for this long.
     reply_latency_s
@@ -72,13 +84,24 @@ class MotorBoardEmulator:
     seed
         Seed of the fault-injection random generator.
     boot_s
-        How long the board is deaf after :meth:`power_cycle`.
+        How long the board is deaf after :meth:`power_cycle` (the bootloader).
+    firmware_pid
+        Drive the plant through the firmware's integer PID (True) or hold the wheel speed
+        targets exactly (False: an ideal PID, for tests of the protocol alone).
+    pid_gains
+        Kp, Kd, Ki, Ko at power-up (the firmware's compiled-in defaults).
+    full_pwm_speed_rad_s
+        Wheel speed at PWM 255 (no-load speed of the motor model) [rad/s].
+    static_pwm
+        PWM magnitudes below this do not turn a wheel (static friction).
 
     """
 
     def __init__(self, plant, ticks_per_rev: int, pid_rate_hz: float = 30.0,
                  auto_stop_s: float = 2.0, reply_latency_s: float = 0.0, baud: int = 57600,
-                 seed: int | None = 0, boot_s: float = 0.5) -> None:
+                 seed: int | None = 0, boot_s: float = 1.0, firmware_pid: bool = True,
+                 pid_gains=DEFAULT_GAINS, full_pwm_speed_rad_s: float = 20.0,
+                 static_pwm: int = 0) -> None:
         if isinstance(ticks_per_rev, bool) or not isinstance(ticks_per_rev, int) \
                 or ticks_per_rev <= 0:
             raise ValueError(f'ticks_per_rev must be a positive integer, got {ticks_per_rev!r}')
@@ -93,6 +116,14 @@ class MotorBoardEmulator:
         self.plant = plant
         self.ticks_per_rev = ticks_per_rev
         self.pid_rate_hz = float(pid_rate_hz)
+        #: the firmware's PID frame [s]: 1000 // PID_RATE integer milliseconds
+        self.frame_s = pid_frame_s(self.pid_rate_hz)
+        #: the firmware's PID on the plant, or None (an ideal PID)
+        self.drive: Optional[PidWheelDrive] = None
+        if firmware_pid:
+            self.drive = PidWheelDrive(plant, full_pwm_speed_rad_s=full_pwm_speed_rad_s,
+                                       gains=tuple(pid_gains), static_pwm=static_pwm)
+        self.power_up_gains: Tuple[int, int, int, int] = tuple(pid_gains)  # type: ignore
         self.auto_stop_s = float(auto_stop_s)
         self.reply_latency_s = float(reply_latency_s)
         self.baud = baud
@@ -118,8 +149,8 @@ class MotorBoardEmulator:
         self.power_cycles = 0
         self.auto_stops = 0
         self.pid_frames = 0
-        #: the last PID gains set with ``u`` (firmware defaults)
-        self.pid_gains: Tuple[int, int, int, int] = (20, 12, 0, 50)
+        #: the PID gains in force (the power-up gains until a ``u``)
+        self.pid_gains: Tuple[int, int, int, int] = self.power_up_gains
 
         self._rx = bytearray()
         self._rx_overflow = False
@@ -131,6 +162,7 @@ class MotorBoardEmulator:
         self._last_m_s: Optional[float] = None
         self._next_frame_s: Optional[float] = None
         self._deaf_until_s = -math.inf
+        self._booting = False
 
     # -- host side -----------------------------------------------------------------
 
@@ -152,6 +184,11 @@ class MotorBoardEmulator:
 
     def tick(self, t_s: float) -> bytes:
         """Run the PID frames and the auto-stop due up to ``t_s``; return replies now due."""
+        if self._booting and t_s >= self._deaf_until_s:
+            # the wheels may have coasted while the board booted: setup() zeroes from here
+            self._booting = False
+            self._offset = self.plant.encoder_counts
+            self._stop_motors()
         self._run_frames(t_s)
         if self._moving and self._last_m_s is not None \
                 and t_s - self._last_m_s > self.auto_stop_s:
@@ -194,32 +231,48 @@ class MotorBoardEmulator:
         """Replace the next ``count`` replies with garbage bytes."""
         self._garbage_next += int(count)
 
+    @property
+    def pwm(self) -> Tuple[int, int]:
+        """Return the PWM the firmware's PID applies now ((0, 0) with an ideal PID)."""
+        return self.drive.pwm if self.drive is not None else (0, 0)
+
     def power_cycle(self, t_s: float) -> None:
-        """Reset the board: counts zero, motors stopped, buffers lost, deaf for ``boot_s``."""
+        """Reset the board: counts zero, motors stopped, power-up gains, deaf for ``boot_s``."""
         self.power_cycles += 1
         self._rx.clear()
         self._rx_overflow = False
         self._replies.clear()
+        self._set_gains(self.power_up_gains)
         self._stop_motors()
         self._last_m_s = None
         left, right = self.plant.encoder_counts
         self._offset = (left, right)
         self._deaf_until_s = t_s + self.boot_s
+        # setup() runs when the bootloader is done: counters and PID start from there
+        self._booting = True
 
     # -- internals -----------------------------------------------------------------
 
     def _speed_rad_s(self, counts_per_frame: int) -> float:
-        return ticks_per_frame_to_wheel_speed(
+        return counts_per_pid_frame_to_wheel_speed(
             counts_per_frame, self.ticks_per_rev, self.pid_rate_hz)
+
+    def _set_gains(self, gains: Tuple[int, int, int, int]) -> None:
+        self.pid_gains = gains
+        if self.drive is not None:
+            self.drive.set_gains(gains)
 
     def _stop_motors(self) -> None:
         self._target_counts = (0, 0)
         self._applied_counts = (0, 0)
         self._moving = False
-        self.plant.set_wheel_targets(0.0, 0.0)
+        if self.drive is not None:
+            self.drive.stop()
+        else:
+            self.plant.set_wheel_targets(0.0, 0.0)
 
     def _run_frames(self, t_s: float) -> None:
-        period = 1.0 / self.pid_rate_hz
+        period = self.frame_s
         if self._next_frame_s is None:
             self._next_frame_s = t_s
         if t_s - self._next_frame_s > 1.0:
@@ -227,7 +280,9 @@ class MotorBoardEmulator:
             self._next_frame_s = t_s
         while self._next_frame_s <= t_s:
             self.pid_frames += 1
-            if self._moving and self._applied_counts != self._target_counts:
+            if self.drive is not None:
+                self.drive.frame()
+            elif self._moving and self._applied_counts != self._target_counts:
                 self._applied_counts = self._target_counts
                 self.plant.set_wheel_targets(self._speed_rad_s(self._target_counts[0]),
                                              self._speed_rad_s(self._target_counts[1]))
@@ -293,12 +348,14 @@ class MotorBoardEmulator:
             else:
                 self._moving = True
                 self._target_counts = (left, right)
+                if self.drive is not None:
+                    self.drive.set_targets(left, right)
             return b'OK'
         match = _U_RE.match(line)
         if match:
             gains = tuple(int(g) for g in match.groups())
-            if not all(_ARG_MIN <= g <= _ARG_MAX for g in gains):
+            if not all(_ARG_MIN <= g <= _ARG_MAX for g in gains) or gains[3] == 0:
                 return None
-            self.pid_gains = gains  # type: ignore[assignment]
+            self._set_gains(gains)  # type: ignore[arg-type]
             return b'OK'
         return None

@@ -7,12 +7,21 @@ class. Both ends are raw (no echo, no CR/LF translation), as a real USB-serial l
 
 ``vanish()`` closes the pty and removes the link (the driver sees its port fail, as when
 a cable is pulled); ``reappear()`` creates a new pty behind the same link.
+
+With ``detect_open``, the master runs in the kernel's packet mode (``TIOCPKT``) and
+:meth:`PtyDevice.take_opened` tells how often the driver opened the port since the last
+call: a serial library flushes its input when it opens a port (pyserial does), and
+packet mode reports that flush to the master. An emulated Arduino resets on it, as a
+real one resets when its port is opened (DTR). A driver that flushes its input on an
+open port is seen as opening it again.
 """
 
 from __future__ import annotations
 
 import errno
+import fcntl
 import os
+import struct
 import termios
 import tty
 from typing import Optional
@@ -32,13 +41,17 @@ class PtyDevice:
         Where the symlink to the slave end is created. An existing symlink there is
         replaced (a stale link from a crashed run); an existing regular file or
         directory is an error, never overwritten.
+    detect_open:
+        Count the driver's port opens (packet mode; see :meth:`take_opened`).
 
     """
 
-    def __init__(self, link_path: str) -> None:
+    def __init__(self, link_path: str, detect_open: bool = False) -> None:
         if not link_path:
             raise ValueError('link_path must not be empty')
         self.link_path = os.path.abspath(link_path)
+        self.detect_open = bool(detect_open)
+        self._opens = 0
         self._master: Optional[int] = None
         self._slave: Optional[int] = None
         self.slave_name = ''
@@ -50,6 +63,8 @@ class PtyDevice:
         for fd in (master, slave):
             tty.setraw(fd, termios.TCSANOW)
         os.set_blocking(master, False)
+        if self.detect_open:
+            fcntl.ioctl(master, termios.TIOCPKT, struct.pack('i', 1))
         self._master, self._slave = master, slave
         # Keeping our own slave descriptor open keeps the line settings and stops the
         # master from seeing a hang-up every time the driver closes and reopens.
@@ -126,6 +141,28 @@ class PtyDevice:
 
     def read(self, max_bytes: int = 65536) -> bytes:
         """Read what the driver wrote, without blocking (b'' when nothing or closed)."""
+        if not self.detect_open:
+            return self._read_raw(max_bytes)
+        out = bytearray()
+        # packet mode: each read is one packet, a status byte then the data
+        while len(out) < max_bytes:
+            packet = self._read_raw(max_bytes - len(out) + 1)
+            if not packet:
+                break
+            if packet[0] == 0:
+                out.extend(packet[1:])
+            elif packet[0] & termios.TIOCPKT_FLUSHREAD:
+                self._opens += 1
+        return bytes(out)
+
+    def take_opened(self) -> int:
+        """Return how many times the driver opened the port since the last call (reads first)."""
+        if not self.detect_open:
+            raise PtyDeviceError(errno.EINVAL, 'take_opened needs detect_open=True')
+        opens, self._opens = self._opens, 0
+        return opens
+
+    def _read_raw(self, max_bytes: int) -> bytes:
         if self._master is None:
             return b''
         try:
