@@ -217,6 +217,14 @@ class MotorBoardProtocol(abc.ABC):
     def counts_to_angle_rad(self, counts: float) -> float:
         """Convert encoder counts to wheel angle [rad]."""
 
+    def encode_pid_gains(self, kp: int, kd: int, ki: int, ko: int) -> bytes:
+        """Set the board's speed-loop gains; a board without settable gains raises."""
+        raise NotImplementedError(f'{type(self).__name__} has no PID gains command')
+
+    def command_counts(self, left_rad_s: float, right_rad_s: float) -> Tuple[int, int]:
+        """Return the board's integer speed units a command carries (for diagnostics)."""
+        raise NotImplementedError(f'{type(self).__name__} has no integer speed units')
+
 
 _INT_RE = re.compile(rb'-?[0-9]+\Z')
 # the firmware parses arguments with AVR atoi(), a 16-bit int
@@ -326,6 +334,11 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
         """``m L R`` for wheel speeds [rad/s], rounded to whole counts per frame."""
         return self.encode_motor_counts(self.wheel_speed_to_counts_per_frame(left_rad_s),
                                         self.wheel_speed_to_counts_per_frame(right_rad_s))
+
+    def command_counts(self, left_rad_s: float, right_rad_s: float) -> Tuple[int, int]:
+        """Return the ``m`` arguments [counts per frame] for these wheel speeds."""
+        return (self.wheel_speed_to_counts_per_frame(left_rad_s),
+                self.wheel_speed_to_counts_per_frame(right_rad_s))
 
     def quantize_wheel_speeds(
             self, left_rad_s: float, right_rad_s: float) -> Tuple[float, float]:

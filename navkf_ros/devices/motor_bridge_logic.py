@@ -27,17 +27,19 @@ the last values (the break's motion lost, and logged) when the board reset them.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from navkf_ros.core.kinematics import inverse_kinematics
-from navkf_ros.devices.motor_board import InvalidCommandReply, MotorBoardProtocol
+from navkf_ros.devices.board_commands import discontinuity_text, GainsKeeper, StallMonitor
+from navkf_ros.devices.bridge_results import BridgeStep, Health, LogLevel, LogLine, PortDrop
+from navkf_ros.devices.motor_board import (
+    FIRMWARE_PID_GAINS, InvalidCommandReply, MotorBoardProtocol)
 from navkf_ros.devices.motor_link import (
     LinkEvent, LinkEventKind, LinkRequest, LostReason, MotorBoardLink)
 from navkf_ros.devices.serial_port import Backoff
 from navkf_ros.devices.wheel_encoders import (
-    DiscontinuityKind, ImplausibleEncoderReading, WheelEncoderTracker, WheelState)
+    DiscontinuityKind, ImplausibleEncoderReading, WheelEncoderTracker)
 from navkf_ros.devices.wheel_speed_limiter import WheelSpeedLimiter
 
 #: requests in a row without one good reply (only damaged ones) after which it is lost
@@ -47,62 +49,6 @@ BACKOFF_FIRST_S = 0.5
 BACKOFF_MAX_S = 5.0
 #: extra time after startup_delay for the board to answer the first ping [s]
 HANDSHAKE_GRACE_S = 2.0
-
-
-class LogLevel(enum.Enum):
-    """Severity of a :class:`LogLine`."""
-
-    INFO = 'info'
-    WARNING = 'warning'
-    ERROR = 'error'
-
-
-@dataclasses.dataclass(frozen=True)
-class LogLine:
-    """
-    A line for the node's logger.
-
-    With ``throttle_s``, at most one line of the same ``throttle_key`` goes out per
-    ``throttle_s`` seconds (the first one, then the first after the pause).
-    """
-
-    level: LogLevel
-    text: str
-    throttle_s: Optional[float] = None
-    throttle_key: str = ''
-
-
-class Health(enum.IntEnum):
-    """The diagnostics level (the values of diagnostic_msgs/DiagnosticStatus)."""
-
-    OK = 0
-    WARN = 1
-    ERROR = 2
-
-
-@dataclasses.dataclass(frozen=True)
-class PortDrop:
-    """The port must be closed (after writing a stop when ``send_stop``) and reopened."""
-
-    problem: str
-    send_stop: bool
-
-
-@dataclasses.dataclass
-class BridgeStep:
-    """
-    What one :meth:`MotorBridgeLogic.step` asks of the node.
-
-    Write ``write`` to the port; publish ``joint_states``; log ``logs``; then, when
-    ``drop`` is set, close the port and call :meth:`MotorBridgeLogic.schedule_reopen`.
-    ``events`` are the link's events, for observers.
-    """
-
-    write: bytes = b''
-    joint_states: List[WheelState] = dataclasses.field(default_factory=list)
-    logs: List[LogLine] = dataclasses.field(default_factory=list)
-    drop: Optional[PortDrop] = None
-    events: List[LinkEvent] = dataclasses.field(default_factory=list)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,6 +68,9 @@ class BridgeSettings:
     reply_timeout: float
     silence_tolerance: float
     silent_timeout: float
+    pid_gains: Tuple[int, ...] = FIRMWARE_PID_GAINS
+    board_min_counts: int = 3
+    stall_window: float = 1.0
 
     @classmethod
     def from_params(cls, params: Dict[str, Any]) -> 'BridgeSettings':
@@ -172,6 +121,9 @@ class MotorBridgeLogic:
         self.tracker = WheelEncoderTracker(protocol, s.wheel_speed_limit)
         self.limiter = WheelSpeedLimiter(s.max_wheel_speed, s.max_wheel_accel)
         self.backoff = Backoff(BACKOFF_FIRST_S, BACKOFF_MAX_S)
+        #: the board's PID gains, sent with u after every connect and board reset
+        self.gains = GainsKeeper(s.pid_gains)
+        self.stall = StallMonitor(s.stall_window)
         self.next_open_s = 0.0
         self.port_open = False
         #: stops because the board refused our speeds (not counted in the diagnostics)
@@ -241,9 +193,15 @@ class MotorBridgeLogic:
             self._commanded = (0.0, 0.0)
             return None
         line = None
+        self._send_gains_if_due(t_s)
         stale = self._last_command_s is None or \
             t_s - self._last_command_s > self.settings.command_timeout
-        if stale:
+        if not stale and not self.gains.acknowledged:
+            # a board that did not take our gains runs on unknown ones: hold it stopped
+            self.limiter.reset()
+            self._commanded = (0.0, 0.0)
+            self.link.command_stop()
+        elif stale:
             if not self._timed_out:
                 self._timed_out = True
                 self.counters['command_timeouts'] += 1
@@ -262,6 +220,11 @@ class MotorBridgeLogic:
             self.counters['poll_overruns'] += 1
         return line
 
+    def _send_gains_if_due(self, t_s: float) -> None:
+        if self.link.ready and self.gains.due(t_s):
+            self.gains.on_sent()
+            self.link.set_pid_gains(self.gains.gains)
+
     # -- the port ------------------------------------------------------------------
 
     def on_port_opened(self, t_s: float) -> LogLine:
@@ -276,6 +239,8 @@ class MotorBridgeLogic:
         """Forget the board after the node closed the port."""
         self.port_open = False
         self._silent_since = None
+        self.gains.forget()
+        self.stall.clear()
         self.link.on_port_closed()
         self.limiter.reset()
         self._commanded = (0.0, 0.0)
@@ -332,8 +297,20 @@ class MotorBridgeLogic:
         elif kind == LinkEventKind.TIMEOUT:
             result.logs.append(_warning(f'no reply to {event.request} within '
                                         f'{self.settings.reply_timeout} s', 2.0, 'timeout'))
+            if event.request == LinkRequest.GAINS:
+                result.logs.append(self._gains_failed(event.t_s))
         elif kind == LinkEventKind.ERROR:
             result.logs.append(self._on_error(event))
+            if event.request == LinkRequest.GAINS and not event.retrying:
+                result.logs.append(self._gains_failed(event.t_s))
+        elif kind == LinkEventKind.ACK and event.request == LinkRequest.GAINS:
+            self.gains.on_ack()
+            result.logs.append(_info(f'motor board took the PID gains ({self.gains.text})'))
+
+    def _gains_failed(self, t_s: float) -> LogLine:
+        self.gains.on_failure(t_s)
+        return LogLine(LogLevel.ERROR, f'the board did not answer OK to {self.gains.text}: '
+                       f'motors held stopped, sending it again in {self.gains.retry_s:g} s')
 
     def _on_ready(self, event: LinkEvent, logs: List[LogLine]) -> None:
         if event.value != self.settings.baud:
@@ -354,8 +331,12 @@ class MotorBridgeLogic:
         self._problem = ''
         # the next reading decides whether the board's counts went on
         self.tracker.reconnected(event.t_s)
-        # whatever the board did before, it starts from a stop
+        # whatever the board did before, it starts from a stop, then gets its gains
+        # (a board that went silent may have reset, and forgot them)
         self.stop_now()
+        self.stall.clear()
+        self.gains.board_reset(event.t_s)
+        self._send_gains_if_due(event.t_s)
 
     def _on_silent(self, t_s: float, logs: List[LogLine]) -> None:
         # the link sends m 0 0 and pings; nothing is commanded until it answers
@@ -396,33 +377,35 @@ class MotorBridgeLogic:
             # read again now rather than leave a gap until the next control step
             self.link.request_encoders()
             return
-        line = self._discontinuity_line()
+        line = self._discontinuity_line(event.t_s)
         if line is not None:
             result.logs.append(line)
         if state is not None:
+            self._check_stall(event.t_s, (left_raw, right_raw), result.logs)
             self._measured = (state.left_rad_s, state.right_rad_s)
             result.joint_states.append(state)
             self.counters['joint_states_published'] += 1
 
-    def _discontinuity_line(self) -> Optional[LogLine]:
+    def _discontinuity_line(self, t_s: float) -> Optional[LogLine]:
         note = self.tracker.take_discontinuity()
         if note is None:
             return None
-        to_rad = self.protocol.counts_to_angle_rad
-        if note.kind == DiscontinuityKind.CONTINUED:
-            return _info(
-                f'encoder counts went on across the {note.gap_s:.2f} s break: keeping '
-                f'{note.counts[0]} {note.counts[1]} counts ({to_rad(note.counts[0]):.3f} '
-                f'{to_rad(note.counts[1]):.3f} rad) turned meanwhile')
-        if note.kind == DiscontinuityKind.RESET:
-            return _warning(
-                f'the board reset its encoder counts (now {note.counts[0]} '
-                f'{note.counts[1]}): wheel motion during the {note.gap_s:.2f} s break is '
-                'lost; angles carry on from the last published ones')
-        return _warning(
-            f'encoder counts jumped by {note.counts[0]} {note.counts[1]} and stayed '
-            f'there (board restarted?): motion over the last {note.gap_s:.2f} s is '
-            'lost; angles carry on from the last published ones')
+        if note.kind != DiscontinuityKind.CONTINUED:
+            # counts back at about zero or jumped: the board restarted, and lost its gains
+            self.gains.board_reset(t_s)
+            self.stall.clear()
+        warn, text = discontinuity_text(note, self.protocol.counts_to_angle_rad)
+        return _warning(text) if warn else _info(text)
+
+    def _check_stall(self, t_s: float, raw: Tuple[int, int], logs: List[LogLine]) -> None:
+        try:
+            commanded = self.protocol.command_counts(*self._commanded)
+        except NotImplementedError:
+            return
+        before = self.stall.stalls
+        self.stall.update(t_s, raw, commanded)
+        if self.stall.stalls != before:
+            logs.append(_warning(f'wheel not moving: {self.stall.text}', 5.0, 'stall'))
 
     def _on_error(self, event: LinkEvent) -> LogLine:
         error = event.error
@@ -449,6 +432,12 @@ class MotorBridgeLogic:
             level, message = Health.ERROR, self._problem
         elif not self.link.ready:
             level, message = Health.ERROR, 'port open, waiting for the board to answer'
+        elif not self.gains.acknowledged and self.gains.failures_in_a_row:
+            level, message = Health.ERROR, (
+                f'the board does not answer OK to {self.gains.text} '
+                f'({self.gains.failures_in_a_row} tries): motors held stopped')
+        elif self.stall.text:
+            level, message = Health.WARN, f'wheel not moving: {self.stall.text}'
         elif new_failures:
             level, message = Health.WARN, 'board answering, with timeouts or bad replies'
         else:
@@ -480,6 +469,13 @@ class MotorBridgeLogic:
             'measured_left_rad_s': self._measured[0],
             'measured_right_rad_s': self._measured[1],
             'command_age_s': age,
+            'pid_gains': self.gains.text,
+            'pid_gains_acknowledged': self.gains.acknowledged,
+            'pid_gains_sent': self.gains.sent,
+            'pid_gains_failures': self.gains.failures,
+            'board_min_counts': self.settings.board_min_counts,
+            'wheel_stalls': self.stall.stalls,
+            'stalled_wheels': self.stall.text or 'none',
         }
         values.update(self.counters)
         return level, message, values

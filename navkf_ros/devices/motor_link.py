@@ -41,6 +41,7 @@ class LinkRequest(enum.Enum):
     PING = 'ping'
     READ_ENCODERS = 'read_encoders'
     MOTOR = 'motor'
+    GAINS = 'gains'
 
     def __str__(self) -> str:
         """Return the request's name, as log lines show it."""
@@ -291,6 +292,14 @@ class MotorBoardLink:
         """Queue a stop ahead of everything else (replaces a queued motor command)."""
         self._queue[LinkRequest.MOTOR] = (self.protocol.encode_stop(), 0)
         self._queue.move_to_end(LinkRequest.MOTOR, last=False)
+
+    def set_pid_gains(self, gains) -> None:
+        """Queue ``u`` with the PID gains (Kp, Kd, Ki, Ko) first, behind a queued stop."""
+        self._queue[LinkRequest.GAINS] = (self.protocol.encode_pid_gains(*gains), 0)
+        self._queue.move_to_end(LinkRequest.GAINS, last=False)
+        queued_motor = self._queue.get(LinkRequest.MOTOR)
+        if queued_motor is not None and queued_motor[0] == self.protocol.encode_stop():
+            self._queue.move_to_end(LinkRequest.MOTOR, last=False)
 
     def request_encoders(self) -> bool:
         """Queue an encoder read unless one is queued or in flight; True if queued."""

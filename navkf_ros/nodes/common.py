@@ -251,7 +251,8 @@ def encoder_specs() -> List[ParamSpec]:
 def pid_rate_spec() -> ParamSpec:
     """Return the motor board firmware's PID rate, read by motor_bridge and fake_hardware."""
     return ParamSpec('pid_rate', 30.0,
-                     "The firmware's PID_RATE: m arguments are counts per 1/pid_rate s", 'Hz',
+                     "The firmware's PID_RATE (30 for PID_RATE 30): m arguments are counts "
+                     'per frame of 1000 // PID_RATE integer ms (33 ms for 30)', 'Hz',
                      min_value=0.0, max_value=1000.0, exclusive_min=True)
 
 

@@ -25,7 +25,8 @@ import time
 from typing import Dict, Optional, Tuple
 
 from geometry_msgs.msg import Twist, TwistStamped
-from navkf_ros.devices.motor_board import ROSArduinoBridgeProtocol
+from navkf_ros.devices.motor_board import (
+    check_pid_gains, FIRMWARE_PID_GAINS, ROSArduinoBridgeProtocol)
 from navkf_ros.devices.motor_bridge_logic import (
     BridgeSettings, Health, LogLevel, LogLine, MotorBridgeLogic, PortDrop)
 from navkf_ros.devices.serial_port import PortFailed, PortUnavailable, SerialPort
@@ -83,8 +84,28 @@ def parameter_specs():
                   'A stopped silent board still not answering after this long is lost: '
                   'the port is closed and reopened', 's',
                   min_value=0.0, max_value=60.0, exclusive_min=True),
+        ParamSpec('pid_gains', list(FIRMWARE_PID_GAINS),
+                  "The board's PID gains [Kp, Kd, Ki, Ko] (integers), sent with u after every "
+                  'connect and board reset; motors held stopped until the board answers OK',
+                  check=_gains_problem),
+        ParamSpec('board_min_counts', 3,
+                  'Smallest wheel target the board starts a wheel with; a smaller one is '
+                  'raised to it when at least half of it, else set to 0', 'counts/frame',
+                  min_value=0, max_value=1000),
+        ParamSpec('stall_window', 1.0,
+                  'A wheel commanded to move that moved less than one frame of its command '
+                  'over this long is reported (diagnostics WARN)', 's',
+                  min_value=0.0, max_value=60.0, exclusive_min=True),
         cmd_vel_stamped_spec(),
     ]
+
+
+def _gains_problem(value) -> Optional[str]:
+    try:
+        check_pid_gains(value)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 class MotorBridge(Node):
@@ -95,7 +116,8 @@ class MotorBridge(Node):
         self._params = declare_parameters(self, parameter_specs())
         p = self._params
         try:
-            self.protocol = ROSArduinoBridgeProtocol(p['ticks_per_rev'], p['pid_rate'])
+            self.protocol = ROSArduinoBridgeProtocol(p['ticks_per_rev'], p['pid_rate'],
+                                                     min_counts=p['board_min_counts'])
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         if p['max_wheel_speed'] > self.protocol.max_wheel_speed_rad_s():
@@ -108,6 +130,7 @@ class MotorBridge(Node):
                 f"parameter 'wheel_speed_limit' {p['wheel_speed_limit']} rad/s must exceed "
                 f"max_wheel_speed {p['max_wheel_speed']} rad/s, or good encoder readings "
                 'are dropped')
+        p['pid_gains'] = check_pid_gains(p['pid_gains'])
         self.logic = MotorBridgeLogic(self.protocol, BridgeSettings.from_params(p))
         self.joint_names = [p['left_wheel_joint'], p['right_wheel_joint']]
         self._port = SerialPort(p['port'], p['baud'], write_timeout_s=WRITE_TIMEOUT_S)
@@ -132,7 +155,14 @@ class MotorBridge(Node):
         self.get_logger().info(
             f"motor_bridge: {p['port']} at {p['baud']} baud, ticks_per_rev "
             f"{p['ticks_per_rev']}, pid_rate {p['pid_rate']} Hz, poll_rate "
-            f"{p['poll_rate']} Hz")
+            f"{p['poll_rate']} Hz (PID frame {self.protocol.frame_s * 1e3:.0f} ms), PID gains "
+            f"{self.logic.gains.text}, board_min_counts {p['board_min_counts']}")
+        kp, ko, least = p['pid_gains'][0], p['pid_gains'][3], p['board_min_counts']
+        if kp > 0 and least < -(-ko // kp):
+            self.get_logger().warning(
+                f'board_min_counts {least} is below what gains {self.logic.gains.text} '
+                f'start a wheel with from rest ({-(-ko // kp)} counts/frame: Kp * error '
+                'must reach Ko): smaller targets never move')
 
     def _log(self, line: Optional[LogLine]) -> None:
         """Log a line of the logic (throttled here: rclpy throttles per call site)."""
