@@ -13,7 +13,7 @@
     # Encoders and the board's PID rate: read by fake_hardware (the emulated board and
     # its wheels), motor_bridge and ekf_node, so they agree by construction.
     ticks_per_rev: 1320          # [counts/rev]
-    pid_rate: 30.0               # [Hz]
+    pid_rate: 30.0               # the firmware's PID_RATE: 1000 // 30 = 33 ms frames
 
 # --- motor_bridge ---
 motor_bridge:
@@ -25,10 +25,13 @@ motor_bridge:
     max_wheel_accel: 30.0        # [rad/s^2]
     command_timeout: 0.5         # [s]
     poll_rate: 30.0              # [Hz]
-    startup_delay: 0.5           # [s] the emulated board does not reset on open
+    startup_delay: 0.5           # [s] then pings until the board's 1 s boot is over
     reply_timeout: 0.1           # [s]
     silence_tolerance: 0.5       # [s] a silent board is stopped and pinged after this
     silent_timeout: 1.0          # [s] ... and lost (port reopened) after this more
+    pid_gains: [20, 12, 0, 50]   # Kp Kd Ki Ko sent with u at every connect and board reset
+    board_min_counts: 3          # [counts/frame] smallest target the board starts (Kp 20, Ko 50)
+    stall_window: 1.0            # [s] a wheel commanded to move that does not: diagnostics WARN
     cmd_vel_stamped: false
 
 # --- gyro_driver ---
@@ -112,6 +115,11 @@ fake_hardware:
     seed: 1                      # seed of every random process: same seed, same errors
     motor_baud: 57600            # [baud] what the emulated board answers to `b`
     motor_reply_latency: 0.002   # [s] board reply latency
+    motor_firmware_pid: true     # wheels through the firmware's integer PID (false: ideal PID)
+    motor_pid_gains: [20, 12, 0, 50]  # Kp Kd Ki Ko at power-up and after every reset
+    motor_full_pwm_speed: 20.0   # [rad/s] wheel speed at PWM 255
+    motor_static_pwm: 0          # [PWM] below this a wheel does not turn
+    motor_boot_time: 1.0         # [s] bootloader: deaf after every port open
     gyro_rate_hz: 100            # [Hz] gyro output rate at power-up (gyro_driver rate_hz)
     loop_rate: 500.0             # [Hz] device loop; the simulation advances on each pass
     sim_step: 0.001              # [s] simulator integration step

@@ -12,9 +12,9 @@
     base_frame: base_link
     # Encoders and the motor board's firmware (motor_bridge, ekf_node; fake_hardware too).
     # They MUST match the robot and the firmware: `m` arguments are counts per PID frame,
-    # round(w / 2pi * ticks_per_rev / pid_rate).
+    # round(w / 2pi * ticks_per_rev * frame), frame = 1000 // PID_RATE integer ms.
     ticks_per_rev: 1320          # [counts/rev] encoder CPR x 4 (quadrature) x gear ratio
-    pid_rate: 30.0               # [Hz] the firmware's PID_RATE
+    pid_rate: 30.0               # the firmware's PID_RATE as in its source (30: 33 ms frames)
 
 # --- motor_bridge ---
 motor_bridge:
@@ -30,6 +30,9 @@ motor_bridge:
     reply_timeout: 0.1           # [s] longest wait for one reply
     silence_tolerance: 0.5       # [s] a silent board is stopped and pinged after this
     silent_timeout: 1.0          # [s] ... and lost (port reopened) after this more
+    pid_gains: [20, 12, 0, 50]   # Kp Kd Ki Ko sent with u at every connect and board reset
+    board_min_counts: 3          # [counts/frame] smallest target the board starts (Kp 20, Ko 50)
+    stall_window: 1.0            # [s] a wheel commanded to move that does not: diagnostics WARN
     cmd_vel_stamped: false       # cmd_vel as TwistStamped instead of Twist
 
 # --- gyro_driver ---

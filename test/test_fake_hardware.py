@@ -43,6 +43,15 @@ def board_request(port, line):
     return port.read_until(b'\n')
 
 
+def wait_for_board(port, timeout_s=10.0):
+    """Ping the board until its bootloader is done (it resets when the port opens)."""
+    port.timeout = 0.2
+    try:
+        return wait_until(lambda: board_request(port, b'b') == b'57600\r\n', timeout_s)
+    finally:
+        port.timeout = 1.0
+
+
 @pytest.mark.timeout(60)
 def test_devices_speak_their_protocols_and_the_robot_moves(ros, domain_id, scratch):
     """The gyro streams valid packets at 100 Hz; `m` moves the robot in ground truth."""
@@ -60,20 +69,50 @@ def test_devices_speak_their_protocols_and_the_robot_moves(ros, domain_id, scrat
             elapsed = time.monotonic() - t0
             assert 80 * elapsed - 10 <= len(readings) <= 120 * elapsed, (len(readings), elapsed)
             assert parser.counters()['checksum_failures'] == 0
-            assert board_request(m, b'b') == b'57600\r\n'
-            # 20 counts per 30 Hz frame on 1320 counts/rev: 2.86 rad/s per wheel.
+            assert wait_for_board(m)
+            # 20 counts per 33 ms frame on 1320 counts/rev: 2.9 rad/s per wheel, through
+            # the firmware's PID (it settles within about 2 counts per frame of 20)
             assert board_request(m, b'm 20 20') == b'OK\r\n'
             t_m = time.monotonic()
             time.sleep(1.0)
             left, right = (int(v) for v in board_request(m, b'e').split())
-            top = 700 * (time.monotonic() - t_m)   # 600 counts/s for the time that passed
-            assert 400 < left < top and 400 < right < top, (left, right, top)
+            top = 22 / 0.033 * (time.monotonic() - t_m)
+            assert 300 < left < top and 300 < right < top, (left, right, top)
             assert truth.wait_for(lambda o: o.pose.pose.position.x > 0.05, 10.0) is not None
             assert board_request(m, b'zz') == b'Invalid Command\r\n'
     finally:
         code = proc.stop()
     assert code == 0, proc.output()
     assert not os.path.lexists(gyro) and not os.path.lexists(motor)
+
+
+@pytest.mark.timeout(90)
+def test_the_board_resets_when_its_port_is_opened(ros, domain_id, scratch):
+    """As an Arduino: deaf while it boots, then counts zero, power-up gains, motors still."""
+    proc, _, motor = start(domain_id, scratch, motor_pid_gains=[20, 12, 0, 50])
+    try:
+        with serial.Serial(motor, 57600, timeout=1.0) as m:
+            assert wait_for_board(m)
+            # m 2 2 does not start a wheel with the power-up gains; after u 100:0:0:50 it does
+            assert board_request(m, b'm 2 2') == b'OK\r\n'
+            time.sleep(0.5)
+            assert board_request(m, b'e') == b'0 0\r\n'
+            assert board_request(m, b'u 100:0:0:50') == b'OK\r\n'
+            assert board_request(m, b'm 2 2') == b'OK\r\n'
+            assert wait_until(lambda: min(
+                int(v) for v in board_request(m, b'e').split()) > 20, 10.0)
+        with serial.Serial(motor, 57600, timeout=0.2) as m:
+            # the bootloader eats what comes at once
+            assert board_request(m, b'e') == b''
+            assert wait_for_board(m)
+            time.sleep(0.3)
+            assert board_request(m, b'e') == b'0 0\r\n'
+            assert board_request(m, b'm 2 2') == b'OK\r\n'      # power-up gains again
+            time.sleep(0.5)
+            assert board_request(m, b'e') == b'0 0\r\n'
+    finally:
+        code = proc.stop()
+    assert code == 0, proc.output()
 
 
 @pytest.mark.timeout(60)

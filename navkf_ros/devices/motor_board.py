@@ -16,7 +16,7 @@ from __future__ import annotations
 import abc
 import math
 import re
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 from navkf_ros.core.kinematics import (
     counts_per_pid_frame_to_wheel_speed, pid_frame_s, ticks_to_angle,
@@ -86,6 +86,15 @@ def check_pid_gains(gains) -> Tuple[int, int, int, int]:
     if values[3] <= 0:
         raise ValueError(f'PID gain Ko must be positive (the PID divides by it), got {gains!r}')
     return values  # type: ignore[return-value]
+
+
+def pid_gains_problem(gains) -> Optional[str]:
+    """Return what is wrong with a PID gains parameter, or None (a ParamSpec check)."""
+    try:
+        check_pid_gains(gains)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 def wrap_counter(count: int, bits: int = 32) -> int:

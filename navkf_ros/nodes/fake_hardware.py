@@ -13,6 +13,12 @@ is by parameters that may be changed at run time (``gyro_corrupt_rate``,
 ``motor_corrupt_rate``, ``gyro_silent``, ``motor_silent``, ``gyro_connected``,
 ``motor_connected``): a disconnected port is closed and its symlink removed, as a pulled
 USB adapter; reconnecting creates a new pty behind the same symlink.
+
+The board runs the firmware's integer PID (``motor_firmware_pid``, on by default) with
+the power-up gains ``motor_pid_gains`` on a motor model (``motor_full_pwm_speed``,
+``motor_static_pwm``, then the wheel lag ``motor_time_constant`` and
+``motor_max_accel``), and it resets whenever ``motor_bridge`` opens its port, as an
+Arduino does: deaf for ``motor_boot_time``, counts zero, gains back to the power-up ones.
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ import time
 from typing import Any, Dict, List, Optional
 
 from nav_msgs.msg import Odometry
+from navkf_ros.devices.motor_board import (
+    check_pid_gains, FIRMWARE_PID_GAINS, pid_gains_problem)
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
     non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, planar_odometry, run_node,
@@ -72,6 +80,19 @@ SPECS = geometry_specs() + frame_specs() + [
     ParamSpec('motor_baud', 57600, 'Baud the board reports for `b`', 'baud', min_value=1),
     ParamSpec('motor_reply_latency', 0.002, 'Board reply latency', 's',
               min_value=0.0, max_value=1.0),
+    ParamSpec('motor_firmware_pid', True,
+              "The board runs the firmware's integer PID (false: wheel speeds are exactly "
+              "m's counts per frame, an ideal PID)"),
+    ParamSpec('motor_pid_gains', list(FIRMWARE_PID_GAINS),
+              "The board's PID gains [Kp, Kd, Ki, Ko] at power-up and after every reset",
+              check=pid_gains_problem),
+    ParamSpec('motor_full_pwm_speed', 20.0, 'Wheel speed at PWM 255 (motor no-load speed)',
+              'rad/s', min_value=0.0, max_value=1000.0, exclusive_min=True),
+    ParamSpec('motor_static_pwm', 0, 'PWM magnitudes below this do not turn a wheel', 'PWM',
+              min_value=0, max_value=255),
+    ParamSpec('motor_boot_time', 1.0,
+              "The board's bootloader: deaf this long after every port open", 's',
+              min_value=0.0, max_value=10.0),
     ParamSpec('gyro_rate_hz', 100, 'Gyro output rate at power-up', 'Hz',
               choices=[25, 50, 100]),
     ParamSpec('loop_rate', 500.0, 'Device loop rate (simulation advanced each pass)', 'Hz',
@@ -115,9 +136,10 @@ SPECS = geometry_specs() + frame_specs() + [
 class _Port:
     """One emulated device behind a pty: its link, its emulator and its faults."""
 
-    def __init__(self, name: str, link_path: str, corrupter: ByteCorrupter) -> None:
+    def __init__(self, name: str, link_path: str, corrupter: ByteCorrupter,
+                 detect_open: bool = False) -> None:
         self.name = name
-        self.device = PtyDevice(link_path)
+        self.device = PtyDevice(link_path, detect_open=detect_open)
         self.corrupter = corrupter
         self.bytes_out = 0
         self.bytes_in = 0
@@ -163,14 +185,20 @@ class FakeHardware(Node):
             self.board = MotorBoardEmulator(
                 self.sim, p['ticks_per_rev'], pid_rate_hz=p['pid_rate'],
                 reply_latency_s=p['motor_reply_latency'], baud=p['motor_baud'],
-                seed=p['seed'])
+                seed=p['seed'], boot_s=p['motor_boot_time'],
+                firmware_pid=p['motor_firmware_pid'],
+                pid_gains=check_pid_gains(p['motor_pid_gains']),
+                full_pwm_speed_rad_s=p['motor_full_pwm_speed'],
+                static_pwm=p['motor_static_pwm'])
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         try:
             self.gyro_port = _Port('gyro', p['gyro_port'],
                                    ByteCorrupter(p['gyro_corrupt_rate'], p['seed'] + 101))
+            # the board resets when its port is opened (an inotify watch on the pty tells)
             self.motor_port = _Port('motor', p['motor_port'],
-                                    ByteCorrupter(p['motor_corrupt_rate'], p['seed'] + 202))
+                                    ByteCorrupter(p['motor_corrupt_rate'], p['seed'] + 202),
+                                    detect_open=True)
         except (OSError, PtyDeviceError) as exc:
             self.close()
             raise ParameterError(f'cannot create the device links: {exc}') from exc
@@ -256,6 +284,8 @@ class FakeHardware(Node):
         dt = sim.time_s - t_before
         yaw_rate = (sim.gyro_truth.yaw_rad - yaw_before) / dt if dt > 0.0 else 0.0
         command = self.motor_port.receive()
+        if self.motor_port.device.is_open and self.motor_port.device.take_opened():
+            self.board.power_cycle(t)
         if command:
             self.board.feed(command, t)
         self.motor_port.send(self.board.tick(t))
@@ -292,6 +322,9 @@ class FakeHardware(Node):
                 'motor_bytes_corrupted': self.motor_port.corrupter.corrupted,
                 'motor_connected': self.motor_port.device.is_open,
                 'motor_auto_stops': self.board.auto_stops,
+                'motor_resets': self.board.power_cycles,
+                'motor_pid_gains': ':'.join(str(g) for g in self.board.pid_gains),
+                'motor_pwm': ' '.join(str(v) for v in self.board.pwm),
             }
         if self._loop_error:
             return WARN, f'device loop stopped: {self._loop_error}', values

@@ -26,7 +26,7 @@ from typing import Dict, Optional, Tuple
 
 from geometry_msgs.msg import Twist, TwistStamped
 from navkf_ros.devices.motor_board import (
-    check_pid_gains, FIRMWARE_PID_GAINS, ROSArduinoBridgeProtocol)
+    check_pid_gains, FIRMWARE_PID_GAINS, pid_gains_problem, ROSArduinoBridgeProtocol)
 from navkf_ros.devices.motor_bridge_logic import (
     BridgeSettings, Health, LogLevel, LogLine, MotorBridgeLogic, PortDrop)
 from navkf_ros.devices.serial_port import PortFailed, PortUnavailable, SerialPort
@@ -87,7 +87,7 @@ def parameter_specs():
         ParamSpec('pid_gains', list(FIRMWARE_PID_GAINS),
                   "The board's PID gains [Kp, Kd, Ki, Ko] (integers), sent with u after every "
                   'connect and board reset; motors held stopped until the board answers OK',
-                  check=_gains_problem),
+                  check=pid_gains_problem),
         ParamSpec('board_min_counts', 3,
                   'Smallest wheel target the board starts a wheel with; a smaller one is '
                   'raised to it when at least half of it, else set to 0', 'counts/frame',
@@ -98,14 +98,6 @@ def parameter_specs():
                   min_value=0.0, max_value=60.0, exclusive_min=True),
         cmd_vel_stamped_spec(),
     ]
-
-
-def _gains_problem(value) -> Optional[str]:
-    try:
-        check_pid_gains(value)
-    except ValueError as exc:
-        return str(exc)
-    return None
 
 
 class MotorBridge(Node):

@@ -8,18 +8,16 @@ class. Both ends are raw (no echo, no CR/LF translation), as a real USB-serial l
 ``vanish()`` closes the pty and removes the link (the driver sees its port fail, as when
 a cable is pulled); ``reappear()`` creates a new pty behind the same link.
 
-With ``detect_open``, the master runs in the kernel's packet mode (``TIOCPKT``) and
-:meth:`PtyDevice.take_opened` tells how often the driver opened the port since the last
-call: a serial library flushes its input when it opens a port (pyserial does), and
-packet mode reports that flush to the master. An emulated Arduino resets on it, as a
-real one resets when its port is opened (DTR). A driver that flushes its input on an
-open port is seen as opening it again.
+With ``detect_open``, an inotify watch on the slave device counts the driver's opens of
+the port (through the link or the device name): :meth:`PtyDevice.take_opened` returns
+how many happened since the last call. An emulated Arduino resets on it, as a real one
+resets when its port is opened (DTR).
 """
 
 from __future__ import annotations
 
+import ctypes
 import errno
-import fcntl
 import os
 import struct
 import termios
@@ -29,6 +27,25 @@ from typing import Optional
 
 class PtyDeviceError(OSError):
     """The pty could not be created or the link could not be placed."""
+
+
+# struct inotify_event without its name: wd, mask, cookie, len
+_EVENT = struct.Struct('iIII')
+_IN_OPEN = 0x20
+
+
+def _open_watch(path: str) -> int:
+    """Return a non-blocking inotify descriptor reporting every open of ``path``."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    fd = libc.inotify_init1(os.O_NONBLOCK | os.O_CLOEXEC)
+    if fd < 0:
+        code = ctypes.get_errno()
+        raise PtyDeviceError(code, f'inotify_init1: {os.strerror(code)}')
+    if libc.inotify_add_watch(fd, os.fsencode(path), _IN_OPEN) < 0:
+        code = ctypes.get_errno()
+        os.close(fd)
+        raise PtyDeviceError(code, f'inotify watch on {path}: {os.strerror(code)}')
+    return fd
 
 
 class PtyDevice:
@@ -51,7 +68,7 @@ class PtyDevice:
             raise ValueError('link_path must not be empty')
         self.link_path = os.path.abspath(link_path)
         self.detect_open = bool(detect_open)
-        self._opens = 0
+        self._watch: Optional[int] = None
         self._master: Optional[int] = None
         self._slave: Optional[int] = None
         self.slave_name = ''
@@ -63,12 +80,12 @@ class PtyDevice:
         for fd in (master, slave):
             tty.setraw(fd, termios.TCSANOW)
         os.set_blocking(master, False)
-        if self.detect_open:
-            fcntl.ioctl(master, termios.TIOCPKT, struct.pack('i', 1))
         self._master, self._slave = master, slave
         # Keeping our own slave descriptor open keeps the line settings and stops the
         # master from seeing a hang-up every time the driver closes and reopens.
         self.slave_name = os.ttyname(slave)
+        if self.detect_open:
+            self._watch = _open_watch(self.slave_name)
         self._place_link()
 
     def _place_link(self) -> None:
@@ -96,13 +113,13 @@ class PtyDevice:
             pass
 
     def _close_fds(self) -> None:
-        for fd in (self._master, self._slave):
+        for fd in (self._master, self._slave, self._watch):
             if fd is not None:
                 try:
                     os.close(fd)
                 except OSError:
                     pass
-        self._master = self._slave = None
+        self._master = self._slave = self._watch = None
 
     @property
     def is_open(self) -> bool:
@@ -141,28 +158,6 @@ class PtyDevice:
 
     def read(self, max_bytes: int = 65536) -> bytes:
         """Read what the driver wrote, without blocking (b'' when nothing or closed)."""
-        if not self.detect_open:
-            return self._read_raw(max_bytes)
-        out = bytearray()
-        # packet mode: each read is one packet, a status byte then the data
-        while len(out) < max_bytes:
-            packet = self._read_raw(max_bytes - len(out) + 1)
-            if not packet:
-                break
-            if packet[0] == 0:
-                out.extend(packet[1:])
-            elif packet[0] & termios.TIOCPKT_FLUSHREAD:
-                self._opens += 1
-        return bytes(out)
-
-    def take_opened(self) -> int:
-        """Return how many times the driver opened the port since the last call (reads first)."""
-        if not self.detect_open:
-            raise PtyDeviceError(errno.EINVAL, 'take_opened needs detect_open=True')
-        opens, self._opens = self._opens, 0
-        return opens
-
-    def _read_raw(self, max_bytes: int) -> bytes:
         if self._master is None:
             return b''
         try:
@@ -191,6 +186,24 @@ class PtyDevice:
             if exc.errno == errno.EIO:
                 return 0
             raise
+
+    def take_opened(self) -> int:
+        """Return how many times the driver opened the port since the last call."""
+        if not self.detect_open:
+            raise PtyDeviceError(errno.EINVAL, 'take_opened needs detect_open=True')
+        if self._watch is None:
+            return 0
+        opens = 0
+        while True:
+            try:
+                data = os.read(self._watch, 4096)
+            except BlockingIOError:
+                return opens
+            offset = 0
+            while offset + _EVENT.size <= len(data):
+                name_len = _EVENT.unpack_from(data, offset)[3]
+                offset += _EVENT.size + name_len
+                opens += 1
 
     def discard_pending(self) -> None:
         """Drop bytes waiting in the line for the driver (as a device powering up)."""
