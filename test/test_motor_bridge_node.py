@@ -66,6 +66,11 @@ class BoardOnPty:
                     self.pty.write(out)
             last = now
 
+    def u_lines(self):
+        """Every u the board received, in order."""
+        with self.lock:
+            return [line for _, line in self.board.history if line.startswith('u ')]
+
     def motor_commands(self):
         """Every valid m the board received, as (t, left, right)."""
         with self.lock:
@@ -498,7 +503,8 @@ def test_longer_silence_stops_pings_and_resumes_on_the_open_port(silence_rig):
 @pytest.mark.timeout(60)
 def test_port_loss_and_silent_board_are_survived(tmp_path):
     """The port vanishing, then the board going silent: stop publishing, resume after."""
-    rig = Rig(str(tmp_path), cmd_vel_stamped=True, silence_tolerance=0.2, silent_timeout=0.3)
+    rig = Rig(str(tmp_path), cmd_vel_stamped=True, silence_tolerance=0.2, silent_timeout=0.3,
+              pid_gains=[30, 12, 0, 50])
     try:
         # TwistStamped on cmd_vel when cmd_vel_stamped
         msg = TwistStamped()
@@ -527,6 +533,10 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
         # angles continue where they were, not from the reset board's zero
         assert list(after) == pytest.approx(list(before), abs=1e-9)
         assert 'the board reset its encoder counts' in rig.log()
+        # the reset board forgot u: the bridge sent it again, and the board took it
+        assert len(rig.dev.u_lines()) == 2
+        with rig.dev.lock:
+            assert rig.dev.board.pid_gains == (30, 12, 0, 50)
 
         rig.drive(3.0, 3.0, 0.4)
         rest = reading_at_rest(rig).position
@@ -560,6 +570,44 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
         assert rig.node.poll() is None
         assert 'board stopped answering' in rig.log()
         assert 'encoder counts went on across' in rig.log()
+        # after a silence the board may have reset: u once more
+        assert rig.dev.u_lines() == ['u 30:12:0:50'] * 3
+    finally:
+        rig.close()
+
+
+@pytest.mark.timeout(60)
+def test_gains_at_connect_and_a_wheel_that_does_not_move(tmp_path):
+    """pid_gains go out with u before any motion; gains that cannot drive it: WARN."""
+    rig = Rig(str(tmp_path), pid_gains=[0, 0, 0, 50], stall_window=0.5)
+    try:
+        assert rig.dev.u_lines() == ['u 0:0:0:50']
+        with rig.dev.lock:
+            history = [line for _, line in rig.dev.board.history]
+        assert all(line == 'm 0 0' for line in history[:history.index('u 0:0:0:50')]
+                   if line.startswith('m '))
+        assert wait_until(lambda: rig.diag_value('pid_gains_acknowledged') == 'True', 5.0)
+        stalled = []
+
+        def warned():
+            rig.drive(3.0, 3.0, 0.2)
+            for msg in reversed(rig.diags.messages):
+                for status in msg.status:
+                    if status.name.startswith('motor_bridge') and \
+                            status.level == DiagnosticStatus.WARN and \
+                            'wheel not moving' in status.message:
+                        stalled.append(status.message)
+                        return True
+            return False
+
+        assert wait_until(warned, 15.0), rig.log()
+        expected = f'left wheel commanded {m_args(3.0)} counts/frame moved 0 counts'
+        assert expected in stalled[0]
+        assert 'wheel not moving' in rig.log()
+        with rig.dev.lock:
+            rig.dev.board.drive.set_gains((20, 12, 0, 50))   # the board can drive it now
+        assert wait_until(lambda: rig.drive(3.0, 3.0, 0.2) and
+                          rig.diag_value('stalled_wheels') == 'none', 15.0), rig.log()
     finally:
         rig.close()
 
@@ -567,7 +615,8 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
 @pytest.mark.timeout(30)
 @pytest.mark.parametrize('param, value', [
     ('ticks_per_rev', 0), ('poll_rate', -5.0), ('port', ''), ('max_wheel_speed', 1e9),
-    ('wheel_speed_limit', 10.0)])
+    ('wheel_speed_limit', 10.0), ('pid_gains', [20, 12, 0]), ('pid_gains', [20, 12, 0, 0]),
+    ('board_min_counts', -1), ('stall_window', 0.0)])
 def test_bad_parameter_exits_with_message(param, value):
     """A bad parameter ends the node at start with its name and a non-zero exit."""
     proc = run_to_exit('motor_bridge', ros_args({param: value}), domain_id=unique_domain_id(),

@@ -25,11 +25,12 @@ class Bench:
     """A link wired to an emulated board, stepped on one simulated clock."""
 
     def __init__(self, latency_s=0.0, startup_delay_s=0.1, reply_timeout_s=0.05,
-                 corrupt_rate=0.0, seed=0, **link_options):
-        self.proto = ROSArduinoBridgeProtocol(TPR, PID_HZ)
+                 corrupt_rate=0.0, seed=0, board_options=None, min_counts=0, **link_options):
+        self.proto = ROSArduinoBridgeProtocol(TPR, PID_HZ, min_counts=min_counts)
         plant = RobotSimulator(RobotGeometry(ticks_per_rev=TPR), MotorModel(),
                                OdometryErrorModel.ideal(), seed=2)
-        self.board = MotorBoardEmulator(plant, TPR, PID_HZ, reply_latency_s=latency_s)
+        self.board = MotorBoardEmulator(plant, TPR, PID_HZ, reply_latency_s=latency_s,
+                                        **(board_options or {}))
         self.link = MotorBoardLink(self.proto, reply_timeout_s, startup_delay_s,
                                    **link_options)
         # line noise on the board's replies, as fake_hardware's motor_corrupt_rate
@@ -438,7 +439,7 @@ def test_bad_construction():
 class Bridge:
     """The motor bridge's real decisions on a bench's link, driven as the node drives them."""
 
-    def __init__(self, bench, poll_hz=30.0, speed_limit_rad_s=30.0):
+    def __init__(self, bench, poll_hz=30.0, speed_limit_rad_s=30.0, **settings_options):
         self.bench = bench
         self.period_s = 1.0 / poll_hz
         link = bench.link
@@ -448,7 +449,7 @@ class Bridge:
             command_timeout=1.0, poll_rate=poll_hz, startup_delay=link.startup_delay_s,
             reply_timeout=link.reply_timeout_s,
             silence_tolerance=link.max_silent * link.reply_timeout_s,
-            silent_timeout=link.silent_timeout_s)
+            silent_timeout=link.silent_timeout_s, **settings_options)
         self.logic = MotorBridgeLogic(bench.proto, settings, link=link)
         self.tracker = self.logic.tracker
         bench.logic = self.logic

@@ -390,8 +390,9 @@ class MotorBridgeLogic:
         note = self.tracker.take_discontinuity()
         if note is None:
             return None
-        if note.kind != DiscontinuityKind.CONTINUED:
-            # counts back at about zero or jumped: the board restarted, and lost its gains
+        if note.kind == DiscontinuityKind.JUMP:
+            # the counts jumped (a RESET comes after a reconnect, which sent u already):
+            # the board restarted on the open port, and lost its gains
             self.gains.board_reset(t_s)
             self.stall.clear()
         warn, text = discontinuity_text(note, self.protocol.counts_to_angle_rad)
