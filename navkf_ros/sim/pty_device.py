@@ -7,12 +7,19 @@ class. Both ends are raw (no echo, no CR/LF translation), as a real USB-serial l
 
 ``vanish()`` closes the pty and removes the link (the driver sees its port fail, as when
 a cable is pulled); ``reappear()`` creates a new pty behind the same link.
+
+With ``detect_open``, an inotify watch on the slave device counts the driver's opens of
+the port (through the link or the device name): :meth:`PtyDevice.take_opened` returns
+how many happened since the last call. An emulated Arduino resets on it, as a real one
+resets when its port is opened (DTR).
 """
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import os
+import struct
 import termios
 import tty
 from typing import Optional
@@ -20,6 +27,25 @@ from typing import Optional
 
 class PtyDeviceError(OSError):
     """The pty could not be created or the link could not be placed."""
+
+
+# struct inotify_event without its name: wd, mask, cookie, len
+_EVENT = struct.Struct('iIII')
+_IN_OPEN = 0x20
+
+
+def _open_watch(path: str) -> int:
+    """Return a non-blocking inotify descriptor reporting every open of ``path``."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    fd = libc.inotify_init1(os.O_NONBLOCK | os.O_CLOEXEC)
+    if fd < 0:
+        code = ctypes.get_errno()
+        raise PtyDeviceError(code, f'inotify_init1: {os.strerror(code)}')
+    if libc.inotify_add_watch(fd, os.fsencode(path), _IN_OPEN) < 0:
+        code = ctypes.get_errno()
+        os.close(fd)
+        raise PtyDeviceError(code, f'inotify watch on {path}: {os.strerror(code)}')
+    return fd
 
 
 class PtyDevice:
@@ -32,13 +58,17 @@ class PtyDevice:
         Where the symlink to the slave end is created. An existing symlink there is
         replaced (a stale link from a crashed run); an existing regular file or
         directory is an error, never overwritten.
+    detect_open:
+        Count the driver's port opens (packet mode; see :meth:`take_opened`).
 
     """
 
-    def __init__(self, link_path: str) -> None:
+    def __init__(self, link_path: str, detect_open: bool = False) -> None:
         if not link_path:
             raise ValueError('link_path must not be empty')
         self.link_path = os.path.abspath(link_path)
+        self.detect_open = bool(detect_open)
+        self._watch: Optional[int] = None
         self._master: Optional[int] = None
         self._slave: Optional[int] = None
         self.slave_name = ''
@@ -54,6 +84,8 @@ class PtyDevice:
         # Keeping our own slave descriptor open keeps the line settings and stops the
         # master from seeing a hang-up every time the driver closes and reopens.
         self.slave_name = os.ttyname(slave)
+        if self.detect_open:
+            self._watch = _open_watch(self.slave_name)
         self._place_link()
 
     def _place_link(self) -> None:
@@ -81,13 +113,13 @@ class PtyDevice:
             pass
 
     def _close_fds(self) -> None:
-        for fd in (self._master, self._slave):
+        for fd in (self._master, self._slave, self._watch):
             if fd is not None:
                 try:
                     os.close(fd)
                 except OSError:
                     pass
-        self._master = self._slave = None
+        self._master = self._slave = self._watch = None
 
     @property
     def is_open(self) -> bool:
@@ -154,6 +186,24 @@ class PtyDevice:
             if exc.errno == errno.EIO:
                 return 0
             raise
+
+    def take_opened(self) -> int:
+        """Return how many times the driver opened the port since the last call."""
+        if not self.detect_open:
+            raise PtyDeviceError(errno.EINVAL, 'take_opened needs detect_open=True')
+        if self._watch is None:
+            return 0
+        opens = 0
+        while True:
+            try:
+                data = os.read(self._watch, 4096)
+            except BlockingIOError:
+                return opens
+            offset = 0
+            while offset + _EVENT.size <= len(data):
+                name_len = _EVENT.unpack_from(data, offset)[3]
+                offset += _EVENT.size + name_len
+                opens += 1
 
     def discard_pending(self) -> None:
         """Drop bytes waiting in the line for the driver (as a device powering up)."""
