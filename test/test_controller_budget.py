@@ -6,8 +6,10 @@ from navkf_ros.core.controller import PathTracker, TrackerConfig, TrackerStatus
 from navkf_ros.core.kinematics import Pose2D
 import pytest
 
-#: budget = 1.0 * the minimum time + 1 s
-CFG = replace(TrackerConfig(), time_budget_factor=1.0, time_budget_margin_s=1.0)
+#: budget = 1.0 * the minimum time + 1 s (the stall watch, which would end a goal whose
+#: wheels never move much earlier, is set out of the way: test_controller_settle.py has it)
+CFG = replace(TrackerConfig(), time_budget_factor=1.0, time_budget_margin_s=1.0,
+              stall_s=1000.0)
 #: the robot never moves
 POSE = Pose2D(0.0, 0.0, 0.0)
 

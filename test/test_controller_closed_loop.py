@@ -4,7 +4,7 @@ from dataclasses import replace
 import math
 
 from navkf_ros.bench.tracking import ClosedLoop, run_scenario, scenarios
-from navkf_ros.core.controller import PathTracker, TrackerConfig, TrackerStatus
+from navkf_ros.core.controller import PathTracker, Phase, TrackerConfig, TrackerStatus
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 import pytest
 
@@ -137,8 +137,17 @@ def test_cancel_and_idle_give_zero_commands():
     assert tracker.compute(pose, (0.0, 0.0), 0.1) == (0.0, 0.0)
 
 
-def test_end_of_path_beside_the_goal_replans_from_there():
-    """Ending 2 cm beside the goal: a new path from there, up to max_replans, then ABORTED."""
+def _stand(tracker, pose, t, duration_s=1.0):
+    """Feed ``pose`` at rest every 50 ms for ``duration_s``; return the time."""
+    end = t + duration_s
+    while t < end and tracker.status is TrackerStatus.EXECUTING:
+        t += 0.05
+        tracker.compute(pose, (0.0, 0.0), t)
+    return t
+
+
+def test_end_of_path_far_beside_the_goal_replans_from_there():
+    """Stopping 20 cm beside the goal: a new path from there, up to max_replans, then ABORTED."""
     tracker = PathTracker(CFG)
     goal = Pose2D(1.0, 0.0, 0.0)
     tracker.set_goal(goal, Pose2D(0.0, 0.0, 0.0), 0.0)
@@ -147,15 +156,48 @@ def test_end_of_path_beside_the_goal_replans_from_there():
     for i in range(CFG.max_replans + 1):
         assert tracker.status is TrackerStatus.EXECUTING and tracker.replans == i
         th = tracker.path.end_tangent_rad
-        beside = Pose2D(goal.x + 0.001 * math.cos(th) - 0.02 * math.sin(th),
-                        goal.y + 0.001 * math.sin(th) + 0.02 * math.cos(th), th)
-        tracker.compute(beside, (0.0, 0.0), t)
-        t += 0.05
+        beside = Pose2D(goal.x + 0.001 * math.cos(th) - 0.2 * math.sin(th),
+                        goal.y + 0.001 * math.sin(th) + 0.2 * math.cos(th), th)
+        t = _stand(tracker, beside, t)
         if i < CFG.max_replans:
             assert tracker.path.points_xy[0] == pytest.approx([beside.x, beside.y])
             assert tracker.path.goal == goal
     assert tracker.status is TrackerStatus.ABORTED
     assert 're-plans' in tracker.status_text
+
+
+def test_end_of_path_just_beside_the_goal_backs_up_instead_of_replanning():
+    """Stopping 2 cm beside the goal: a reverse creep, then a short path; no re-plan."""
+    tracker = PathTracker(CFG)
+    goal = Pose2D(1.0, 0.0, 0.0)
+    tracker.set_goal(goal, Pose2D(0.0, 0.0, 0.0), 0.0)
+    tracker.compute(Pose2D(0.5, 0.0, 0.0), (0.3, 0.0), 0.05)
+    beside = Pose2D(1.001, 0.02, 0.0)
+    t = _stand(tracker, beside, 0.1)
+    assert tracker.status is TrackerStatus.EXECUTING and tracker.replans == 0
+    assert tracker.phase is Phase.CORRECT
+    v, w = tracker.compute(beside, (0.0, 0.0), t + 0.05)
+    assert v < 0.0 and w == 0.0
+    # backed up by correction_radius: a new, nearly straight path to the goal
+    backed = Pose2D(beside.x - CFG.correction_radius_m, beside.y, 0.0)
+    tracker.compute(backed, (0.0, 0.0), t + 0.1)
+    assert tracker.replans == 0 and tracker.phase is not Phase.CORRECT
+    assert tracker.path.points_xy[0] == pytest.approx([backed.x, backed.y])
+    start_turn = math.atan2(goal.y - backed.y, goal.x - backed.x)
+    assert abs(math.degrees(start_turn)) < 15.0
+
+
+def test_overshoot_on_the_heading_line_creeps_back():
+    """Coasting 3 cm past the goal along the heading: a straight reverse creep, no turn."""
+    tracker = PathTracker(CFG)
+    goal = Pose2D(1.0, 0.0, 0.0)
+    tracker.set_goal(goal, Pose2D(0.0, 0.0, 0.0), 0.0)
+    tracker.compute(Pose2D(0.5, 0.0, 0.0), (0.3, 0.0), 0.05)
+    past = Pose2D(1.03, 0.001, 0.0)
+    t = _stand(tracker, past, 0.1)
+    assert tracker.phase is Phase.CORRECT and tracker.replans == 0
+    v, w = tracker.compute(past, (0.0, 0.0), t + 0.05)
+    assert v < 0.0 and w == 0.0
 
 
 def test_non_finite_pose_raises():

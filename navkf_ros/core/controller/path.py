@@ -87,6 +87,7 @@ class ReferencePath:
         self._s = np.concatenate(([0.0], np.cumsum(seg_len)))
         self._seg = seg
         self._seg_len = seg_len
+        self._kappa = _vertex_curvature(seg, seg_len)
         if len(pts) >= 2:
             self._start_tangent = math.atan2(seg[0, 1], seg[0, 0])
             self._end_tangent = math.atan2(seg[-1, 1], seg[-1, 0])
@@ -125,6 +126,18 @@ class ReferencePath:
     def travel_heading_rad(self, tangent_rad: float) -> float:
         """Heading of the robot body when it moves along ``tangent_rad`` on this path."""
         return wrap_angle(tangent_rad + (math.pi if self.direction == REVERSE else 0.0))
+
+    def max_curvature(self, s_from_m: float, s_to_m: float) -> float:
+        """Largest curvature of the path between two arc lengths [1/m] (0 past the end)."""
+        if len(self._kappa) == 0 or s_to_m <= 0.0 or s_from_m >= self.length_m:
+            return 0.0
+        lo = int(np.searchsorted(self._s, s_from_m, side='left'))
+        hi = int(np.searchsorted(self._s, s_to_m, side='right'))
+        # interior vertices are 1 .. N-2; _kappa[i - 1] belongs to vertex i
+        lo, hi = max(lo, 1), min(hi, len(self._s) - 1)
+        if hi <= lo:
+            return 0.0
+        return float(np.max(self._kappa[lo - 1:hi - 1]))
 
     def point_at(self, s_m: float) -> Tuple[float, float]:
         """Point at arc length ``s_m``; clamped before the start, extended past the end."""
@@ -209,6 +222,15 @@ class ReferencePath:
         return out
 
 
+def _vertex_curvature(seg: np.ndarray, seg_len: np.ndarray) -> np.ndarray:
+    """Curvature at each interior vertex: turn angle over the mean of its two segments."""
+    if len(seg) < 2:
+        return np.zeros(0)
+    heading = np.arctan2(seg[:, 1], seg[:, 0])
+    turn = np.abs(np.angle(np.exp(1j * (heading[1:] - heading[:-1]))))
+    return turn / (0.5 * (seg_len[1:] + seg_len[:-1]))
+
+
 def _check_pose(name: str, pose: Pose2D) -> None:
     if not all(math.isfinite(v) for v in pose):
         raise PathError(f'{name} pose must be finite, got {tuple(pose)!r}')
@@ -269,10 +291,14 @@ def plan_to_goal(start: Pose2D, goal: Pose2D, *, allow_reverse: bool = False,
     ends = [[start.x, start.y], [goal.x, goal.y]]
     if abs(angle_diff(goal_travel, line)) <= straight_tolerance_rad:
         return ReferencePath(ends, goal_yaw_rad=goal.yaw, direction=direction)
-    t0 = start_travel if abs(angle_diff(start_travel, line)) <= max_tangent_angle_rad else line
-    t3 = goal_travel if abs(angle_diff(goal_travel, line)) <= max_tangent_angle_rad else line
-    if t0 == line and t3 == line:
+    a0 = angle_diff(start_travel, line)
+    a3 = angle_diff(goal_travel, line)
+    if not (a0 * a3 < 0.0 and abs(a0) > straight_tolerance_rad
+            and abs(a0) <= max_tangent_angle_rad and abs(a3) <= max_tangent_angle_rad):
+        # The line is on the same side of both headings (an S would turn more than
+        # turning in place at the ends does), or a heading is too far off it.
         return ReferencePath(ends, goal_yaw_rad=goal.yaw, direction=direction)
+    t0, t3 = start_travel, goal_travel
     p0 = np.array([start.x, start.y])
     p3 = np.array([goal.x, goal.y])
     h = handle_ratio * dist

@@ -29,25 +29,20 @@ time plus ``time_budget_margin_s`` is ABORTED. Time the goal spent on :meth:`Pat
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import enum
 import math
-from typing import Callable, Dict, NamedTuple, Optional, Sequence, Tuple
+from typing import NamedTuple, Optional, Sequence, Tuple
 
+from navkf_ros.core.controller.config import LAWS, TrackerConfig
 from navkf_ros.core.controller.goal_checker import GoalChecker
 from navkf_ros.core.controller.path import (
     path_from_waypoints, plan_to_goal, Projection, ReferencePath, REVERSE)
-from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
-from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
+from navkf_ros.core.controller.settle import Standstill, StallWatch
 from navkf_ros.core.controller.steering import steer
-from navkf_ros.core.controller.velocity_profile import (
-    minimum_time_s, MotionLimits, VelocityProfile)
+from navkf_ros.core.controller.velocity_profile import minimum_time_s, VelocityProfile
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 
-LAWS: Dict[str, Callable[[float, float], Tuple[float, float]]] = {
-    'quadratic_curve': quadratic_curve_curvature,
-    'pure_pursuit': pure_pursuit_curvature,
-}
+__all__ = ['LAWS', 'PathTracker', 'Phase', 'TrackerConfig', 'TrackerDebug', 'TrackerStatus']
 
 
 class TrackerStatus(enum.Enum):
@@ -63,99 +58,13 @@ class TrackerStatus(enum.Enum):
 class Phase(enum.Enum):
     """What the tracker is doing for the current goal."""
 
+    ALIGN = 'align'
     ROTATE_TO_PATH = 'rotate_to_path'
     TRACK = 'track'
+    CORRECT = 'correct'
     ROTATE_TO_HEADING = 'rotate_to_heading'
     SETTLE = 'settle'
     DONE = 'done'
-
-
-def _positive(name: str, value: float) -> None:
-    if isinstance(value, bool) or not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
-
-
-@dataclass(frozen=True)
-class TrackerConfig:
-    """
-    Everything the tracker is configured with (the node's parameters, in core units).
-
-    Attributes
-    ----------
-    limits
-        Speed and acceleration limits.
-    law
-        ``'quadratic_curve'`` or ``'pure_pursuit'``.
-    lookahead_max_m
-        ``S_max`` [m].
-    lookahead_gain_m
-        ``rho`` of ``S = S_max / (1 + rho |A|)`` [m] (``A`` is in 1/m).
-    lookahead_min_m
-        Lower bound of ``S`` [m].
-    xy_goal_tolerance_m, yaw_goal_tolerance_rad
-        Goal tolerances [m], [rad].
-    allow_reverse
-        Goal paths may be driven backwards when that needs less turning.
-    approach_gain_1_s, rotate_gain_1_s
-        Linear-approach gains of the profile near the goal [1/s].
-    min_linear_speed_m_s, min_angular_speed_rad_s
-        Speed floors toward a goal not reached yet [m/s], [rad/s] (a board turning in
-        whole counts per PID frame stalls below about one count per frame).
-    rotate_enter_bearing_rad, rotate_exit_bearing_rad
-        Turn in place when the target's bearing exceeds the first; drive again below the
-        second [rad].
-    search_window_m
-        How far beyond the last projection the next one is searched [m].
-    max_replans
-        New paths from the current pose when the end is reached off the goal.
-    time_budget_factor, time_budget_margin_s
-        A goal is aborted after ``factor * minimum_time + margin`` [s].
-    nominal_dt_s, max_dt_s
-        Period assumed for the first step of a goal, and the largest step used [s].
-
-    """
-
-    limits: MotionLimits = field(default_factory=MotionLimits)
-    law: str = 'quadratic_curve'
-    lookahead_max_m: float = 0.5
-    lookahead_gain_m: float = 0.5
-    lookahead_min_m: float = 0.1
-    xy_goal_tolerance_m: float = 0.005
-    yaw_goal_tolerance_rad: float = 0.005
-    allow_reverse: bool = False
-    approach_gain_1_s: float = 3.0
-    rotate_gain_1_s: float = 3.0
-    min_linear_speed_m_s: float = 0.01
-    min_angular_speed_rad_s: float = 0.05
-    rotate_enter_bearing_rad: float = math.radians(60.0)
-    rotate_exit_bearing_rad: float = math.radians(15.0)
-    search_window_m: float = 1.0
-    max_replans: int = 3
-    time_budget_factor: float = 3.0
-    time_budget_margin_s: float = 10.0
-    nominal_dt_s: float = 0.05
-    max_dt_s: float = 0.5
-
-    def __post_init__(self) -> None:
-        """Validate; raise ValueError naming the bad value."""
-        if self.law not in LAWS:
-            raise ValueError(f'law must be one of {sorted(LAWS)}, got {self.law!r}')
-        for name in ('lookahead_max_m', 'lookahead_min_m', 'xy_goal_tolerance_m',
-                     'yaw_goal_tolerance_rad', 'approach_gain_1_s', 'rotate_gain_1_s',
-                     'search_window_m', 'time_budget_factor', 'nominal_dt_s', 'max_dt_s'):
-            _positive(name, getattr(self, name))
-        if not (math.isfinite(self.lookahead_gain_m) and self.lookahead_gain_m >= 0.0):
-            raise ValueError(f'lookahead_gain_m must be >= 0, got {self.lookahead_gain_m!r}')
-        if self.lookahead_min_m > self.lookahead_max_m:
-            raise ValueError(f'lookahead_min_m ({self.lookahead_min_m!r}) must not exceed '
-                             f'lookahead_max_m ({self.lookahead_max_m!r})')
-        if not (0.0 < self.rotate_exit_bearing_rad <= self.rotate_enter_bearing_rad
-                < 0.5 * math.pi):
-            raise ValueError('bearings must satisfy 0 < exit <= enter < pi/2, got '
-                             f'exit={self.rotate_exit_bearing_rad!r}, '
-                             f'enter={self.rotate_enter_bearing_rad!r}')
-        if self.max_replans < 0 or self.time_budget_margin_s < 0.0:
-            raise ValueError('max_replans and time_budget_margin_s must be >= 0')
 
 
 class TrackerDebug(NamedTuple):
@@ -203,6 +112,15 @@ class PathTracker:
         self._replans = 0
         self._held_since: Optional[float] = None
         self._held_s = 0.0
+        self._twist = (0.0, 0.0)
+        self._corrections = 0
+        self._creep_origin = (0.0, 0.0, 0.0)
+        self._creep_dist = 0.0
+        self._after_creep: Optional[Pose2D] = None
+        self._standstill = Standstill(cfg.standstill_linear_m_s, cfg.standstill_angular_rad_s,
+                                      cfg.standstill_dwell_s)
+        self._stall = StallWatch(cfg.min_linear_speed_m_s, cfg.min_angular_speed_rad_s,
+                                 self._standstill, cfg.stall_s)
 
     # --- goals -------------------------------------------------------------------------
 
@@ -344,28 +262,133 @@ class PathTracker:
                          f'(minimum {self._t_min:.1f} s{held})')
             return 0.0, 0.0
 
-        cmd = (0.0, 0.0)
-        goal = self._path.goal
+        self._twist = twist
+        cmd = self._phase_step(pose, t_s, dt)
+        if self._status is not TrackerStatus.EXECUTING:
+            return 0.0, 0.0
+        stalled = self._stall.update(cmd, twist, t_s)
+        if stalled > cfg.stall_s:
+            self._finish(TrackerStatus.ABORTED,
+                         f'the wheels do not move: ({cmd[0]:.3f} m/s, {cmd[1]:.3f} rad/s) '
+                         f'commanded for {stalled:.1f} s with the odometry at rest (speed '
+                         'floors below what the motor board executes?)')
+            return 0.0, 0.0
+        return cmd
+
+    def _phase_step(self, pose: Pose2D, t_s: float, dt: float) -> Tuple[float, float]:
+        cfg = self.config
+        path = self._path
+        assert path is not None
+        goal = path.goal
+        if self._phase is Phase.ALIGN:
+            err = angle_diff(path.travel_heading_rad(path.start_tangent_rad), pose.yaw)
+            self._debug = TrackerDebug(self._phase, 0.0, 0.0, path.length_m, 0.0,
+                                       (goal.x, goal.y), err)
+            if abs(self._lagged(err, self._twist[1])) <= cfg.align_tolerance_rad:
+                self._phase = Phase.TRACK
+            else:
+                return self._profile.rotate(self._lagged(err, self._twist[1]), dt)
         if self._phase in (Phase.ROTATE_TO_PATH, Phase.TRACK):
-            if self._path.is_point or self._at_goal_position(pose):
+            if path.is_point or self._at_goal_position(pose):
                 self._phase = Phase.ROTATE_TO_HEADING
             else:
-                cmd = self._track(pose, dt)
-                if self._status is not TrackerStatus.EXECUTING:
-                    return 0.0, 0.0
+                return self._track(pose, dt)
+        if self._phase is Phase.CORRECT:
+            left = self._creep_left(pose)
+            self._debug = TrackerDebug(self._phase, self._s, 0.0, abs(left), 0.0,
+                                       (goal.x, goal.y), 0.0)
+            if self._phase is not Phase.CORRECT:
+                return self._profile.stop(dt)     # backed up: a new path follows
+            if left != 0.0:
+                return self._profile.track(math.copysign(cfg.limits.max_linear_speed_m_s,
+                                                         left), 0.0, abs(left), dt)
+            self._phase = Phase.SETTLE
         if self._phase is Phase.ROTATE_TO_HEADING:
             err = self._checker.heading_error_rad(pose, goal)
             self._debug = TrackerDebug(self._phase, self._s, 0.0, 0.0, 0.0,
                                        (goal.x, goal.y), err)
-            if abs(err) <= cfg.yaw_goal_tolerance_rad:
+            ahead = self._lagged(err, self._twist[1])
+            if abs(ahead) <= cfg.yaw_goal_tolerance_rad:
                 self._phase = Phase.SETTLE
             else:
-                cmd = self._profile.rotate(err, dt)
+                return self._profile.rotate(ahead, dt)
         if self._phase is Phase.SETTLE:
             cmd = self._profile.stop(dt)
-            if cmd == (0.0, 0.0):
-                self._finish(TrackerStatus.SUCCEEDED, 'goal reached')
-        return cmd
+            if cmd != (0.0, 0.0) or not self._standstill.update(self._twist, t_s):
+                return cmd
+            return self._settled(pose, dt)
+        return 0.0, 0.0
+
+    def _lagged(self, remaining: float, measured_speed: float) -> float:
+        """What is left after the wheels' lag: ``remaining`` less ``|speed| * lag``, signed."""
+        left = abs(remaining) - abs(measured_speed) * self.config.wheel_lag_s
+        return math.copysign(max(0.0, left), remaining)
+
+    def _settled(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
+        """At measured standstill: succeed inside the tolerances, else correct."""
+        cfg = self.config
+        goal = self._path.goal
+        dist = math.hypot(goal.x - pose.x, goal.y - pose.y)
+        err = self._checker.heading_error_rad(pose, goal)
+        if dist <= cfg.xy_goal_tolerance_m and abs(err) <= cfg.yaw_goal_tolerance_rad:
+            self._finish(TrackerStatus.SUCCEEDED, 'goal reached')
+            return 0.0, 0.0
+        if not self._count_correction(dist, err):
+            return 0.0, 0.0
+        self._standstill.reset()
+        if dist <= cfg.xy_goal_tolerance_m:
+            self._phase = Phase.ROTATE_TO_HEADING     # coasted past the heading: turn back
+            return 0.0, 0.0
+        return self._correct(pose, dt)
+
+    def _count_correction(self, dist: float, err: float) -> bool:
+        self._corrections += 1
+        if self._corrections <= self.config.max_corrections:
+            return True
+        self._finish(TrackerStatus.ABORTED,
+                     f'goal not reached after {self.config.max_corrections} corrections: '
+                     f'{dist * 1000:.1f} mm, {math.degrees(err):.2f} deg off')
+        return False
+
+    def _correct(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
+        """
+        A robot stopped near the goal but outside the position tolerance.
+
+        Goal on (or near) the line of its heading: creep straight to it, forwards or
+        backwards. Off to the side: back up along the heading until the goal is
+        ``correction_radius_m`` ahead, then drive a new (nearly straight) path to it.
+        Further than ``correction_radius_m``: a new path from here (a re-plan).
+        """
+        cfg = self.config
+        goal = self._path.goal
+        dx, dy = goal.x - pose.x, goal.y - pose.y
+        if math.hypot(dx, dy) > cfg.correction_radius_m:
+            return self._replan(pose, dt)
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        gx, gy = c * dx + s * dy, -s * dx + c * dy
+        self._creep_origin = (pose.x, pose.y, pose.yaw)
+        if abs(gy) <= 0.5 * cfg.xy_goal_tolerance_m:
+            self._creep_dist, self._after_creep = gx, None
+        else:
+            self._creep_dist = min(0.0, gx - cfg.correction_radius_m)
+            self._after_creep = goal
+        self._checker.reset()
+        self._phase = Phase.CORRECT
+        return self._profile.stop(dt)
+
+    def _creep_left(self, pose: Pose2D) -> float:
+        x0, y0, yaw0 = self._creep_origin
+        along = (pose.x - x0) * math.cos(yaw0) + (pose.y - y0) * math.sin(yaw0)
+        left = self._creep_dist - along
+        done = abs(self._lagged(left, self._twist[0])) <= 0.25 * self.config.xy_goal_tolerance_m
+        if done and self._after_creep is not None:
+            # backed up: a fresh straight path to the goal, without counting a re-plan
+            goal, self._after_creep = self._after_creep, None
+            self._set_path(plan_to_goal(pose, goal, allow_reverse=False,
+                                        min_distance_m=self.config.xy_goal_tolerance_m))
+            self._phase = Phase.SETTLE if self._path.is_point else Phase.ALIGN
+            return 0.0
+        return 0.0 if done else left
 
     def _at_goal_position(self, pose: Pose2D) -> bool:
         # Project first: the latch only counts on the final stretch of the path, so a
@@ -389,6 +412,9 @@ class PathTracker:
         lookahead = min(cfg.lookahead_max_m, max(
             cfg.lookahead_min_m,
             cfg.lookahead_max_m / (1.0 + cfg.lookahead_gain_m * abs(self._a_prev))))
+        kappa = path.max_curvature(self._s, self._s + lookahead)
+        if kappa * lookahead > cfg.lookahead_turn_rad:
+            lookahead = max(cfg.lookahead_min_m, cfg.lookahead_turn_rad / kappa)
         self._s_target = max(self._s_target, self._s + lookahead)
         tx, ty = path.point_at(self._s_target)
         travel_yaw = pose.yaw + (math.pi if path.direction == REVERSE else 0.0)
@@ -396,8 +422,9 @@ class PathTracker:
         c, s = math.cos(travel_yaw), math.sin(travel_yaw)
         e_x, e_y = c * dx + s * dy, -s * dx + c * dy
         if remaining <= 0.25 * cfg.xy_goal_tolerance_m:
-            # At the end of the path but not at the goal: a new path from here.
-            return self._replan(pose, dt)
+            # At the end of the path but not at the goal: stop, then correct from there.
+            self._phase = Phase.SETTLE
+            return self._profile.stop(dt)
         max_bearing = cfg.rotate_exit_bearing_rad if self._phase is Phase.ROTATE_TO_PATH \
             else cfg.rotate_enter_bearing_rad
         law = steer(e_x, e_y, cfg.limits.max_linear_speed_m_s, self._curvature, False,
@@ -410,7 +437,8 @@ class PathTracker:
         self._phase = Phase.TRACK
         self._a_prev = law.curve_coefficient
         sign = -1.0 if path.direction == REVERSE else 1.0
-        return self._profile.track(sign * law.v_m_s, sign * law.curvature_1_m, remaining, dt)
+        return self._profile.track(sign * law.v_m_s, sign * law.curvature_1_m,
+                                   self._lagged(remaining, self._twist[0]), dt)
 
     def _replan(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
         assert self._path is not None
@@ -433,8 +461,10 @@ class PathTracker:
         self._init_motion = self._status is not TrackerStatus.EXECUTING
         self._set_path(path)
         self._replans = 0
+        self._corrections = 0
         self._held_since = None
         self._held_s = 0.0
+        self._stall.reset()
         self._t_start = t_s
         self._t_prev = None
         self._t_min = path_minimum_time_s(path, pose, self.config.limits)
@@ -444,10 +474,11 @@ class PathTracker:
     def _set_path(self, path: ReferencePath) -> None:
         self._path = path
         self._checker.reset()
+        self._standstill.reset()
         self._s = 0.0
         self._s_target = 0.0
         self._a_prev = 0.0
-        self._phase = Phase.ROTATE_TO_HEADING if path.is_point else Phase.TRACK
+        self._phase = Phase.ROTATE_TO_HEADING if path.is_point else Phase.ALIGN
 
     def _finish(self, status: TrackerStatus, reason: str) -> None:
         self._held_since = None

@@ -1,0 +1,101 @@
+"""
+Measured standstill and stalled wheels: what the tracker's end of a goal rests on.
+
+A motor board's PID lags the command: when the command reaches zero the wheels may still
+turn. :class:`Standstill` says when the odometry's own speed (the twist the controller
+receives, not the command) has stayed below small thresholds for a dwell time; the goal
+is declared reached only then. :class:`StallWatch` says when a command the wheels should
+follow (at or above the speed floors) has produced no measured motion for a while: the
+board cannot execute it, and repeating it forever would not help.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Tuple
+
+
+class Standstill:
+    """
+    Measured standstill held for a dwell time.
+
+    Parameters
+    ----------
+    linear_m_s, angular_rad_s
+        Largest ``|v|`` [m/s] and ``|w|`` [rad/s] that count as standing still.
+    dwell_s
+        How long they must hold [s].
+
+    """
+
+    def __init__(self, linear_m_s: float, angular_rad_s: float, dwell_s: float) -> None:
+        self.linear_m_s = linear_m_s
+        self.angular_rad_s = angular_rad_s
+        self.dwell_s = dwell_s
+        self._since: Optional[float] = None
+
+    def reset(self) -> None:
+        """Forget the dwell (motion was commanded)."""
+        self._since = None
+
+    def still(self, twist: Tuple[float, float]) -> bool:
+        """Return True when ``twist`` (v, w) is below the thresholds."""
+        return abs(twist[0]) <= self.linear_m_s and abs(twist[1]) <= self.angular_rad_s
+
+    def update(self, twist: Tuple[float, float], t_s: float) -> bool:
+        """Feed the measured twist at ``t_s``; True once still for the whole dwell."""
+        if not self.still(twist):
+            self._since = None
+            return False
+        if self._since is None:
+            self._since = t_s
+        return t_s - self._since >= self.dwell_s - 1e-9
+
+
+class StallWatch:
+    """
+    A command at or above the floors with no measured motion, for ``stall_s``.
+
+    Parameters
+    ----------
+    floor_v_m_s, floor_w_rad_s
+        The tracker's speed floors: a command at least this large should move the robot.
+    still
+        What counts as no motion (a :class:`Standstill`, its thresholds only).
+    stall_s
+        How long such a command may go without motion [s].
+
+    """
+
+    def __init__(self, floor_v_m_s: float, floor_w_rad_s: float, still: Standstill,
+                 stall_s: float) -> None:
+        self._floor_v = floor_v_m_s
+        self._floor_w = floor_w_rad_s
+        self._still = still
+        self.stall_s = stall_s
+        self._since: Optional[float] = None
+
+    def reset(self) -> None:
+        """Forget the watch (a new goal, a new phase)."""
+        self._since = None
+
+    def update(self, command: Tuple[float, float], twist: Tuple[float, float],
+               t_s: float) -> float:
+        """Feed the command sent and the measured twist; return how long it has stalled [s]."""
+        v, w = command
+        moving_cmd = (self._floor_v > 0.0 and abs(v) >= self._floor_v * (1.0 - 1e-6)) or \
+            (self._floor_w > 0.0 and abs(w) >= self._floor_w * (1.0 - 1e-6))
+        if not moving_cmd or not self._still.still(twist):
+            self._since = None
+            return 0.0
+        if self._since is None:
+            self._since = t_s
+        return t_s - self._since
+
+
+def straight_creep(origin_xy: Tuple[float, float], heading_rad: float, distance_m: float,
+                   xy: Tuple[float, float]) -> float:
+    """Distance still to creep along ``heading_rad`` from ``origin_xy`` [m], signed."""
+    along = (xy[0] - origin_xy[0]) * math.cos(heading_rad) + \
+        (xy[1] - origin_xy[1]) * math.sin(heading_rad)
+    return distance_m - along
