@@ -102,5 +102,14 @@ quadratic_controller:
     publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
     cmd_vel_stamped: false       # cmd_vel as TwistStamped (Jazzy's diff_drive_controller)
     navigate_to_pose_action: navigate_to_pose  # nav2_msgs NavigateToPose server ('': none)
-    min_linear_speed: 0.01       # [m/s] speed floor near the goal (>= 1 encoder count per PID frame)
-    min_angular_speed: 0.05      # [rad/s] yaw-rate floor of the final turn
+    # Speed floors: 0 derives them from the board, board_min_counts (default 3: the
+    # firmware's default gains do not start a wheel at 1-2 counts per frame) per frame of
+    # 1000 // pid_rate ms: 0.0143 m/s and 0.178 rad/s with 1320 counts/rev, 33 mm wheels
+    # 0.16 m apart and pid_rate 30. An explicit value below that exits 2.
+    board_min_counts: 3          # [counts/frame] smallest target the board starts a wheel with
+    min_linear_speed: 0.0        # [m/s] speed floor toward a goal not reached (0: derived)
+    min_angular_speed: 0.0       # [rad/s] yaw-rate floor of turns in place (0: derived)
+    wheel_lag: 0.15              # [s] wheels' lag behind a decelerating command (firmware PID)
+    standstill_linear_speed: 0.005   # [m/s] odometry speed that counts as standing still
+    standstill_angular_speed: 0.02   # [rad/s] odometry yaw rate that counts as standing still
+    standstill_dwell: 0.3        # [s] SUCCEEDED after standing still this long in tolerance

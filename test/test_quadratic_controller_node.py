@@ -304,6 +304,22 @@ def test_bad_parameter_exits_non_zero(domain_id, param, value):
     assert param in proc.stdout + proc.stderr
 
 
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize('params', [
+    {'min_linear_speed': 0.01},                        # m 2 2 with the defaults
+    {'min_angular_speed': 0.05},                       # m -1 1
+    {'board_min_counts': 5, 'min_linear_speed': 0.02},  # 0.0238 m/s needed
+])
+def test_speed_floor_the_board_cannot_execute_exits_2(domain_id, params):
+    """A floor below board_min_counts per frame exits 2, naming what it was checked against."""
+    proc = run_to_exit('quadratic_controller', ros_args(params), domain_id, timeout=30.0)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 2, out
+    for name in ('board_min_counts', 'pid_rate', 'ticks_per_rev', 'wheel_radius',
+                 *params):
+        assert name in out
+
+
 @pytest.mark.parametrize('name', ['robot.yaml', 'fake_hardware.yaml'])
 def test_params_files_match_the_declared_defaults(name):
     """The params files carry every controller parameter, with the node's defaults."""

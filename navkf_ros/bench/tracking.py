@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from navkf_ros.bench._board_wheels import BoardWheels, WHEEL_MODELS
 from navkf_ros.core.controller.path import ReferencePath
 from navkf_ros.core.controller.tracker import (
     PathTracker, Phase, TrackerConfig, TrackerStatus)
@@ -153,12 +154,16 @@ class ClosedLoop:
         With an estimator as the pose source: how long the robot stands still, the
         estimator fed, before :attr:`time_s` is handed to the caller (ignored with the
         true pose). See the module docstring.
+    wheels
+        ``'pid'`` (default): the commands go through the board's firmware PID
+        (:class:`navkf_ros.bench._board_wheels.BoardWheels`); ``'ideal'``: straight to
+        the simulator's wheels.
 
     """
 
     def __init__(self, tracker: PathTracker, start: Pose2D, pose_source: str = 'truth',
                  control_rate_hz: float = 20.0, step_s: float = 0.002, seed: int = 0,
-                 stand_s: float = STAND_S) -> None:
+                 stand_s: float = STAND_S, wheels: str = 'pid') -> None:
         if pose_source not in POSE_SOURCES:
             raise ValueError(f'pose_source must be one of {POSE_SOURCES}, got {pose_source!r}')
         if not (math.isfinite(stand_s) and stand_s >= 0.0):
@@ -171,12 +176,13 @@ class ClosedLoop:
         self.sim = RobotSimulator(geometry=self.geometry, seed=seed, step_s=step_s,
                                   initial_pose=start)
         self._ticks_per_control = ticks
+        self.wheels = BoardWheels(self.sim, wheels)
         self.control_period_s = ticks * SENSOR_TICK_S
         self._ekf = EstimatedPose(self.sim, seed, pose_source) if pose_source != 'truth' \
             else None
         if self._ekf is not None:
             for _ in range(round(stand_s / SENSOR_TICK_S)):
-                self.sim.advance(SENSOR_TICK_S)
+                self.wheels.advance(SENSOR_TICK_S)
                 self._ekf.tick()
         self.samples: List[Sample] = []
 
@@ -200,9 +206,9 @@ class ClosedLoop:
         geo = self.geometry
         v, w = self.tracker.compute(self.pose, self.twist, self.time_s)
         left, right = inverse_kinematics(v, w, geo.wheel_radius_m, geo.wheel_separation_m)
-        self.sim.set_wheel_targets(left, right)
+        self.wheels.command(left, right)
         for _ in range(self._ticks_per_control):
-            self.sim.advance(SENSOR_TICK_S)
+            self.wheels.advance(SENSOR_TICK_S)
             if self._ekf is not None:
                 self._ekf.tick()
         body_v, body_w = forward_kinematics(*self.sim.wheel_speeds_rad_s,
@@ -258,13 +264,13 @@ class RunResult:
 def run_scenario(scenario: Scenario, law: str = 'quadratic_curve',
                  pose_source: str = 'truth', config: Optional[TrackerConfig] = None,
                  control_rate_hz: float = 20.0, step_s: float = 0.002,
-                 seed: int = 0, stand_s: float = STAND_S) -> RunResult:
-    """Run one scenario in closed loop and measure it (``stand_s``: see ClosedLoop)."""
+                 seed: int = 0, stand_s: float = STAND_S, wheels: str = 'pid') -> RunResult:
+    """Run one scenario in closed loop and measure it (``stand_s``, ``wheels``: ClosedLoop)."""
     cfg = replace(config if config is not None else TrackerConfig(), law=law,
                   nominal_dt_s=1.0 / control_rate_hz)
     tracker = PathTracker(cfg)
     loop = ClosedLoop(tracker, scenario.start, pose_source, control_rate_hz, step_s, seed,
-                      stand_s)
+                      stand_s, wheels)
     t0 = loop.time_s
     if scenario.goal is not None:
         path = tracker.set_goal(scenario.goal, loop.pose, t0)
@@ -416,6 +422,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='simulator step [s] (default 0.002)')
     parser.add_argument('--plot', metavar='FILE.png', default=None,
                         help='draw the paths into this PNG')
+    parser.add_argument('--wheels', default='pid', choices=WHEEL_MODELS,
+                        help="the wheels: the board's firmware PID (default) or ideal")
+    parser.add_argument('--turning-grid', action='store_true',
+                        help='instead of the scenarios: the short-goal turning grid '
+                             '(0.2-1.5 m, bearings and headings every 45 deg); exit 1 '
+                             'with --check when a goal fails')
+    parser.add_argument('--grid-distances', nargs='+', type=float, default=None,
+                        help='distances of the turning grid [m] (default 0.2 0.5 1 1.5)')
+    parser.add_argument('--grid-step', type=int, default=45,
+                        help='bearing and heading step of the turning grid [deg] (default 45)')
     parser.add_argument('--check', action='store_true',
                         help='exit 1 when a target is missed (paper goals and S/offset '
                              'comparison; only meaningful at --scale 1)')
@@ -436,6 +452,18 @@ def run(args: argparse.Namespace) -> int:
         print("the 'ekf' estimator is not available (navkf_ros.core.estimators)")
         return 2
     cfg = TrackerConfig()
+    if args.turning_grid:
+        from navkf_ros.bench._turning_grid import format_grid, GRID_DISTANCES_M, run_grid
+        if not 0 < args.grid_step <= 360:
+            print(f'--grid-step must be in (0, 360], got {args.grid_step!r}')
+            return 2
+        grid = run_grid(args.grid_distances or GRID_DISTANCES_M, args.grid_step, cfg,
+                        args.wheels, control_rate_hz=args.control_rate, step_s=args.step,
+                        seed=args.seed)
+        print(f'## tracking --turning-grid: wheels {args.wheels}, control '
+              f'{args.control_rate:g} Hz, true pose\n')
+        print(format_grid(grid))
+        return 1 if (args.check and not all(r.passed for r in grid)) else 0
     table = scenarios(args.scale)
     results = []
     for name in args.scenarios:
@@ -443,9 +471,9 @@ def run(args: argparse.Namespace) -> int:
             for law in args.laws:
                 results.append(run_scenario(table[name], law, source, cfg,
                                             args.control_rate, args.step, args.seed,
-                                            args.stand))
+                                            args.stand, args.wheels))
     lim = cfg.limits
-    print(f'## tracking: control {args.control_rate:g} Hz, sim step {args.step:g} s, '
+    print(f'## tracking: wheels {args.wheels}, control {args.control_rate:g} Hz, sim step {args.step:g} s, '
           f'seed {args.seed}, scale {args.scale:g}, stand {args.stand:g} s; '
           f'limits v {lim.max_linear_speed_m_s} m/s, '
           f'w {lim.max_angular_speed_rad_s} rad/s, a {lim.max_linear_accel_m_s2} m/s^2, '

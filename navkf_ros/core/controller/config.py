@@ -15,6 +15,32 @@ from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
 from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
 from navkf_ros.core.controller.velocity_profile import MotionLimits
 
+def board_frame_s(pid_rate_hz: float) -> float:
+    """The firmware's PID frame, ``PID_INTERVAL = 1000 / PID_RATE`` integer ms [s]."""
+    if not (math.isfinite(pid_rate_hz) and 1.0 <= pid_rate_hz <= 1000.0):
+        raise ValueError(f'pid_rate must be in [1, 1000] Hz, got {pid_rate_hz!r}')
+    return (1000 // int(pid_rate_hz)) / 1000.0
+
+
+def board_speed_floors(wheel_radius_m: float, wheel_separation_m: float, ticks_per_rev: int,
+                       pid_rate_hz: float, board_min_counts: int) -> Tuple[float, float]:
+    """
+    The slowest motions a board executes: ``board_min_counts`` per frame on the wheels.
+
+    Returns ``(v [m/s], w [rad/s])``: driving straight with both wheels at the minimum,
+    and turning in place with the wheels at plus and minus the minimum. The frame is the
+    firmware's (:func:`board_frame_s`), so the counts the bridge sends are at least the
+    minimum.
+    """
+    wheel_rad_s = board_min_counts * 2.0 * math.pi / ticks_per_rev / board_frame_s(pid_rate_hz)
+    v = wheel_rad_s * wheel_radius_m
+    return v, 2.0 * v / wheel_separation_m
+
+
+#: the defaults' floors: the default geometry (33 mm wheels 0.16 m apart, 1320 counts per
+#: revolution), PID_RATE 30 and 3 counts per frame (the firmware's default gains)
+DEFAULT_FLOORS = board_speed_floors(0.033, 0.16, 1320, 30.0, 3)
+
 LAWS: Dict[str, Callable[[float, float], Tuple[float, float]]] = {
     'quadratic_curve': quadratic_curve_curvature,
     'pure_pursuit': pure_pursuit_curvature,
@@ -102,8 +128,8 @@ class TrackerConfig:
     allow_reverse: bool = False
     approach_gain_1_s: float = 3.0
     rotate_gain_1_s: float = 3.0
-    min_linear_speed_m_s: float = 0.01
-    min_angular_speed_rad_s: float = 0.05
+    min_linear_speed_m_s: float = DEFAULT_FLOORS[0]
+    min_angular_speed_rad_s: float = DEFAULT_FLOORS[1]
     rotate_enter_bearing_rad: float = math.radians(60.0)
     rotate_exit_bearing_rad: float = math.radians(15.0)
     search_window_m: float = 1.0
@@ -114,7 +140,7 @@ class TrackerConfig:
     max_dt_s: float = 0.5
     lookahead_turn_rad: float = 0.5
     align_tolerance_rad: float = math.radians(1.0)
-    wheel_lag_s: float = 0.0
+    wheel_lag_s: float = 0.15
     standstill_linear_m_s: float = 0.005
     standstill_angular_rad_s: float = 0.02
     standstill_dwell_s: float = 0.3

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
+from navkf_ros.core.controller.velocity_profile import minimum_time_s, MotionLimits
 from navkf_ros.core.kinematics import angle_diff, Pose2D, wrap_angle
 import numpy as np
 
@@ -316,3 +317,18 @@ def path_from_waypoints(points_xy: Sequence[Sequence[float]] | np.ndarray,
     ``goal_yaw_rad`` None means: arrive along the last segment.
     """
     return ReferencePath(points_xy, goal_yaw_rad=goal_yaw_rad, direction=FORWARD)
+
+
+def path_minimum_time_s(path: ReferencePath, start: Pose2D, limits: MotionLimits) -> float:
+    """
+    Minimum time the limits allow to follow ``path`` exactly from ``start``, rest to rest.
+
+    See :func:`~navkf_ros.core.controller.velocity_profile.minimum_time_s`: the turn in
+    place onto the path's first direction, the path's length, the turn to the goal
+    heading at the end.
+    """
+    if path.is_point:
+        return minimum_time_s(0.0, 0.0, angle_diff(path.goal.yaw, start.yaw), limits)
+    start_turn = angle_diff(path.travel_heading_rad(path.start_tangent_rad), start.yaw)
+    end_turn = angle_diff(path.goal.yaw, path.travel_heading_rad(path.end_tangent_rad))
+    return minimum_time_s(path.length_m, start_turn, end_turn, limits)

@@ -36,13 +36,15 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 from navkf_ros.core.controller.config import LAWS, TrackerConfig
 from navkf_ros.core.controller.goal_checker import GoalChecker
 from navkf_ros.core.controller.path import (
-    path_from_waypoints, plan_to_goal, Projection, ReferencePath, REVERSE)
+    path_from_waypoints, path_minimum_time_s, plan_to_goal, Projection, ReferencePath,
+    REVERSE)
 from navkf_ros.core.controller.settle import Standstill, StallWatch
 from navkf_ros.core.controller.steering import steer
-from navkf_ros.core.controller.velocity_profile import minimum_time_s, VelocityProfile
+from navkf_ros.core.controller.velocity_profile import VelocityProfile
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 
-__all__ = ['LAWS', 'PathTracker', 'Phase', 'TrackerConfig', 'TrackerDebug', 'TrackerStatus']
+__all__ = ['LAWS', 'path_minimum_time_s', 'PathTracker', 'Phase', 'TrackerConfig',
+           'TrackerDebug', 'TrackerStatus']
 
 
 class TrackerStatus(enum.Enum):
@@ -412,6 +414,10 @@ class PathTracker:
         lookahead = min(cfg.lookahead_max_m, max(
             cfg.lookahead_min_m,
             cfg.lookahead_max_m / (1.0 + cfg.lookahead_gain_m * abs(self._a_prev))))
+        # near the end the target comes no further than the end itself (at least
+        # lookahead_min): a small lateral offset still asks for a turn the wheels'
+        # whole counts per frame can execute
+        lookahead = min(lookahead, max(cfg.lookahead_min_m, remaining))
         kappa = path.max_curvature(self._s, self._s + lookahead)
         if kappa * lookahead > cfg.lookahead_turn_rad:
             lookahead = max(cfg.lookahead_min_m, cfg.lookahead_turn_rad / kappa)
@@ -486,18 +492,3 @@ class PathTracker:
         self._reason = reason
         self._phase = Phase.DONE
         self._profile.reset(0.0, 0.0)
-
-
-def path_minimum_time_s(path: ReferencePath, start: Pose2D, limits: MotionLimits) -> float:
-    """
-    Minimum time the limits allow to follow ``path`` exactly from ``start``, rest to rest.
-
-    See :func:`~navkf_ros.core.controller.velocity_profile.minimum_time_s`: the turn in
-    place onto the path's first direction, the path's length, the turn to the goal
-    heading at the end.
-    """
-    if path.is_point:
-        return minimum_time_s(0.0, 0.0, angle_diff(path.goal.yaw, start.yaw), limits)
-    start_turn = angle_diff(path.travel_heading_rad(path.start_tangent_rad), start.yaw)
-    end_turn = angle_diff(path.goal.yaw, path.travel_heading_rad(path.end_tangent_rad))
-    return minimum_time_s(path.length_m, start_turn, end_turn, limits)
