@@ -38,3 +38,27 @@ def test_estimated_pose_source_closes_the_loop():
     assert r.err_xy_m <= 0.01
     # The true pose differs from the estimate: the loop really used the estimator.
     assert r.true_err_xy_m != r.err_xy_m
+
+
+@pytest.mark.timeout(120)
+def test_turning_grid_report_runs(capsys):
+    """``--turning-grid`` on a tiny grid: the pass count and the worst-case table."""
+    rc = cli.main(['tracking', '--turning-grid', '--grid-distances', '0.5',
+                   '--grid-step', '180', '--check'])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert 'turning grid: 4/4 goals pass' in out
+    assert '| distance [m] | bearing [deg] | heading [deg] |' in out
+    assert cli.main(['tracking', '--turning-grid', '--grid-step', '0']) == 2
+
+
+@pytest.mark.timeout(120)
+def test_tracking_bench_on_both_wheel_models(capsys):
+    """``--wheels ideal`` and the default PID wheels both reach a small goal."""
+    for wheels in ('ideal', 'pid'):
+        rc = cli.main(['tracking', '--scale', '0.1', '--scenarios', 'paper_2', '--poses',
+                       'truth', '--laws', 'quadratic_curve', '--wheels', wheels])
+        out = capsys.readouterr().out
+        assert rc == 0
+        assert f'wheels {wheels}' in out
+        assert '| paper_2 | quadratic_curve | truth | succeeded |' in out

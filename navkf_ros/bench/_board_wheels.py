@@ -29,13 +29,13 @@ BOARD_MIN_COUNTS = 3
 
 
 def firmware_frame_s(pid_rate_hz: float) -> float:
-    """The firmware's PID frame: ``PID_INTERVAL = 1000 / PID_RATE`` in integer ms [s]."""
+    """Return the firmware's PID frame: ``PID_INTERVAL = 1000 / PID_RATE`` in integer ms [s]."""
     return (1000 // int(pid_rate_hz)) / 1000.0
 
 
 def board_counts(wheel_rad_s: float, ticks_per_rev: int, frame_s: float,
                  min_counts: int) -> int:
-    """The ``m`` argument for one wheel: rounded counts per frame, the board minimum applied."""
+    """Return the ``m`` argument of one wheel: counts per frame, the board minimum applied."""
     exact = wheel_rad_s / (2.0 * math.pi) * ticks_per_rev * frame_s
     counts = round_half_away(exact)
     if 0 < abs(counts) < min_counts:

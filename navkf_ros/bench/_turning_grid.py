@@ -35,7 +35,7 @@ GRID_STEP_DEG = 45
 
 
 def needed_turning_rad(goal: Pose2D, start: Pose2D = Pose2D(0.0, 0.0, 0.0)) -> float:
-    """The least turning a forward motion from ``start`` to ``goal`` needs [rad] (see above)."""
+    """Return the least turning a forward motion from ``start`` to ``goal`` needs [rad]."""
     bearing = math.atan2(goal.y - start.y, goal.x - start.x)
     d = angle_diff(goal.yaw, start.yaw)
     best = math.inf
@@ -69,7 +69,7 @@ class GridResult:
 
     @property
     def excess_rad(self) -> float:
-        """Turning beyond ratio x need [rad] (the sort key of the worst cases)."""
+        """Return the turning beyond ratio x need [rad] (the sort key of the worst cases)."""
         return self.turning_rad - TURNING_RATIO * self.needed_rad
 
 
@@ -106,7 +106,7 @@ def run_grid(distances_m: Sequence[float] = GRID_DISTANCES_M, step_deg: int = GR
 
 
 def format_grid(results: Sequence[GridResult], worst: int = 10) -> str:
-    """The pass count and the worst cases (largest turning beyond ratio x need)."""
+    """Return the pass count and the worst cases (largest turning beyond ratio x need)."""
     passed = sum(r.passed for r in results)
     rows = [f'turning grid: {passed}/{len(results)} goals pass (turning <= '
             f'{TURNING_RATIO:g} x need + {math.degrees(TURNING_ALLOWANCE_RAD):g} deg, '

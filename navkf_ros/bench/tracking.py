@@ -473,7 +473,8 @@ def run(args: argparse.Namespace) -> int:
                                             args.control_rate, args.step, args.seed,
                                             args.stand, args.wheels))
     lim = cfg.limits
-    print(f'## tracking: wheels {args.wheels}, control {args.control_rate:g} Hz, sim step {args.step:g} s, '
+    print(f'## tracking: wheels {args.wheels}, control {args.control_rate:g} Hz, '
+          f'sim step {args.step:g} s, '
           f'seed {args.seed}, scale {args.scale:g}, stand {args.stand:g} s; '
           f'limits v {lim.max_linear_speed_m_s} m/s, '
           f'w {lim.max_angular_speed_rad_s} rad/s, a {lim.max_linear_accel_m_s2} m/s^2, '

@@ -15,8 +15,9 @@ from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
 from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
 from navkf_ros.core.controller.velocity_profile import MotionLimits
 
+
 def board_frame_s(pid_rate_hz: float) -> float:
-    """The firmware's PID frame, ``PID_INTERVAL = 1000 / PID_RATE`` integer ms [s]."""
+    """Return the firmware's PID frame, ``PID_INTERVAL = 1000 / PID_RATE`` integer ms [s]."""
     if not (math.isfinite(pid_rate_hz) and 1.0 <= pid_rate_hz <= 1000.0):
         raise ValueError(f'pid_rate must be in [1, 1000] Hz, got {pid_rate_hz!r}')
     return (1000 // int(pid_rate_hz)) / 1000.0
@@ -25,7 +26,7 @@ def board_frame_s(pid_rate_hz: float) -> float:
 def board_speed_floors(wheel_radius_m: float, wheel_separation_m: float, ticks_per_rev: int,
                        pid_rate_hz: float, board_min_counts: int) -> Tuple[float, float]:
     """
-    The slowest motions a board executes: ``board_min_counts`` per frame on the wheels.
+    Return the slowest motions a board executes: ``board_min_counts`` per frame.
 
     Returns ``(v [m/s], w [rad/s])``: driving straight with both wheels at the minimum,
     and turning in place with the wheels at plus and minus the minimum. The frame is the
@@ -45,7 +46,6 @@ LAWS: Dict[str, Callable[[float, float], Tuple[float, float]]] = {
     'quadratic_curve': quadratic_curve_curvature,
     'pure_pursuit': pure_pursuit_curvature,
 }
-
 
 
 def _positive(name: str, value: float) -> None:
@@ -176,5 +176,3 @@ class TrackerConfig:
             raise ValueError(f'max_corrections must be >= 0, got {self.max_corrections!r}')
         if self.max_replans < 0 or self.time_budget_margin_s < 0.0:
             raise ValueError('max_replans and time_budget_margin_s must be >= 0')
-
-

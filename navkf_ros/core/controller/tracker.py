@@ -38,13 +38,19 @@ from navkf_ros.core.controller.goal_checker import GoalChecker
 from navkf_ros.core.controller.path import (
     path_from_waypoints, path_minimum_time_s, plan_to_goal, Projection, ReferencePath,
     REVERSE)
-from navkf_ros.core.controller.settle import Standstill, StallWatch
+from navkf_ros.core.controller.settle import StallWatch, Standstill
 from navkf_ros.core.controller.steering import steer
 from navkf_ros.core.controller.velocity_profile import VelocityProfile
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 
 __all__ = ['LAWS', 'path_minimum_time_s', 'PathTracker', 'Phase', 'TrackerConfig',
            'TrackerDebug', 'TrackerStatus']
+
+
+#: share of ``wheel_lag`` the robot still travels after the command goes to zero: the
+#: firmware's ``m 0 0`` zeroes the PWM at once (the motors coast on their own inertia), while
+#: on a decelerating ramp the PID's PWM falls behind by the whole lag
+STOP_LAG = 0.3
 
 
 class TrackerStatus(enum.Enum):
@@ -286,7 +292,7 @@ class PathTracker:
             err = angle_diff(path.travel_heading_rad(path.start_tangent_rad), pose.yaw)
             self._debug = TrackerDebug(self._phase, 0.0, 0.0, path.length_m, 0.0,
                                        (goal.x, goal.y), err)
-            if abs(self._lagged(err, self._twist[1])) <= cfg.align_tolerance_rad:
+            if abs(self._lagged(err, self._twist[1], STOP_LAG)) <= cfg.align_tolerance_rad:
                 self._phase = Phase.TRACK
             else:
                 return self._profile.rotate(self._lagged(err, self._twist[1]), dt)
@@ -309,11 +315,10 @@ class PathTracker:
             err = self._checker.heading_error_rad(pose, goal)
             self._debug = TrackerDebug(self._phase, self._s, 0.0, 0.0, 0.0,
                                        (goal.x, goal.y), err)
-            ahead = self._lagged(err, self._twist[1])
-            if abs(ahead) <= cfg.yaw_goal_tolerance_rad:
+            if abs(self._lagged(err, self._twist[1], STOP_LAG)) <= cfg.yaw_goal_tolerance_rad:
                 self._phase = Phase.SETTLE
             else:
-                return self._profile.rotate(ahead, dt)
+                return self._profile.rotate(self._lagged(err, self._twist[1]), dt)
         if self._phase is Phase.SETTLE:
             cmd = self._profile.stop(dt)
             if cmd != (0.0, 0.0) or not self._standstill.update(self._twist, t_s):
@@ -321,9 +326,9 @@ class PathTracker:
             return self._settled(pose, dt)
         return 0.0, 0.0
 
-    def _lagged(self, remaining: float, measured_speed: float) -> float:
-        """What is left after the wheels' lag: ``remaining`` less ``|speed| * lag``, signed."""
-        left = abs(remaining) - abs(measured_speed) * self.config.wheel_lag_s
+    def _lagged(self, remaining: float, measured_speed: float, share: float = 1.0) -> float:
+        """Return what is left after the wheels' lag: ``|speed| * lag * share`` less, signed."""
+        left = abs(remaining) - abs(measured_speed) * self.config.wheel_lag_s * share
         return math.copysign(max(0.0, left), remaining)
 
     def _settled(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
@@ -354,7 +359,7 @@ class PathTracker:
 
     def _correct(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
         """
-        A robot stopped near the goal but outside the position tolerance.
+        Correct a robot stopped near the goal but outside the position tolerance.
 
         Goal on (or near) the line of its heading: creep straight to it, forwards or
         backwards. Off to the side: back up along the heading until the goal is
@@ -382,7 +387,8 @@ class PathTracker:
         x0, y0, yaw0 = self._creep_origin
         along = (pose.x - x0) * math.cos(yaw0) + (pose.y - y0) * math.sin(yaw0)
         left = self._creep_dist - along
-        done = abs(self._lagged(left, self._twist[0])) <= 0.25 * self.config.xy_goal_tolerance_m
+        done = abs(self._lagged(left, self._twist[0], STOP_LAG)) <= \
+            0.25 * self.config.xy_goal_tolerance_m
         if done and self._after_creep is not None:
             # backed up: a fresh straight path to the goal, without counting a re-plan
             goal, self._after_creep = self._after_creep, None
