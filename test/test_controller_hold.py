@@ -58,3 +58,20 @@ def test_hold_without_a_goal_does_nothing():
     assert tracker.held_s == 0.0 and not tracker.held
     with pytest.raises(ValueError):
         tracker.hold(math.nan)
+
+
+def test_a_hold_is_not_a_stall():
+    """The wheels stopped on hold for longer than stall_s: the goal resumes, not ABORTED."""
+    tracker = PathTracker(CFG)
+    pose = Pose2D(0.0, 0.0, 0.0)
+    tracker.set_goal(Pose2D(1.0, 0.0, 0.0), pose, 0.0)
+    t = 0.0
+    for _ in range(10):                   # commanded, the odometry does not move yet
+        t += 0.05
+        tracker.compute(pose, (0.0, 0.0), t)
+    while t < 3.0 * CFG.stall_s:
+        t += 0.05
+        tracker.hold(t)
+    t += 0.05
+    tracker.compute(pose, (0.0, 0.0), t)
+    assert tracker.status is TrackerStatus.EXECUTING

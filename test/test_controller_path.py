@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 from navkf_ros.core.controller.path import (
     FORWARD, path_from_waypoints, PathError, plan_to_goal, ReferencePath, REVERSE)
 from navkf_ros.core.kinematics import angle_diff, Pose2D
+import numpy as np
 import pytest
 
 DEG = math.pi / 180.0
@@ -122,3 +123,31 @@ def test_any_goal_path_runs_from_start_to_goal(start, goal, reverse):
     if not path.is_point:
         # Never longer than a modest detour over the chord.
         assert path.length_m <= 1.5 * math.hypot(goal.x - start.x, goal.y - start.y) + 1e-9
+
+
+def _path_turning(path):
+    """Total absolute heading change along a path's polyline [rad]."""
+    pts = path.points_xy
+    heading = np.arctan2(np.diff(pts[:, 1]), np.diff(pts[:, 0]))
+    return float(np.sum(np.abs(np.angle(np.exp(1j * np.diff(heading))))))
+
+
+def test_curve_only_when_the_line_lies_between_the_headings():
+    """The line between the headings: a curve turning one way only; an S-case: a line."""
+    curve = plan_to_goal(Pose2D(0.0, 0.0, 0.0), Pose2D(0.5, 0.3, math.pi / 2))
+    assert len(curve.points_xy) > 2
+    assert _path_turning(curve) == pytest.approx(math.pi / 2, abs=math.radians(2.0))
+    # both headings below the line (an S would turn 2 x 31 deg plus its swing): a line
+    s_case = plan_to_goal(Pose2D(0.0, 0.0, 0.0), Pose2D(0.5, 0.3, 0.0))
+    assert len(s_case.points_xy) == 2
+    # leaving along the line, arriving 30 deg off it: a line and a final turn
+    one_end = plan_to_goal(Pose2D(0.0, 0.0, 0.0), Pose2D(1.0, 0.0, math.radians(30.0)))
+    assert len(one_end.points_xy) == 2
+
+
+def test_lookahead_curvature_of_a_path():
+    """max_curvature finds a tight curve ahead and nothing on a straight line."""
+    curve = plan_to_goal(Pose2D(0.0, 0.0, 0.0), Pose2D(0.5, 0.3, math.pi / 2))
+    assert curve.max_curvature(0.0, curve.length_m) > 2.0
+    line = plan_to_goal(Pose2D(0.0, 0.0, 0.0), Pose2D(1.0, 0.0, 0.0))
+    assert line.max_curvature(0.0, 1.0) == 0.0

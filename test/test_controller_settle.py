@@ -36,7 +36,7 @@ def feed(tracker, pose, twist, t, duration_s):
 def test_no_success_while_the_odometry_still_moves():
     """Inside the tolerances with the command at zero, but the wheels still turning: no."""
     tracker = at_goal(PathTracker(CFG))
-    t = feed(tracker, GOAL, (0.0, 0.2), 0.0, 3.0)          # coasting at 11 deg/s
+    feed(tracker, GOAL, (0.0, 0.2), 0.0, 3.0)              # coasting at 11 deg/s
     assert tracker.status is TrackerStatus.EXECUTING
     assert tracker.phase is Phase.SETTLE
 

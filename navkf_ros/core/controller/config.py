@@ -1,5 +1,5 @@
 """
-The tracker's configuration (:class:`TrackerConfig`) and the steering laws it can use.
+The tracker's configuration (:class:`TrackerConfig`), its states, the laws it can use.
 
 The ``quadratic_controller`` node fills it from its parameters; the benchmark uses the
 defaults. Everything is in core units (m, rad, s).
@@ -8,12 +8,35 @@ defaults. Everything is in core units (m, rad, s).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import enum
 import math
 from typing import Callable, Dict, Tuple
 
 from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
 from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
 from navkf_ros.core.controller.velocity_profile import MotionLimits
+
+
+class TrackerStatus(enum.Enum):
+    """Goal status, the subset of action_msgs/GoalStatus the controller uses."""
+
+    IDLE = 'idle'
+    EXECUTING = 'executing'
+    SUCCEEDED = 'succeeded'
+    ABORTED = 'aborted'
+    CANCELED = 'canceled'
+
+
+class Phase(enum.Enum):
+    """What the tracker is doing for the current goal."""
+
+    ALIGN = 'align'
+    ROTATE_TO_PATH = 'rotate_to_path'
+    TRACK = 'track'
+    CORRECT = 'correct'
+    ROTATE_TO_HEADING = 'rotate_to_heading'
+    SETTLE = 'settle'
+    DONE = 'done'
 
 
 def board_frame_s(pid_rate_hz: float) -> float:

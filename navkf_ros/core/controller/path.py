@@ -8,9 +8,9 @@ end it continues straight along the final tangent, so a look-ahead never runs ou
 projection of the robot onto it (arc length and signed cross-track distance, searched in a
 window so the answer cannot jump to a far part of a path that comes back near itself).
 
-:func:`plan_to_goal` builds the path from the robot's pose to a goal pose: a straight line
-when the goal heading matches the line's direction, otherwise a cubic Bezier curve that
-leaves along the robot's heading and arrives along the goal heading.
+:func:`plan_to_goal` builds the path from the robot's pose to a goal pose: a cubic Bezier
+curve leaving along the robot's heading and arriving along the goal's when the line to
+the goal lies between the two headings, otherwise a straight line (turned onto in place).
 :func:`path_from_waypoints` takes a waypoint path (a ``plan``).
 """
 
@@ -256,14 +256,17 @@ def plan_to_goal(start: Pose2D, goal: Pose2D, *, allow_reverse: bool = False,
     * Goal within ``min_distance_m``: a point path (rotate in place to the goal heading).
     * Direction: forwards, or backwards when ``allow_reverse`` and driving backwards needs
       less turning (sum of the start and end heading changes against the line).
-    * Straight line when the goal's travel heading is within ``straight_tolerance_rad`` of
-      the line's direction. The robot's own heading may differ: the law turns it onto the
-      line (in place when the line is too far to the side).
-    * Otherwise a cubic Bezier curve leaving along the robot's travel heading and arriving
-      along the goal's, with control handles ``handle_ratio`` times the distance. A
-      heading more than ``max_tangent_angle_rad`` from the line would make the curve
-      loop (or run backwards first), so at that end the curve uses the line's direction
-      instead and the robot turns in place there; with both ends replaced, it is a line.
+    * A cubic Bezier curve leaving along the robot's travel heading and arriving along
+      the goal's (control handles ``handle_ratio`` times the distance) only when the
+      line to the goal lies strictly between the two headings, neither more than
+      ``max_tangent_angle_rad`` off it and the start more than
+      ``straight_tolerance_rad``: its heading then turns one way only, by no more than
+      the goal needs.
+    * Otherwise a straight line: the robot turns in place onto it, drives it and turns
+      to the goal heading at the end. (A curve with both headings on the same side of
+      the line is an S, and one leaving along the line and arriving off it must first
+      swing the other way: both turn more than the turns in place do; a heading far
+      off the line would make the curve loop.)
 
     Raises
     ------

@@ -5,35 +5,36 @@ The path tracker: reference path, look-ahead target, steering law, profile, goal
 node and by the ``navkf_bench tracking`` benchmark:
 
 1. the reference path comes from :func:`~navkf_ros.core.controller.path.plan_to_goal`
-   (a goal pose) or is given (a waypoint plan);
-2. each period the robot is projected onto the path (arc length ``s``, moving forward
-   only) and the target is taken ``S = S_max / (1 + rho |A_prev|)`` further along the
-   path (clamped to ``[lookahead_min, S_max]``; the target too moves forward only; past
-   the end the path continues along its final tangent, so the law keeps the robot on
-   the final line instead of aiming at a point it is about to reach);
+   (a goal pose) or is given (a waypoint plan); the robot first turns in place onto its
+   first direction when it is more than ``align_tolerance_rad`` off it;
+2. each period the robot is projected onto the path (arc length ``s``, forward only) and
+   the target is taken ``S = S_max / (1 + rho |A_prev|)`` further along the path (clamped
+   to ``[lookahead_min, S_max]``, shortened on tight curves and near the end; forward
+   only; past the end the path continues along its final tangent);
 3. the law (quadratic curve or pure pursuit) gives a speed and a curvature, or a turn in
    place when the target is more than ``rotate_enter_bearing`` to the side (left again
-   below ``rotate_exit_bearing``, a hysteresis);
-4. :class:`~navkf_ros.core.controller.velocity_profile.VelocityProfile` applies speed and
-   acceleration limits and the approach slow-down on the arc length left;
-5. :class:`~navkf_ros.core.controller.goal_checker.GoalChecker` latches the position; then
-   the robot turns in place to the goal heading, brakes to a standstill, and the goal
-   has SUCCEEDED.
+   below ``rotate_exit_bearing``);
+4. :class:`~navkf_ros.core.controller.velocity_profile.VelocityProfile` applies the
+   limits and the approach slow-down, braking ``|measured speed| * wheel_lag_s`` early;
+5. :class:`~navkf_ros.core.controller.goal_checker.GoalChecker` latches the position; the
+   robot turns to the goal heading, the command brakes to zero, and the goal SUCCEEDS on
+   a measured standstill (:class:`~navkf_ros.core.controller.settle.Standstill`) inside
+   the tolerances. Stopped outside them, it is corrected from where it stands (a turn, a
+   straight creep, or a back-up and a short path), up to ``max_corrections`` times.
 
-A robot that ends up at the end of the path without having reached the goal position
-(pushed off, or stopped beside it) gets a new path from where it is, up to
-``max_replans`` times; a goal not reached within ``time_budget_factor`` times its minimum
-time plus ``time_budget_margin_s`` is ABORTED. Time the goal spent on :meth:`PathTracker.hold`
-(the caller stopped the wheels: odometry stale) is not counted against that budget.
+A robot stopped further than ``correction_radius_m`` from the goal gets a new path, up to
+``max_replans`` times; a command at the floors the odometry does not follow for
+``stall_s`` ABORTS; so does a goal not reached within ``time_budget_factor`` times its
+minimum time plus ``time_budget_margin_s``. Time on :meth:`PathTracker.hold` (the caller
+stopped the wheels: odometry stale) is not counted against that budget.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
-from navkf_ros.core.controller.config import LAWS, TrackerConfig
+from navkf_ros.core.controller.config import LAWS, Phase, TrackerConfig, TrackerStatus
 from navkf_ros.core.controller.goal_checker import GoalChecker
 from navkf_ros.core.controller.path import (
     path_from_waypoints, path_minimum_time_s, plan_to_goal, Projection, ReferencePath,
@@ -51,28 +52,6 @@ __all__ = ['LAWS', 'path_minimum_time_s', 'PathTracker', 'Phase', 'TrackerConfig
 #: firmware's ``m 0 0`` zeroes the PWM at once (the motors coast on their own inertia), while
 #: on a decelerating ramp the PID's PWM falls behind by the whole lag
 STOP_LAG = 0.3
-
-
-class TrackerStatus(enum.Enum):
-    """Goal status, the subset of action_msgs/GoalStatus the controller uses."""
-
-    IDLE = 'idle'
-    EXECUTING = 'executing'
-    SUCCEEDED = 'succeeded'
-    ABORTED = 'aborted'
-    CANCELED = 'canceled'
-
-
-class Phase(enum.Enum):
-    """What the tracker is doing for the current goal."""
-
-    ALIGN = 'align'
-    ROTATE_TO_PATH = 'rotate_to_path'
-    TRACK = 'track'
-    CORRECT = 'correct'
-    ROTATE_TO_HEADING = 'rotate_to_heading'
-    SETTLE = 'settle'
-    DONE = 'done'
 
 
 class TrackerDebug(NamedTuple):
@@ -172,6 +151,8 @@ class PathTracker:
         if not math.isfinite(t_s):
             raise ValueError(f'time must be finite, got {t_s}')
         self._profile.reset(0.0, 0.0)
+        self._stall.reset()
+        self._standstill.reset()
         if self._status is TrackerStatus.EXECUTING and self._held_since is None:
             self._held_since = t_s
         return 0.0, 0.0
