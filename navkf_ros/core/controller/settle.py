@@ -99,3 +99,67 @@ def straight_creep(origin_xy: Tuple[float, float], heading_rad: float, distance_
     along = (xy[0] - origin_xy[0]) * math.cos(heading_rad) + \
         (xy[1] - origin_xy[1]) * math.sin(heading_rad)
     return distance_m - along
+
+
+class HeadingPulse:
+    """
+    Small heading corrections as timed pulses at the yaw-rate floor.
+
+    A board's PID starts a wheel from rest by raising its PWM a step per frame, and the
+    odometry shows the motion only after a delay; a correction of a fraction of a degree
+    stopped on the measured heading overshoots by more than it corrects. A pulse is
+    open-loop instead: the floor rate for ``T`` seconds, then zero, and the result is
+    read at the next standstill. The turn of a pulse grows about as ``c T^2`` (the PWM
+    ramp); ``c`` starts at ``c0_rad_s2`` and is learned from each pulse's result, so the
+    next pulse is sized from what the robot really did.
+
+    Parameters
+    ----------
+    max_error_rad
+        Errors up to this are corrected by pulses (larger ones by the profile's turn).
+    c0_rad_s2
+        Initial ``c`` [rad/s^2].
+
+    """
+
+    def __init__(self, max_error_rad: float, c0_rad_s2: float = 1.0) -> None:
+        self.max_error_rad = max_error_rad
+        self._c0 = c0_rad_s2
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget what was learned (a new goal)."""
+        self.c = self._c0
+        self._last: Optional[Tuple[float, float]] = None   # (error before, duration)
+        self.until_s: Optional[float] = None
+        self.sign = 0.0
+
+    @property
+    def active(self) -> bool:
+        """Return True while a pulse is being commanded."""
+        return self.until_s is not None
+
+    def start(self, err_rad: float, t_s: float) -> bool:
+        """Size and start a pulse for ``err_rad`` at ``t_s``; False when it is too large."""
+        if abs(err_rad) > self.max_error_rad:
+            self._last = None
+            return False
+        if self._last is not None:
+            before, duration = self._last
+            moved = abs(before - err_rad)
+            if moved > 1e-6:
+                self.c = min(20.0 * self._c0, max(0.05 * self._c0, moved / duration ** 2))
+            else:
+                self.c = max(0.05 * self._c0, 0.5 * self.c)     # it did not move: longer
+        duration = min(1.0, max(0.05, math.sqrt(abs(err_rad) / self.c)))
+        self._last = (err_rad, duration)
+        self.until_s = t_s + duration
+        self.sign = math.copysign(1.0, err_rad)
+        return True
+
+    def step(self, t_s: float) -> bool:
+        """Return True while the pulse lasts at ``t_s`` (then it ends)."""
+        if self.until_s is not None and t_s < self.until_s - 1e-9:
+            return True
+        self.until_s = None
+        return False

@@ -39,7 +39,7 @@ from navkf_ros.core.controller.goal_checker import GoalChecker
 from navkf_ros.core.controller.path import (
     path_from_waypoints, path_minimum_time_s, plan_to_goal, Projection, ReferencePath,
     REVERSE)
-from navkf_ros.core.controller.settle import StallWatch, Standstill
+from navkf_ros.core.controller.settle import HeadingPulse, StallWatch, Standstill
 from navkf_ros.core.controller.steering import steer
 from navkf_ros.core.controller.velocity_profile import VelocityProfile
 from navkf_ros.core.kinematics import angle_diff, Pose2D
@@ -106,6 +106,7 @@ class PathTracker:
         self._after_creep: Optional[Pose2D] = None
         self._standstill = Standstill(cfg.standstill_linear_m_s, cfg.standstill_angular_rad_s,
                                       cfg.standstill_dwell_s)
+        self._pulse = HeadingPulse(math.radians(3.0))
         self._stall = StallWatch(cfg.min_linear_speed_m_s, cfg.min_angular_speed_rad_s,
                                  self._standstill, cfg.stall_s)
 
@@ -292,6 +293,12 @@ class PathTracker:
                 return self._profile.track(math.copysign(cfg.limits.max_linear_speed_m_s,
                                                          left), 0.0, abs(left), dt)
             self._phase = Phase.SETTLE
+        if self._phase is Phase.ROTATE_TO_HEADING and self._pulse.active:
+            if self._pulse.step(t_s):
+                w = self._pulse.sign * cfg.min_angular_speed_rad_s
+                self._profile.reset(0.0, w)
+                return 0.0, w
+            self._phase = Phase.SETTLE
         if self._phase is Phase.ROTATE_TO_HEADING:
             err = self._checker.heading_error_rad(pose, goal)
             self._debug = TrackerDebug(self._phase, self._s, 0.0, 0.0, 0.0,
@@ -325,7 +332,9 @@ class PathTracker:
             return 0.0, 0.0
         self._standstill.reset()
         if dist <= cfg.xy_goal_tolerance_m:
-            self._phase = Phase.ROTATE_TO_HEADING     # coasted past the heading: turn back
+            # coasted past the heading: turn back (a small error by a timed pulse)
+            self._phase = Phase.ROTATE_TO_HEADING
+            self._pulse.start(err, self._t_prev)
             return 0.0, 0.0
         return self._correct(pose, dt)
 
@@ -455,6 +464,7 @@ class PathTracker:
         self._set_path(path)
         self._replans = 0
         self._corrections = 0
+        self._pulse.reset()
         self._held_since = None
         self._held_s = 0.0
         self._stall.reset()
