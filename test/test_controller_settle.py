@@ -173,3 +173,19 @@ def test_profile_floor_still_validated():
     """The profile refuses floors above its limits (the tracker's floors go through it)."""
     with pytest.raises(ValueError, match='min_linear_speed_m_s'):
         VelocityProfile(MotionLimits(), min_linear_speed_m_s=1.0)
+
+
+def test_heading_pulse_learns_what_a_pulse_turns():
+    """A pulse sized from c T^2; c is corrected by the measured result of the last one."""
+    from navkf_ros.core.controller.settle import HeadingPulse
+    pulse = HeadingPulse(math.radians(3.0), c0_rad_s2=1.0)
+    assert not pulse.start(math.radians(5.0), 0.0)           # too large: the profile turns
+    assert pulse.start(math.radians(1.0), 0.0)
+    first = pulse.until_s
+    assert first == pytest.approx(math.sqrt(math.radians(1.0) / 1.0))
+    assert pulse.step(0.5 * first) and not pulse.step(first)
+    # it turned 4 times as far as planned (overshot to -3 deg): c grows, the next is shorter
+    assert pulse.start(math.radians(-3.0), 10.0)
+    assert pulse.c == pytest.approx(math.radians(4.0) / first ** 2)
+    assert pulse.sign == -1.0
+    assert pulse.until_s - 10.0 < first * math.sqrt(3.0)

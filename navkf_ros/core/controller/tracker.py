@@ -295,7 +295,10 @@ class PathTracker:
             self._phase = Phase.SETTLE
         if self._phase is Phase.ROTATE_TO_HEADING and self._pulse.active:
             if self._pulse.step(t_s):
-                w = self._pulse.sign * cfg.min_angular_speed_rad_s
+                w_now = self._profile.command[1]
+                step = cfg.limits.max_angular_accel_rad_s2 * dt
+                w = w_now + max(-step, min(step, self._pulse.sign * cfg.min_angular_speed_rad_s
+                                           - w_now))
                 self._profile.reset(0.0, w)
                 return 0.0, w
             self._phase = Phase.SETTLE
