@@ -17,6 +17,8 @@ control rate; overshoot (how far the robot passed the goal along its arrival dir
 peak linear / angular acceleration of the motors' output (true wheel speeds through the
 nominal geometry, differenced over a control period).
 
+Wheels: the board's firmware PID (default) or ideal (``--wheels``); also ``--turning-grid``.
+
 An estimated pose starts the way it does on the robot, where ``ekf_node`` runs from
 bring-up and the first goal comes later: the robot stands still for ``--stand`` seconds
 (default :data:`STAND_S`) with the estimator fed before the goal is sent. Why that

@@ -377,6 +377,7 @@ class QuadraticController(Node):
         values = {'goal': self._goal.id_text if self._goal else '',
                   'status': tracker.status.value, 'phase': tracker.phase.value,
                   'odom_age_s': age, 'replans': tracker.replans,
+                  'corrections': tracker.corrections,
                   'held_s': tracker.held_s,
                   'minimum_time_s': tracker.minimum_time_s}
         debug = tracker.debug

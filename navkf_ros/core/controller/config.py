@@ -100,8 +100,9 @@ class TrackerConfig:
     approach_gain_1_s, rotate_gain_1_s
         Linear-approach gains of the profile near the goal [1/s].
     min_linear_speed_m_s, min_angular_speed_rad_s
-        Speed floors toward a goal not reached yet [m/s], [rad/s] (a board turning in
-        whole counts per PID frame stalls below about one count per frame).
+        Speed floors toward a goal not reached yet [m/s], [rad/s]: at least what the
+        motor board executes (:func:`board_speed_floors`; the defaults are its values
+        for the default robot, 3 counts per 33 ms frame).
     rotate_enter_bearing_rad, rotate_exit_bearing_rad
         Turn in place when the target's bearing exceeds the first; drive again below the
         second [rad].

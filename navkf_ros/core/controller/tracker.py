@@ -207,6 +207,11 @@ class PathTracker:
         return self._debug
 
     @property
+    def corrections(self) -> int:
+        """Return the number of corrections (turns back, creeps) of the current goal."""
+        return self._corrections
+
+    @property
     def replans(self) -> int:
         """How many times the current goal was re-planned."""
         return self._replans

@@ -93,8 +93,8 @@ class VelocityProfile:
         braking (which would make the robot late to slow down and overshoot).
     min_linear_speed_m_s, min_angular_speed_rad_s
         Floors of the speed toward a goal not yet reached [m/s], [rad/s]: a motor board
-        whose PID works in whole encoder counts per frame does not move at all below
-        about one count per frame, and an exponential approach would stall there.
+        whose PID works in whole encoder counts per frame does not start a wheel below
+        a minimum count per frame, and an exponential approach would stall there.
 
     """
 
