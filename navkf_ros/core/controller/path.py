@@ -8,9 +8,9 @@ end it continues straight along the final tangent, so a look-ahead never runs ou
 projection of the robot onto it (arc length and signed cross-track distance, searched in a
 window so the answer cannot jump to a far part of a path that comes back near itself).
 
-:func:`plan_to_goal` builds the path from the robot's pose to a goal pose: a straight line
-when the goal heading matches the line's direction, otherwise a cubic Bezier curve that
-leaves along the robot's heading and arrives along the goal heading.
+:func:`plan_to_goal` builds the path from the robot's pose to a goal pose: a cubic Bezier
+curve leaving along the robot's heading and arriving along the goal's when the line to
+the goal lies between the two headings, otherwise a straight line (turned onto in place).
 :func:`path_from_waypoints` takes a waypoint path (a ``plan``).
 """
 
@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Optional, Sequence, Tuple
 
+from navkf_ros.core.controller.velocity_profile import minimum_time_s, MotionLimits
 from navkf_ros.core.kinematics import angle_diff, Pose2D, wrap_angle
 import numpy as np
 
@@ -87,6 +88,7 @@ class ReferencePath:
         self._s = np.concatenate(([0.0], np.cumsum(seg_len)))
         self._seg = seg
         self._seg_len = seg_len
+        self._kappa = _vertex_curvature(seg, seg_len)
         if len(pts) >= 2:
             self._start_tangent = math.atan2(seg[0, 1], seg[0, 0])
             self._end_tangent = math.atan2(seg[-1, 1], seg[-1, 0])
@@ -125,6 +127,18 @@ class ReferencePath:
     def travel_heading_rad(self, tangent_rad: float) -> float:
         """Heading of the robot body when it moves along ``tangent_rad`` on this path."""
         return wrap_angle(tangent_rad + (math.pi if self.direction == REVERSE else 0.0))
+
+    def max_curvature(self, s_from_m: float, s_to_m: float) -> float:
+        """Largest curvature of the path between two arc lengths [1/m] (0 past the end)."""
+        if len(self._kappa) == 0 or s_to_m <= 0.0 or s_from_m >= self.length_m:
+            return 0.0
+        lo = int(np.searchsorted(self._s, s_from_m, side='left'))
+        hi = int(np.searchsorted(self._s, s_to_m, side='right'))
+        # interior vertices are 1 .. N-2; _kappa[i - 1] belongs to vertex i
+        lo, hi = max(lo, 1), min(hi, len(self._s) - 1)
+        if hi <= lo:
+            return 0.0
+        return float(np.max(self._kappa[lo - 1:hi - 1]))
 
     def point_at(self, s_m: float) -> Tuple[float, float]:
         """Point at arc length ``s_m``; clamped before the start, extended past the end."""
@@ -209,6 +223,15 @@ class ReferencePath:
         return out
 
 
+def _vertex_curvature(seg: np.ndarray, seg_len: np.ndarray) -> np.ndarray:
+    """Curvature at each interior vertex: turn angle over the mean of its two segments."""
+    if len(seg) < 2:
+        return np.zeros(0)
+    heading = np.arctan2(seg[:, 1], seg[:, 0])
+    turn = np.abs(np.angle(np.exp(1j * (heading[1:] - heading[:-1]))))
+    return turn / (0.5 * (seg_len[1:] + seg_len[:-1]))
+
+
 def _check_pose(name: str, pose: Pose2D) -> None:
     if not all(math.isfinite(v) for v in pose):
         raise PathError(f'{name} pose must be finite, got {tuple(pose)!r}')
@@ -233,14 +256,17 @@ def plan_to_goal(start: Pose2D, goal: Pose2D, *, allow_reverse: bool = False,
     * Goal within ``min_distance_m``: a point path (rotate in place to the goal heading).
     * Direction: forwards, or backwards when ``allow_reverse`` and driving backwards needs
       less turning (sum of the start and end heading changes against the line).
-    * Straight line when the goal's travel heading is within ``straight_tolerance_rad`` of
-      the line's direction. The robot's own heading may differ: the law turns it onto the
-      line (in place when the line is too far to the side).
-    * Otherwise a cubic Bezier curve leaving along the robot's travel heading and arriving
-      along the goal's, with control handles ``handle_ratio`` times the distance. A
-      heading more than ``max_tangent_angle_rad`` from the line would make the curve
-      loop (or run backwards first), so at that end the curve uses the line's direction
-      instead and the robot turns in place there; with both ends replaced, it is a line.
+    * A cubic Bezier curve leaving along the robot's travel heading and arriving along
+      the goal's (control handles ``handle_ratio`` times the distance) only when the
+      line to the goal lies strictly between the two headings, neither more than
+      ``max_tangent_angle_rad`` off it and the start more than
+      ``straight_tolerance_rad``: its heading then turns one way only, by no more than
+      the goal needs.
+    * Otherwise a straight line: the robot turns in place onto it, drives it and turns
+      to the goal heading at the end. (A curve with both headings on the same side of
+      the line is an S, and one leaving along the line and arriving off it must first
+      swing the other way: both turn more than the turns in place do; a heading far
+      off the line would make the curve loop.)
 
     Raises
     ------
@@ -269,10 +295,14 @@ def plan_to_goal(start: Pose2D, goal: Pose2D, *, allow_reverse: bool = False,
     ends = [[start.x, start.y], [goal.x, goal.y]]
     if abs(angle_diff(goal_travel, line)) <= straight_tolerance_rad:
         return ReferencePath(ends, goal_yaw_rad=goal.yaw, direction=direction)
-    t0 = start_travel if abs(angle_diff(start_travel, line)) <= max_tangent_angle_rad else line
-    t3 = goal_travel if abs(angle_diff(goal_travel, line)) <= max_tangent_angle_rad else line
-    if t0 == line and t3 == line:
+    a0 = angle_diff(start_travel, line)
+    a3 = angle_diff(goal_travel, line)
+    if not (a0 * a3 < 0.0 and abs(a0) > straight_tolerance_rad
+            and abs(a0) <= max_tangent_angle_rad and abs(a3) <= max_tangent_angle_rad):
+        # The line is on the same side of both headings (an S would turn more than
+        # turning in place at the ends does), or a heading is too far off it.
         return ReferencePath(ends, goal_yaw_rad=goal.yaw, direction=direction)
+    t0, t3 = start_travel, goal_travel
     p0 = np.array([start.x, start.y])
     p3 = np.array([goal.x, goal.y])
     h = handle_ratio * dist
@@ -290,3 +320,18 @@ def path_from_waypoints(points_xy: Sequence[Sequence[float]] | np.ndarray,
     ``goal_yaw_rad`` None means: arrive along the last segment.
     """
     return ReferencePath(points_xy, goal_yaw_rad=goal_yaw_rad, direction=FORWARD)
+
+
+def path_minimum_time_s(path: ReferencePath, start: Pose2D, limits: MotionLimits) -> float:
+    """
+    Minimum time the limits allow to follow ``path`` exactly from ``start``, rest to rest.
+
+    See :func:`~navkf_ros.core.controller.velocity_profile.minimum_time_s`: the turn in
+    place onto the path's first direction, the path's length, the turn to the goal
+    heading at the end.
+    """
+    if path.is_point:
+        return minimum_time_s(0.0, 0.0, angle_diff(path.goal.yaw, start.yaw), limits)
+    start_turn = angle_diff(path.travel_heading_rad(path.start_tangent_rad), start.yaw)
+    end_turn = angle_diff(path.goal.yaw, path.travel_heading_rad(path.end_tangent_rad))
+    return minimum_time_s(path.length_m, start_turn, end_turn, limits)

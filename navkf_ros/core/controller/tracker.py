@@ -5,157 +5,53 @@ The path tracker: reference path, look-ahead target, steering law, profile, goal
 node and by the ``navkf_bench tracking`` benchmark:
 
 1. the reference path comes from :func:`~navkf_ros.core.controller.path.plan_to_goal`
-   (a goal pose) or is given (a waypoint plan);
-2. each period the robot is projected onto the path (arc length ``s``, moving forward
-   only) and the target is taken ``S = S_max / (1 + rho |A_prev|)`` further along the
-   path (clamped to ``[lookahead_min, S_max]``; the target too moves forward only; past
-   the end the path continues along its final tangent, so the law keeps the robot on
-   the final line instead of aiming at a point it is about to reach);
+   (a goal pose) or is given (a waypoint plan); the robot first turns in place onto its
+   first direction when it is more than ``align_tolerance_rad`` off it;
+2. each period the robot is projected onto the path (arc length ``s``, forward only) and
+   the target is taken ``S = S_max / (1 + rho |A_prev|)`` further along the path (clamped
+   to ``[lookahead_min, S_max]``, shortened on tight curves and near the end; forward
+   only; past the end the path continues along its final tangent);
 3. the law (quadratic curve or pure pursuit) gives a speed and a curvature, or a turn in
    place when the target is more than ``rotate_enter_bearing`` to the side (left again
-   below ``rotate_exit_bearing``, a hysteresis);
-4. :class:`~navkf_ros.core.controller.velocity_profile.VelocityProfile` applies speed and
-   acceleration limits and the approach slow-down on the arc length left;
-5. :class:`~navkf_ros.core.controller.goal_checker.GoalChecker` latches the position; then
-   the robot turns in place to the goal heading, brakes to a standstill, and the goal
-   has SUCCEEDED.
+   below ``rotate_exit_bearing``);
+4. :class:`~navkf_ros.core.controller.velocity_profile.VelocityProfile` applies the
+   limits and the approach slow-down, braking ``|measured speed| * wheel_lag_s`` early;
+5. :class:`~navkf_ros.core.controller.goal_checker.GoalChecker` latches the position; the
+   robot turns to the goal heading, the command brakes to zero, and the goal SUCCEEDS on
+   a measured standstill (:class:`~navkf_ros.core.controller.settle.Standstill`) inside
+   the tolerances. Stopped outside them, it is corrected from where it stands (a turn, a
+   straight creep, or a back-up and a short path), up to ``max_corrections`` times.
 
-A robot that ends up at the end of the path without having reached the goal position
-(pushed off, or stopped beside it) gets a new path from where it is, up to
-``max_replans`` times; a goal not reached within ``time_budget_factor`` times its minimum
-time plus ``time_budget_margin_s`` is ABORTED. Time the goal spent on :meth:`PathTracker.hold`
-(the caller stopped the wheels: odometry stale) is not counted against that budget.
+A robot stopped further than ``correction_radius_m`` from the goal gets a new path, up to
+``max_replans`` times; a command at the floors the odometry does not follow for
+``stall_s`` ABORTS; so does a goal not reached within ``time_budget_factor`` times its
+minimum time plus ``time_budget_margin_s``. Time on :meth:`PathTracker.hold` (the caller
+stopped the wheels: odometry stale) is not counted against that budget.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-import enum
 import math
-from typing import Callable, Dict, NamedTuple, Optional, Sequence, Tuple
+from typing import NamedTuple, Optional, Sequence, Tuple
 
+from navkf_ros.core.controller.config import LAWS, Phase, TrackerConfig, TrackerStatus
 from navkf_ros.core.controller.goal_checker import GoalChecker
 from navkf_ros.core.controller.path import (
-    path_from_waypoints, plan_to_goal, Projection, ReferencePath, REVERSE)
-from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
-from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
+    path_from_waypoints, path_minimum_time_s, plan_to_goal, Projection, ReferencePath,
+    REVERSE)
+from navkf_ros.core.controller.settle import HeadingPulse, StallWatch, Standstill
 from navkf_ros.core.controller.steering import steer
-from navkf_ros.core.controller.velocity_profile import (
-    minimum_time_s, MotionLimits, VelocityProfile)
+from navkf_ros.core.controller.velocity_profile import VelocityProfile
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 
-LAWS: Dict[str, Callable[[float, float], Tuple[float, float]]] = {
-    'quadratic_curve': quadratic_curve_curvature,
-    'pure_pursuit': pure_pursuit_curvature,
-}
+__all__ = ['LAWS', 'path_minimum_time_s', 'PathTracker', 'Phase', 'TrackerConfig',
+           'TrackerDebug', 'TrackerStatus']
 
 
-class TrackerStatus(enum.Enum):
-    """Goal status, the subset of action_msgs/GoalStatus the controller uses."""
-
-    IDLE = 'idle'
-    EXECUTING = 'executing'
-    SUCCEEDED = 'succeeded'
-    ABORTED = 'aborted'
-    CANCELED = 'canceled'
-
-
-class Phase(enum.Enum):
-    """What the tracker is doing for the current goal."""
-
-    ROTATE_TO_PATH = 'rotate_to_path'
-    TRACK = 'track'
-    ROTATE_TO_HEADING = 'rotate_to_heading'
-    SETTLE = 'settle'
-    DONE = 'done'
-
-
-def _positive(name: str, value: float) -> None:
-    if isinstance(value, bool) or not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
-
-
-@dataclass(frozen=True)
-class TrackerConfig:
-    """
-    Everything the tracker is configured with (the node's parameters, in core units).
-
-    Attributes
-    ----------
-    limits
-        Speed and acceleration limits.
-    law
-        ``'quadratic_curve'`` or ``'pure_pursuit'``.
-    lookahead_max_m
-        ``S_max`` [m].
-    lookahead_gain_m
-        ``rho`` of ``S = S_max / (1 + rho |A|)`` [m] (``A`` is in 1/m).
-    lookahead_min_m
-        Lower bound of ``S`` [m].
-    xy_goal_tolerance_m, yaw_goal_tolerance_rad
-        Goal tolerances [m], [rad].
-    allow_reverse
-        Goal paths may be driven backwards when that needs less turning.
-    approach_gain_1_s, rotate_gain_1_s
-        Linear-approach gains of the profile near the goal [1/s].
-    min_linear_speed_m_s, min_angular_speed_rad_s
-        Speed floors toward a goal not reached yet [m/s], [rad/s] (a board turning in
-        whole counts per PID frame stalls below about one count per frame).
-    rotate_enter_bearing_rad, rotate_exit_bearing_rad
-        Turn in place when the target's bearing exceeds the first; drive again below the
-        second [rad].
-    search_window_m
-        How far beyond the last projection the next one is searched [m].
-    max_replans
-        New paths from the current pose when the end is reached off the goal.
-    time_budget_factor, time_budget_margin_s
-        A goal is aborted after ``factor * minimum_time + margin`` [s].
-    nominal_dt_s, max_dt_s
-        Period assumed for the first step of a goal, and the largest step used [s].
-
-    """
-
-    limits: MotionLimits = field(default_factory=MotionLimits)
-    law: str = 'quadratic_curve'
-    lookahead_max_m: float = 0.5
-    lookahead_gain_m: float = 0.5
-    lookahead_min_m: float = 0.1
-    xy_goal_tolerance_m: float = 0.005
-    yaw_goal_tolerance_rad: float = 0.005
-    allow_reverse: bool = False
-    approach_gain_1_s: float = 3.0
-    rotate_gain_1_s: float = 3.0
-    min_linear_speed_m_s: float = 0.01
-    min_angular_speed_rad_s: float = 0.05
-    rotate_enter_bearing_rad: float = math.radians(60.0)
-    rotate_exit_bearing_rad: float = math.radians(15.0)
-    search_window_m: float = 1.0
-    max_replans: int = 3
-    time_budget_factor: float = 3.0
-    time_budget_margin_s: float = 10.0
-    nominal_dt_s: float = 0.05
-    max_dt_s: float = 0.5
-
-    def __post_init__(self) -> None:
-        """Validate; raise ValueError naming the bad value."""
-        if self.law not in LAWS:
-            raise ValueError(f'law must be one of {sorted(LAWS)}, got {self.law!r}')
-        for name in ('lookahead_max_m', 'lookahead_min_m', 'xy_goal_tolerance_m',
-                     'yaw_goal_tolerance_rad', 'approach_gain_1_s', 'rotate_gain_1_s',
-                     'search_window_m', 'time_budget_factor', 'nominal_dt_s', 'max_dt_s'):
-            _positive(name, getattr(self, name))
-        if not (math.isfinite(self.lookahead_gain_m) and self.lookahead_gain_m >= 0.0):
-            raise ValueError(f'lookahead_gain_m must be >= 0, got {self.lookahead_gain_m!r}')
-        if self.lookahead_min_m > self.lookahead_max_m:
-            raise ValueError(f'lookahead_min_m ({self.lookahead_min_m!r}) must not exceed '
-                             f'lookahead_max_m ({self.lookahead_max_m!r})')
-        if not (0.0 < self.rotate_exit_bearing_rad <= self.rotate_enter_bearing_rad
-                < 0.5 * math.pi):
-            raise ValueError('bearings must satisfy 0 < exit <= enter < pi/2, got '
-                             f'exit={self.rotate_exit_bearing_rad!r}, '
-                             f'enter={self.rotate_enter_bearing_rad!r}')
-        if self.max_replans < 0 or self.time_budget_margin_s < 0.0:
-            raise ValueError('max_replans and time_budget_margin_s must be >= 0')
+#: share of ``wheel_lag`` the robot still travels after the command goes to zero: the
+#: firmware's ``m 0 0`` zeroes the PWM at once (the motors coast on their own inertia), while
+#: on a decelerating ramp the PID's PWM falls behind by the whole lag
+STOP_LAG = 0.3
 
 
 class TrackerDebug(NamedTuple):
@@ -203,6 +99,16 @@ class PathTracker:
         self._replans = 0
         self._held_since: Optional[float] = None
         self._held_s = 0.0
+        self._twist = (0.0, 0.0)
+        self._corrections = 0
+        self._creep_origin = (0.0, 0.0, 0.0)
+        self._creep_dist = 0.0
+        self._after_creep: Optional[Pose2D] = None
+        self._standstill = Standstill(cfg.standstill_linear_m_s, cfg.standstill_angular_rad_s,
+                                      cfg.standstill_dwell_s)
+        self._pulse = HeadingPulse(math.radians(3.0))
+        self._stall = StallWatch(cfg.min_linear_speed_m_s, cfg.min_angular_speed_rad_s,
+                                 self._standstill, cfg.stall_s)
 
     # --- goals -------------------------------------------------------------------------
 
@@ -246,6 +152,8 @@ class PathTracker:
         if not math.isfinite(t_s):
             raise ValueError(f'time must be finite, got {t_s}')
         self._profile.reset(0.0, 0.0)
+        self._stall.reset()
+        self._standstill.reset()
         if self._status is TrackerStatus.EXECUTING and self._held_since is None:
             self._held_since = t_s
         return 0.0, 0.0
@@ -299,6 +207,11 @@ class PathTracker:
         return self._debug
 
     @property
+    def corrections(self) -> int:
+        """Return the number of corrections (turns back, creeps) of the current goal."""
+        return self._corrections
+
+    @property
     def replans(self) -> int:
         """How many times the current goal was re-planned."""
         return self._replans
@@ -344,28 +257,144 @@ class PathTracker:
                          f'(minimum {self._t_min:.1f} s{held})')
             return 0.0, 0.0
 
-        cmd = (0.0, 0.0)
-        goal = self._path.goal
+        self._twist = twist
+        cmd = self._phase_step(pose, t_s, dt)
+        if self._status is not TrackerStatus.EXECUTING:
+            return 0.0, 0.0
+        stalled = self._stall.update(cmd, twist, t_s)
+        if stalled > cfg.stall_s:
+            self._finish(TrackerStatus.ABORTED,
+                         f'the wheels do not move: ({cmd[0]:.3f} m/s, {cmd[1]:.3f} rad/s) '
+                         f'commanded for {stalled:.1f} s with the odometry at rest (speed '
+                         'floors below what the motor board executes?)')
+            return 0.0, 0.0
+        return cmd
+
+    def _phase_step(self, pose: Pose2D, t_s: float, dt: float) -> Tuple[float, float]:
+        cfg = self.config
+        path = self._path
+        assert path is not None
+        goal = path.goal
+        if self._phase is Phase.ALIGN:
+            err = angle_diff(path.travel_heading_rad(path.start_tangent_rad), pose.yaw)
+            self._debug = TrackerDebug(self._phase, 0.0, 0.0, path.length_m, 0.0,
+                                       (goal.x, goal.y), err)
+            if abs(self._lagged(err, self._twist[1], STOP_LAG)) <= cfg.align_tolerance_rad:
+                self._phase = Phase.TRACK
+            else:
+                return self._profile.rotate(self._lagged(err, self._twist[1]), dt)
         if self._phase in (Phase.ROTATE_TO_PATH, Phase.TRACK):
-            if self._path.is_point or self._at_goal_position(pose):
+            if path.is_point or self._at_goal_position(pose):
                 self._phase = Phase.ROTATE_TO_HEADING
             else:
-                cmd = self._track(pose, dt)
-                if self._status is not TrackerStatus.EXECUTING:
-                    return 0.0, 0.0
+                return self._track(pose, dt)
+        if self._phase is Phase.CORRECT:
+            left = self._creep_left(pose)
+            self._debug = TrackerDebug(self._phase, self._s, 0.0, abs(left), 0.0,
+                                       (goal.x, goal.y), 0.0)
+            if self._phase is not Phase.CORRECT:
+                return self._profile.stop(dt)     # backed up: a new path follows
+            if left != 0.0:
+                return self._profile.track(math.copysign(cfg.limits.max_linear_speed_m_s,
+                                                         left), 0.0, abs(left), dt)
+            self._phase = Phase.SETTLE
+        if self._phase is Phase.ROTATE_TO_HEADING and self._pulse.active:
+            if self._pulse.step(t_s):
+                w_now = self._profile.command[1]
+                step = cfg.limits.max_angular_accel_rad_s2 * dt
+                w = w_now + max(-step, min(step, self._pulse.sign * cfg.min_angular_speed_rad_s
+                                           - w_now))
+                self._profile.reset(0.0, w)
+                return 0.0, w
+            self._phase = Phase.SETTLE
         if self._phase is Phase.ROTATE_TO_HEADING:
             err = self._checker.heading_error_rad(pose, goal)
             self._debug = TrackerDebug(self._phase, self._s, 0.0, 0.0, 0.0,
                                        (goal.x, goal.y), err)
-            if abs(err) <= cfg.yaw_goal_tolerance_rad:
+            if abs(self._lagged(err, self._twist[1], STOP_LAG)) <= cfg.yaw_goal_tolerance_rad:
                 self._phase = Phase.SETTLE
             else:
-                cmd = self._profile.rotate(err, dt)
+                return self._profile.rotate(self._lagged(err, self._twist[1]), dt)
         if self._phase is Phase.SETTLE:
             cmd = self._profile.stop(dt)
-            if cmd == (0.0, 0.0):
-                self._finish(TrackerStatus.SUCCEEDED, 'goal reached')
-        return cmd
+            if cmd != (0.0, 0.0) or not self._standstill.update(self._twist, t_s):
+                return cmd
+            return self._settled(pose, dt)
+        return 0.0, 0.0
+
+    def _lagged(self, remaining: float, measured_speed: float, share: float = 1.0) -> float:
+        """Return what is left after the wheels' lag: ``|speed| * lag * share`` less, signed."""
+        left = abs(remaining) - abs(measured_speed) * self.config.wheel_lag_s * share
+        return math.copysign(max(0.0, left), remaining)
+
+    def _settled(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
+        """At measured standstill: succeed inside the tolerances, else correct."""
+        cfg = self.config
+        goal = self._path.goal
+        dist = math.hypot(goal.x - pose.x, goal.y - pose.y)
+        err = self._checker.heading_error_rad(pose, goal)
+        if dist <= cfg.xy_goal_tolerance_m and abs(err) <= cfg.yaw_goal_tolerance_rad:
+            self._finish(TrackerStatus.SUCCEEDED, 'goal reached')
+            return 0.0, 0.0
+        if not self._count_correction(dist, err):
+            return 0.0, 0.0
+        self._standstill.reset()
+        if dist <= cfg.xy_goal_tolerance_m:
+            # coasted past the heading: turn back (a small error by a timed pulse)
+            self._phase = Phase.ROTATE_TO_HEADING
+            self._pulse.start(err, self._t_prev)
+            return 0.0, 0.0
+        return self._correct(pose, dt)
+
+    def _count_correction(self, dist: float, err: float) -> bool:
+        self._corrections += 1
+        if self._corrections <= self.config.max_corrections:
+            return True
+        self._finish(TrackerStatus.ABORTED,
+                     f'goal not reached after {self.config.max_corrections} corrections: '
+                     f'{dist * 1000:.1f} mm, {math.degrees(err):.2f} deg off')
+        return False
+
+    def _correct(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
+        """
+        Correct a robot stopped near the goal but outside the position tolerance.
+
+        Goal on (or near) the line of its heading: creep straight to it, forwards or
+        backwards. Off to the side: back up along the heading until the goal is
+        ``correction_radius_m`` ahead, then drive a new (nearly straight) path to it.
+        Further than ``correction_radius_m``: a new path from here (a re-plan).
+        """
+        cfg = self.config
+        goal = self._path.goal
+        dx, dy = goal.x - pose.x, goal.y - pose.y
+        if math.hypot(dx, dy) > cfg.correction_radius_m:
+            return self._replan(pose, dt)
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        gx, gy = c * dx + s * dy, -s * dx + c * dy
+        self._creep_origin = (pose.x, pose.y, pose.yaw)
+        if abs(gy) <= 0.5 * cfg.xy_goal_tolerance_m:
+            self._creep_dist, self._after_creep = gx, None
+        else:
+            self._creep_dist = min(0.0, gx - cfg.correction_radius_m)
+            self._after_creep = goal
+        self._checker.reset()
+        self._phase = Phase.CORRECT
+        return self._profile.stop(dt)
+
+    def _creep_left(self, pose: Pose2D) -> float:
+        x0, y0, yaw0 = self._creep_origin
+        along = (pose.x - x0) * math.cos(yaw0) + (pose.y - y0) * math.sin(yaw0)
+        left = self._creep_dist - along
+        done = abs(self._lagged(left, self._twist[0], STOP_LAG)) <= \
+            0.25 * self.config.xy_goal_tolerance_m
+        if done and self._after_creep is not None:
+            # backed up: a fresh straight path to the goal, without counting a re-plan
+            goal, self._after_creep = self._after_creep, None
+            self._set_path(plan_to_goal(pose, goal, allow_reverse=False,
+                                        min_distance_m=self.config.xy_goal_tolerance_m))
+            self._phase = Phase.SETTLE if self._path.is_point else Phase.ALIGN
+            return 0.0
+        return 0.0 if done else left
 
     def _at_goal_position(self, pose: Pose2D) -> bool:
         # Project first: the latch only counts on the final stretch of the path, so a
@@ -389,6 +418,13 @@ class PathTracker:
         lookahead = min(cfg.lookahead_max_m, max(
             cfg.lookahead_min_m,
             cfg.lookahead_max_m / (1.0 + cfg.lookahead_gain_m * abs(self._a_prev))))
+        # near the end the target comes no further than the end itself (at least
+        # lookahead_min): a small lateral offset still asks for a turn the wheels'
+        # whole counts per frame can execute
+        lookahead = min(lookahead, max(cfg.lookahead_min_m, remaining))
+        kappa = path.max_curvature(self._s, self._s + lookahead)
+        if kappa * lookahead > cfg.lookahead_turn_rad:
+            lookahead = max(cfg.lookahead_min_m, cfg.lookahead_turn_rad / kappa)
         self._s_target = max(self._s_target, self._s + lookahead)
         tx, ty = path.point_at(self._s_target)
         travel_yaw = pose.yaw + (math.pi if path.direction == REVERSE else 0.0)
@@ -396,8 +432,9 @@ class PathTracker:
         c, s = math.cos(travel_yaw), math.sin(travel_yaw)
         e_x, e_y = c * dx + s * dy, -s * dx + c * dy
         if remaining <= 0.25 * cfg.xy_goal_tolerance_m:
-            # At the end of the path but not at the goal: a new path from here.
-            return self._replan(pose, dt)
+            # At the end of the path but not at the goal: stop, then correct from there.
+            self._phase = Phase.SETTLE
+            return self._profile.stop(dt)
         max_bearing = cfg.rotate_exit_bearing_rad if self._phase is Phase.ROTATE_TO_PATH \
             else cfg.rotate_enter_bearing_rad
         law = steer(e_x, e_y, cfg.limits.max_linear_speed_m_s, self._curvature, False,
@@ -410,7 +447,8 @@ class PathTracker:
         self._phase = Phase.TRACK
         self._a_prev = law.curve_coefficient
         sign = -1.0 if path.direction == REVERSE else 1.0
-        return self._profile.track(sign * law.v_m_s, sign * law.curvature_1_m, remaining, dt)
+        return self._profile.track(sign * law.v_m_s, sign * law.curvature_1_m,
+                                   self._lagged(remaining, self._twist[0]), dt)
 
     def _replan(self, pose: Pose2D, dt: float) -> Tuple[float, float]:
         assert self._path is not None
@@ -433,8 +471,11 @@ class PathTracker:
         self._init_motion = self._status is not TrackerStatus.EXECUTING
         self._set_path(path)
         self._replans = 0
+        self._corrections = 0
+        self._pulse.reset()
         self._held_since = None
         self._held_s = 0.0
+        self._stall.reset()
         self._t_start = t_s
         self._t_prev = None
         self._t_min = path_minimum_time_s(path, pose, self.config.limits)
@@ -444,10 +485,11 @@ class PathTracker:
     def _set_path(self, path: ReferencePath) -> None:
         self._path = path
         self._checker.reset()
+        self._standstill.reset()
         self._s = 0.0
         self._s_target = 0.0
         self._a_prev = 0.0
-        self._phase = Phase.ROTATE_TO_HEADING if path.is_point else Phase.TRACK
+        self._phase = Phase.ROTATE_TO_HEADING if path.is_point else Phase.ALIGN
 
     def _finish(self, status: TrackerStatus, reason: str) -> None:
         self._held_since = None
@@ -455,18 +497,3 @@ class PathTracker:
         self._reason = reason
         self._phase = Phase.DONE
         self._profile.reset(0.0, 0.0)
-
-
-def path_minimum_time_s(path: ReferencePath, start: Pose2D, limits: MotionLimits) -> float:
-    """
-    Minimum time the limits allow to follow ``path`` exactly from ``start``, rest to rest.
-
-    See :func:`~navkf_ros.core.controller.velocity_profile.minimum_time_s`: the turn in
-    place onto the path's first direction, the path's length, the turn to the goal
-    heading at the end.
-    """
-    if path.is_point:
-        return minimum_time_s(0.0, 0.0, angle_diff(path.goal.yaw, start.yaw), limits)
-    start_turn = angle_diff(path.travel_heading_rad(path.start_tangent_rad), start.yaw)
-    end_turn = angle_diff(path.goal.yaw, path.travel_heading_rad(path.end_tangent_rad))
-    return minimum_time_s(path.length_m, start_turn, end_turn, limits)
