@@ -15,6 +15,8 @@
     # round(w / 2pi * ticks_per_rev * frame), frame = 1000 // PID_RATE integer ms.
     ticks_per_rev: 1320          # [counts/rev] encoder CPR x 4 (quadrature) x gear ratio
     pid_rate: 30.0               # the firmware's PID_RATE as in its source (30: 33 ms frames)
+    board_min_counts: 3          # [counts/frame] smallest target the board starts a wheel with
+                                 # (Kp 20, Ko 50: 3; motor_bridge and the controller's floors)
 
 # --- motor_bridge ---
 motor_bridge:
@@ -31,7 +33,6 @@ motor_bridge:
     silence_tolerance: 0.5       # [s] a silent board is stopped and pinged after this
     silent_timeout: 1.0          # [s] ... and lost (port reopened) after this more
     pid_gains: [20, 12, 0, 50]   # Kp Kd Ki Ko sent with u at every connect and board reset
-    board_min_counts: 3          # [counts/frame] smallest target the board starts (Kp 20, Ko 50)
     stall_window: 1.0            # [s] a wheel commanded to move that does not: diagnostics WARN
     cmd_vel_stamped: false       # cmd_vel as TwistStamped instead of Twist
 
@@ -105,11 +106,10 @@ quadratic_controller:
     publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
     cmd_vel_stamped: false       # cmd_vel as TwistStamped (Jazzy's diff_drive_controller)
     navigate_to_pose_action: navigate_to_pose  # nav2_msgs NavigateToPose server ('': none)
-    # Speed floors: 0 derives them from the board, board_min_counts (default 3: the
+    # Speed floors: 0 derives them from the board, board_min_counts under /** (3: the
     # firmware's default gains do not start a wheel at 1-2 counts per frame) per frame of
     # 1000 // pid_rate ms: 0.0143 m/s and 0.178 rad/s with 1320 counts/rev, 33 mm wheels
     # 0.16 m apart and pid_rate 30. An explicit value below that exits 2.
-    board_min_counts: 3          # [counts/frame] smallest target the board starts a wheel with
     min_linear_speed: 0.0        # [m/s] speed floor toward a goal not reached (0: derived)
     min_angular_speed: 0.0       # [rad/s] yaw-rate floor of turns in place (0: derived)
     wheel_lag: 0.15              # [s] wheels' lag behind a decelerating command (firmware PID)

@@ -3,13 +3,13 @@
 from dataclasses import replace
 import math
 
-from navkf_ros.bench._board_wheels import board_counts, BoardWheels, firmware_frame_s
+from navkf_ros.bench._board_wheels import board_counts, BoardWheels
 from navkf_ros.bench._turning_grid import needed_turning_rad, run_goal, TURNING_ALLOWANCE_RAD
 from navkf_ros.bench.tracking import ClosedLoop
 from navkf_ros.core.controller import PathTracker, Phase, TrackerConfig, TrackerStatus
 from navkf_ros.core.controller.config import board_speed_floors
 from navkf_ros.core.controller.velocity_profile import MotionLimits, VelocityProfile
-from navkf_ros.core.kinematics import angle_diff, inverse_kinematics, Pose2D
+from navkf_ros.core.kinematics import angle_diff, inverse_kinematics, pid_frame_s, Pose2D
 from navkf_ros.sim.simulator import RobotSimulator
 import pytest
 
@@ -119,13 +119,13 @@ def test_default_floors_are_the_board_minimum():
     """The default floors are 3 counts per 33 ms frame; the bridge's rounding keeps them."""
     v, w = board_speed_floors(0.033, 0.16, 1320, 30.0, 3)
     assert (CFG.min_linear_speed_m_s, CFG.min_angular_speed_rad_s) == pytest.approx((v, w))
-    assert firmware_frame_s(30.0) == pytest.approx(0.033)
+    assert pid_frame_s(30.0) == pytest.approx(0.033)
     for wheels in (inverse_kinematics(v, 0.0, 0.033, 0.16),
                    inverse_kinematics(0.0, w, 0.033, 0.16)):
-        assert [abs(board_counts(x, 1320, 0.033, 3)) for x in wheels] == [3, 3]
+        assert [abs(board_counts(x, 1320, 30.0, 3)) for x in wheels] == [3, 3]
     # the old floors were m 2 2 and m -1 1
-    assert board_counts(0.01 / 0.033, 1320, 0.033, 0) == 2
-    assert board_counts(0.05 * 0.08 / 0.033, 1320, 0.033, 0) == 1
+    assert board_counts(0.01 / 0.033, 1320, 30.0, 0) == 2
+    assert board_counts(0.05 * 0.08 / 0.033, 1320, 30.0, 0) == 1
 
 
 def test_board_wheels_do_not_start_at_two_counts():

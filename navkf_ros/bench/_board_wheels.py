@@ -14,33 +14,23 @@ speed command directly (the simulator's motor lag only), as the benchmark did be
 
 from __future__ import annotations
 
-import math
 from typing import Tuple
 
-from navkf_ros.devices.motor_board import round_half_away
+from navkf_ros.core.kinematics import pid_frame_s, wheel_speed_to_counts_per_pid_frame
+from navkf_ros.devices.motor_board import executable_counts, FIRMWARE_MIN_COUNTS
 from navkf_ros.sim.firmware_pid import DEFAULT_GAINS, PidWheelDrive
 from navkf_ros.sim.simulator import RobotSimulator
 
 WHEEL_MODELS = ('pid', 'ideal')
 #: the firmware's PID_RATE the benchmark assumes (params/robot.yaml's pid_rate)
 PID_RATE_HZ = 30
-#: the smallest target the board executes from rest with the default gains [counts/frame]
-BOARD_MIN_COUNTS = 3
 
 
-def firmware_frame_s(pid_rate_hz: float) -> float:
-    """Return the firmware's PID frame: ``PID_INTERVAL = 1000 / PID_RATE`` in integer ms [s]."""
-    return (1000 // int(pid_rate_hz)) / 1000.0
-
-
-def board_counts(wheel_rad_s: float, ticks_per_rev: int, frame_s: float,
+def board_counts(wheel_rad_s: float, ticks_per_rev: int, pid_rate_hz: float,
                  min_counts: int) -> int:
-    """Return the ``m`` argument of one wheel: counts per frame, the board minimum applied."""
-    exact = wheel_rad_s / (2.0 * math.pi) * ticks_per_rev * frame_s
-    counts = round_half_away(exact)
-    if 0 < abs(counts) < min_counts:
-        counts = int(math.copysign(min_counts, exact)) if abs(exact) >= 0.5 * min_counts else 0
-    return counts
+    """Return the ``m`` argument of one wheel, as motor_bridge computes it."""
+    return executable_counts(
+        wheel_speed_to_counts_per_pid_frame(wheel_rad_s, ticks_per_rev, pid_rate_hz), min_counts)
 
 
 class BoardWheels:
@@ -59,12 +49,13 @@ class BoardWheels:
     """
 
     def __init__(self, sim: RobotSimulator, model: str = 'pid', pid_rate_hz: int = PID_RATE_HZ,
-                 min_counts: int = BOARD_MIN_COUNTS, gains=DEFAULT_GAINS) -> None:
+                 min_counts: int = FIRMWARE_MIN_COUNTS, gains=DEFAULT_GAINS) -> None:
         if model not in WHEEL_MODELS:
             raise ValueError(f'wheels must be one of {WHEEL_MODELS}, got {model!r}')
         self.sim = sim
         self.model = model
-        self.frame_s = firmware_frame_s(pid_rate_hz)
+        self.pid_rate_hz = pid_rate_hz
+        self.frame_s = pid_frame_s(pid_rate_hz)
         self.min_counts = min_counts
         self._drive = PidWheelDrive(sim, gains=gains) if model == 'pid' else None
         self._t = sim.time_s
@@ -77,8 +68,8 @@ class BoardWheels:
             self.sim.set_wheel_targets(left_rad_s, right_rad_s)
             return
         ticks = self.sim.geometry.ticks_per_rev
-        targets = (board_counts(left_rad_s, ticks, self.frame_s, self.min_counts),
-                   board_counts(right_rad_s, ticks, self.frame_s, self.min_counts))
+        targets = (board_counts(left_rad_s, ticks, self.pid_rate_hz, self.min_counts),
+                   board_counts(right_rad_s, ticks, self.pid_rate_hz, self.min_counts))
         self._drive.set_targets(*targets)
         self.targets = targets
 

@@ -24,6 +24,9 @@ from navkf_ros.core.kinematics import (
 
 #: the ROSArduinoBridge firmware's default PID gains Kp, Kd, Ki, Ko (``diff_controller.h``)
 FIRMWARE_PID_GAINS: Tuple[int, int, int, int] = (20, 12, 0, 50)
+#: the smallest target [counts/frame] the firmware's PID starts a wheel with from rest,
+#: with the default gains: Kp * 3 / Ko = 60 / 50 = 1, while 2 gives 40 / 50 = 0
+FIRMWARE_MIN_COUNTS = 3
 
 
 class MotorBoardError(Exception):

@@ -33,6 +33,7 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import EstimatorConfig
+from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -254,6 +255,15 @@ def pid_rate_spec() -> ParamSpec:
                      "The firmware's PID_RATE (30 for PID_RATE 30): m arguments are counts "
                      'per frame of 1000 // PID_RATE integer ms (33 ms for 30)', 'Hz',
                      min_value=0.0, max_value=1000.0, exclusive_min=True)
+
+
+def board_min_counts_spec() -> ParamSpec:
+    """``board_min_counts``: the one declaration motor_bridge and quadratic_controller share."""
+    return ParamSpec('board_min_counts', FIRMWARE_MIN_COUNTS,
+                     'Smallest wheel target the board starts a wheel with from rest (3 with '
+                     "the firmware's default gains); the bridge raises a smaller target to it "
+                     'when at least half of it, else sets it to 0; the controller keeps its '
+                     'speed floors at or above it', 'counts/frame', min_value=1, max_value=1000)
 
 
 def cmd_vel_stamped_spec() -> ParamSpec:

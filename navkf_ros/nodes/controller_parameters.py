@@ -14,8 +14,8 @@ from typing import Any, Dict, Tuple
 from navkf_ros.core.controller import MotionLimits, TrackerConfig
 from navkf_ros.core.controller.config import board_speed_floors, LAWS
 from navkf_ros.nodes.common import (
-    cmd_vel_stamped_spec, encoder_specs, frame_specs, geometry_specs, ParameterError,
-    ParamSpec, pid_rate_spec)
+    board_min_counts_spec, cmd_vel_stamped_spec, encoder_specs, frame_specs, geometry_specs,
+    ParameterError, ParamSpec, pid_rate_spec)
 
 #: the one source of the controller's defaults (the bench's closed loop uses them too)
 _DEFAULTS = TrackerConfig()
@@ -44,8 +44,6 @@ FLOOR_FIELDS = {
     'min_linear_speed': 'min_linear_speed_m_s',
     'min_angular_speed': 'min_angular_speed_rad_s',
 }
-#: the motor board's firmware default gains execute 3 counts per frame from rest, not 2
-BOARD_MIN_COUNTS = 3
 
 
 def _default(name: str) -> Any:
@@ -136,10 +134,7 @@ SPECS += [
               "bt_navigator's); empty: no action server"),
     ParamSpec('law', _default('law'), 'Steering law (pure_pursuit: the baseline)',
               choices=sorted(LAWS)),
-    ParamSpec('board_min_counts', BOARD_MIN_COUNTS,
-              'Smallest wheel target the motor board executes from rest (3 with the '
-              "firmware's default PID gains)", 'counts per PID frame',
-              min_value=1, max_value=1000),
+    board_min_counts_spec(),
     ParamSpec('min_linear_speed', 0.0,
               'Speed floor toward a goal not reached yet; 0: board_min_counts on both '
               'wheels (a smaller value exits 2)', 'm/s',

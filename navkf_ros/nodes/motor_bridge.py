@@ -32,9 +32,9 @@ from navkf_ros.devices.motor_bridge_logic import (
 from navkf_ros.devices.serial_port import PortFailed, PortUnavailable, SerialPort
 from navkf_ros.devices.wheel_encoders import WheelState
 from navkf_ros.nodes.common import (
-    cmd_vel_stamped_spec, declare_parameters, default_qos, DiagnosticsPublisher, encoder_specs,
-    ERROR, frame_specs, geometry_specs, non_empty, OK, OVERRIDABLE, ParameterError, ParamSpec,
-    pid_rate_spec, run_node, steady_clock, WARN)
+    board_min_counts_spec, cmd_vel_stamped_spec, declare_parameters, default_qos,
+    DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs, non_empty, OK,
+    OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -88,10 +88,7 @@ def parameter_specs():
                   "The board's PID gains [Kp, Kd, Ki, Ko] (integers), sent with u after every "
                   'connect and board reset; motors held stopped until the board answers OK',
                   check=pid_gains_problem),
-        ParamSpec('board_min_counts', 3,
-                  'Smallest wheel target the board starts a wheel with; a smaller one is '
-                  'raised to it when at least half of it, else set to 0', 'counts/frame',
-                  min_value=0, max_value=1000),
+        board_min_counts_spec(),
         ParamSpec('stall_window', 1.0,
                   'A wheel commanded to move that moved less than one frame of its command '
                   'over this long is reported (diagnostics WARN)', 's',

@@ -15,6 +15,7 @@ from typing import Callable, Dict, Tuple
 from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
 from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
 from navkf_ros.core.controller.velocity_profile import MotionLimits
+from navkf_ros.core.kinematics import counts_per_pid_frame_to_wheel_speed
 
 
 class TrackerStatus(enum.Enum):
@@ -39,13 +40,6 @@ class Phase(enum.Enum):
     DONE = 'done'
 
 
-def board_frame_s(pid_rate_hz: float) -> float:
-    """Return the firmware's PID frame, ``PID_INTERVAL = 1000 / PID_RATE`` integer ms [s]."""
-    if not (math.isfinite(pid_rate_hz) and 1.0 <= pid_rate_hz <= 1000.0):
-        raise ValueError(f'pid_rate must be in [1, 1000] Hz, got {pid_rate_hz!r}')
-    return (1000 // int(pid_rate_hz)) / 1000.0
-
-
 def board_speed_floors(wheel_radius_m: float, wheel_separation_m: float, ticks_per_rev: int,
                        pid_rate_hz: float, board_min_counts: int) -> Tuple[float, float]:
     """
@@ -53,10 +47,11 @@ def board_speed_floors(wheel_radius_m: float, wheel_separation_m: float, ticks_p
 
     Returns ``(v [m/s], w [rad/s])``: driving straight with both wheels at the minimum,
     and turning in place with the wheels at plus and minus the minimum. The frame is the
-    firmware's (:func:`board_frame_s`), so the counts the bridge sends are at least the
-    minimum.
+    firmware's (:func:`navkf_ros.core.kinematics.pid_frame_s`), so the counts the bridge
+    sends are at least the minimum.
     """
-    wheel_rad_s = board_min_counts * 2.0 * math.pi / ticks_per_rev / board_frame_s(pid_rate_hz)
+    wheel_rad_s = counts_per_pid_frame_to_wheel_speed(board_min_counts, ticks_per_rev,
+                                                      pid_rate_hz)
     v = wheel_rad_s * wheel_radius_m
     return v, 2.0 * v / wheel_separation_m
 

@@ -208,7 +208,7 @@ class PathTracker:
 
     @property
     def corrections(self) -> int:
-        """Return the number of corrections (turns back, creeps) of the current goal."""
+        """Return how often the current goal was corrected (turned back, crept)."""
         return self._corrections
 
     @property
