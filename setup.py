@@ -17,6 +17,7 @@ CONSOLE_SCRIPTS = [
     'navkf_bench = navkf_ros.bench.cli:main',
     'navkf_record = navkf_ros.tools.record:main',
     'navkf_replay = navkf_ros.tools.replay:main',
+    'navkf_setup = navkf_ros.tools.setup.cli:main',
 ]
 
 setup(

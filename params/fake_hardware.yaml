@@ -129,6 +129,15 @@ fake_hardware:
     gyro_bias_drift: 8.1e-07     # [rad/s/sqrt(s)] bias random walk (~10 deg/h after 1 h)
     gyro_noise: 8.727e-04        # [rad/s] white rate noise per sample (0.05 deg/s)
     gyro_scale_error: 0.005      # scale-factor error (+0.5 %)
+    # Wiring mistakes on purpose and the floor oracle (navkf_setup; navkf_ros/sim/wiring.py):
+    wiring_swap_motors: false    # the motors on each other's board channel
+    wiring_swap_encoders: false  # the encoders on each other's board channel
+    wiring_reverse_motor: ''     # left or right: that motor's leads swapped
+    wiring_reverse_encoder: ''   # left or right: that encoder's A/B swapped
+    wiring_invert_gyro: false    # the gyro mounted upside down
+    wiring_ticks_per_rev: 0      # [counts/rev] the encoders' real CPR (0: ticks_per_rev)
+    floor_position_std: 0.0      # [m] ~/floor_measure reading error of a position
+    floor_angle_std: 0.0         # [rad] ~/floor_measure reading error of an angle
     # Fault injection (may be changed at run time with a parameter set):
     gyro_corrupt_rate: 0.0       # probability that a gyro byte is corrupted
     motor_corrupt_rate: 0.0      # probability that a board reply byte is corrupted

@@ -12,11 +12,16 @@ ROS callbacks); ROS only sees the ground-truth timer and the parameters. Fault i
 is by parameters that may be changed at run time (``gyro_corrupt_rate``,
 ``motor_corrupt_rate``, ``gyro_silent``, ``motor_silent``, ``gyro_connected``,
 ``motor_connected``): a disconnected port is closed and its symlink removed, as a pulled
-USB adapter; reconnecting creates a new pty behind the same symlink.
+USB adapter; reconnecting creates a new pty behind the same symlink. The ``wiring_*``
+parameters wire the robot wrong on purpose (``navkf_ros.sim.wiring``), and the services
+``~/floor_mark`` and ``~/floor_measure`` answer ``navkf_setup``'s floor measurements from
+the ground truth (``--oracle``).
 """
 
 from __future__ import annotations
 
+import json
+import math
 import select
 import threading
 import time
@@ -34,9 +39,11 @@ from navkf_ros.sim.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.sim.pty_device import PtyDevice, PtyDeviceError
 from navkf_ros.sim.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
+from navkf_ros.sim.wiring import FloorOracle, WiredPlant, WiringFaults
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Header
+from std_srvs.srv import Trigger
 
 _DEFAULT_ODOM = OdometryErrorModel()
 _DEFAULT_GYRO = GyroErrorModel()
@@ -111,6 +118,28 @@ SPECS = geometry_specs() + frame_specs() + [
               'Gyro scale-factor error (0.005 = +0.5 %)', min_value=-0.5, max_value=0.5),
 ] + RUNTIME_SPECS
 
+# Wiring mistakes on purpose (navkf_ros.sim.wiring) and the floor oracle: issue 14.
+WIRING_SPECS = [
+    ParamSpec('wiring_swap_motors', False, "The two motors on each other's board channel"),
+    ParamSpec('wiring_swap_encoders', False,
+              "The two encoders on each other's board channel"),
+    ParamSpec('wiring_reverse_motor', '', "This wheel's motor leads swapped ('' none)",
+              choices=['', 'left', 'right']),
+    ParamSpec('wiring_reverse_encoder', '', "This wheel's encoder A/B swapped ('' none)",
+              choices=['', 'left', 'right']),
+    ParamSpec('wiring_invert_gyro', False, 'The gyro mounted upside down'),
+    ParamSpec('wiring_ticks_per_rev', 0,
+              "The encoders' real counts per wheel turn (0: ticks_per_rev)", 'counts/rev',
+              min_value=0),
+    ParamSpec('floor_position_std', 0.0,
+              'Reading error of a position measured on the floor (~/floor_measure)', 'm',
+              min_value=0.0, max_value=1.0),
+    ParamSpec('floor_angle_std', 0.0,
+              'Reading error of an angle read off the floor mark (~/floor_measure)', 'rad',
+              min_value=0.0, max_value=1.0),
+]
+SPECS += WIRING_SPECS
+
 
 class _Port:
     """One emulated device behind a pty: its link, its emulator and its faults."""
@@ -160,8 +189,14 @@ class FakeHardware(Node):
                                       step_s=p['sim_step'])
             self.gyro = CruizCoreEmulator(gyro_errors, rate_hz=p['gyro_rate_hz'],
                                           seed=p['seed'])
+            self.wired = WiredPlant(self.sim, WiringFaults(
+                p['wiring_swap_motors'], p['wiring_swap_encoders'],
+                p['wiring_reverse_motor'], p['wiring_reverse_encoder'],
+                p['wiring_invert_gyro'], p['wiring_ticks_per_rev']), p['ticks_per_rev'])
+            self.oracle = FloorOracle(p['floor_position_std'], p['floor_angle_std'],
+                                      p['seed'] + 303)
             self.board = MotorBoardEmulator(
-                self.sim, p['ticks_per_rev'], pid_rate_hz=p['pid_rate'],
+                self.wired, p['ticks_per_rev'], pid_rate_hz=p['pid_rate'],
                 reply_latency_s=p['motor_reply_latency'], baud=p['motor_baud'],
                 seed=p['seed'])
         except ValueError as exc:
@@ -183,6 +218,8 @@ class FakeHardware(Node):
             self._packet_pub = self.create_publisher(Header, '~/gyro_packet_times', 100)
         self._packets_written = 0
         self.create_timer(1.0 / p['ground_truth_rate'], self._publish_ground_truth)
+        self.create_service(Trigger, '~/floor_mark', self._on_floor_mark)
+        self.create_service(Trigger, '~/floor_measure', self._on_floor_measure)
         self._diag = DiagnosticsPublisher(self)
         self._diag.add('devices', self._diag_status)
         self._running = True
@@ -262,7 +299,7 @@ class FakeHardware(Node):
         host = self.gyro_port.receive()
         if host:
             self.gyro.feed(host, t)
-        packets = self.gyro.step(t, yaw_rate)
+        packets = self.gyro.step(t, self.wired.gyro_rate(yaw_rate))
         self.gyro_port.send(packets)
         if self._packet_pub is not None and packets and self.gyro_port.device.is_open:
             wall_ns = time.time_ns()
@@ -280,6 +317,24 @@ class FakeHardware(Node):
         msg = planar_odometry(self.get_clock().now().to_msg(), self._params['odom_frame'],
                               self._params['base_frame'], pose.x, pose.y, pose.yaw, v, w)
         self._gt_pub.publish(msg)
+
+    def _on_floor_mark(self, _request, response):
+        """Put the floor mark under the robot (its true pose now)."""
+        with self._lock:
+            self.oracle.mark(self.sim.pose)
+        response.success, response.message = True, 'marked'
+        return response
+
+    def _on_floor_measure(self, _request, response):
+        """Answer what a person measures: JSON x, y [m], yaw_deg in the mark's frame."""
+        with self._lock:
+            if not self.oracle.marked:
+                response.success, response.message = False, 'no mark: call ~/floor_mark'
+                return response
+            x, y, yaw = self.oracle.measure(self.sim.pose)
+        response.success = True
+        response.message = json.dumps({'x': x, 'y': y, 'yaw_deg': math.degrees(yaw)})
+        return response
 
     def _diag_status(self):
         with self._lock:

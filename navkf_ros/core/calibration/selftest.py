@@ -7,8 +7,8 @@ alone forward then back, a turn in place, a speed step on each wheel, and a ladd
 small commands on each wheel from rest (the smallest that moves; the ladder of a wheel
 ends at the first). Phases run by time, not by the odometry, so a miswired robot still
 ends them. Each phase records its samples until the end of its stop (a turn's
-coasting counts); the step response only the samples before the stop. A wheel faster than ``runaway_factor`` times its command (plus a margin) is a
-runaway: the wheels are stopped at once and every later phase is skipped.
+coasting counts); the step response only the samples before the stop. A wheel faster
+than ``runaway_factor`` times its command (plus a margin) is a runaway: the wheels are stopped at once and every later phase is skipped.
 :func:`analyse` turns the recording into :class:`~.wiring.Finding` rows.
 """
 
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from navkf_ros.core.calibration.gyro import still_gyro, stamps_period_s
+from navkf_ros.core.calibration.gyro import stamps_period_s, still_gyro
 from navkf_ros.core.calibration.step_response import (
     counts_per_frame, smallest_moving_command, step_response)
 from navkf_ros.core.calibration.wiring import (
@@ -113,14 +113,14 @@ class SelfTest:
 
     @property
     def phase(self) -> Optional[Phase]:
-        """Return the running phase (None once done)."""
+        """Return the phase now running (None once done)."""
         return self.phases[self.index] if self.index < len(self.phases) else None
 
     def feed_gyro(self, t_s: float, yaw_rad: float, rate_rad_s: float) -> None:
         """Record a gyro sample (yaw unwrapped) into the running phase."""
         phase = self.phase
         if phase is not None and self._start is not None:
-            phase.gyro.append((t_s - self._start, yaw_rad, rate_rad_s))
+            phase.gyro.append((max(0.0, t_s - self._start), yaw_rad, rate_rad_s))
 
     def step(self, t_s: float, left_rad: float,
              right_rad: float) -> Optional[Tuple[float, float]]:
@@ -223,10 +223,10 @@ def analyse(test: SelfTest, wheel_radius_m: float, wheel_separation_m: float,
                                     'rad/s moved the wheel from rest'))
             continue
         counts = max(1, counts_per_frame(smallest, ticks_per_rev, pid_rate_hz))
+        fix = {'motor_bridge': {'board_min_counts': counts}}
         findings.append(Finding(
             f'{wheel} smallest command', INFO, f'{smallest:.2f} rad/s ({counts} counts per '
-            'PID frame) moves the wheel from rest', {'motor_bridge': {'board_min_counts':
-                                                                     counts}}))
+            'PID frame) moves the wheel from rest', fix))
     return findings
 
 
