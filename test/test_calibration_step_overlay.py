@@ -93,7 +93,7 @@ def test_a_file_that_is_not_a_params_file_is_refused_and_left_alone(tmp_path, te
 
 
 def test_a_non_finite_value_is_never_written(tmp_path):
-    """NaN is refused before anything is written."""
+    """A NaN is refused before anything is written."""
     path = tmp_path / 'calibration.yaml'
     with pytest.raises(OverlayError, match='nan'):
         write_overlay(str(path), {'/**': {'wheel_separation': math.nan}})

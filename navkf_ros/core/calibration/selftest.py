@@ -129,7 +129,8 @@ class SelfTest:
             phase = self.phase
             if self._stop_until is not None:
                 if t_s < self._stop_until:
-                    phase.joints.append((t_s - self._start, left_rad, right_rad))
+                    if t_s - self._start > phase.joints[-1][0]:
+                        phase.joints.append((t_s - self._start, left_rad, right_rad))
                     return 0.0, 0.0
                 self._stop_until = None
                 self._advance()
@@ -141,7 +142,8 @@ class SelfTest:
                     continue
                 self._start = t_s
             elapsed = t_s - self._start
-            phase.joints.append((elapsed, left_rad, right_rad))
+            if not phase.joints or elapsed > phase.joints[-1][0]:
+                phase.joints.append((elapsed, left_rad, right_rad))
             if elapsed >= phase.duration_s or self._ran_away(phase):
                 phase.stopped_at_s = elapsed
                 self._stop_until = t_s + self.limits.settle_s
@@ -164,9 +166,12 @@ class SelfTest:
     def _ran_away(self, phase: Phase) -> bool:
         if phase.kind == 'rest' or len(phase.joints) < 2:
             return False
-        (t0, l0, r0), (t1, l1, r1) = phase.joints[-2], phase.joints[-1]
-        if t1 <= t0:
+        # The speed over the last 0.15 s or more: one late reading is no runaway.
+        t1, l1, r1 = phase.joints[-1]
+        earlier = [j for j in phase.joints if j[0] <= t1 - 0.15]
+        if not earlier:
             return False
+        t0, l0, r0 = earlier[-1]
         limit = (self.limits.runaway_factor * max(abs(phase.left_rad_s),
                                                   abs(phase.right_rad_s))
                  + self.limits.runaway_margin_rad_s)
@@ -261,8 +266,8 @@ def _step_finding(phase: Phase) -> Finding:
         return Finding(f'{phase.wheel} step', FAULT, f'no step response: {exc}')
     rise = 'never reached 90 %' if resp.rise_time_s is None else \
         f'rise time {resp.rise_time_s * 1000.0:.0f} ms'
-    status = OK if resp.rise_time_s is not None and abs(resp.steady_state_error) < 0.1 \
-        else FAULT
+    # Figures of the board's PID, not faults; a wheel that never gets there is one.
+    status = INFO if resp.rise_time_s is not None else FAULT
     return Finding(f'{phase.wheel} step', status,
                    f'{resp.command_rad_s:.1f} rad/s: {rise}, steady-state error '
                    f'{resp.steady_state_error * 100.0:+.1f} %, overshoot '

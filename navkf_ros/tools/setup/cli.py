@@ -22,7 +22,7 @@ from typing import List, Optional
 from navkf_ros.core.calibration.overlay import OverlayError
 from navkf_ros.tools.ros_client import run_client
 from navkf_ros.tools.setup.client import SetupClient, SetupError
-from navkf_ros.tools.setup.commands import COMMANDS, EXIT_USAGE, load_robot
+from navkf_ros.tools.setup.commands import COMMANDS, EXIT_USAGE, live_robot, load_robot
 
 
 def _positive(text: str) -> float:
@@ -110,7 +110,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     def body(client: SetupClient) -> int:
         try:
-            return command(client, robot, args, out, input)
+            return command(client, live_robot(robot, client, out), args, out, input)
         except (SetupError, ValueError) as exc:
             client.stop()
             print(f'navkf_setup {args.command}: {exc}', file=sys.stderr)

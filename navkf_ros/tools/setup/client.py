@@ -15,12 +15,15 @@ from __future__ import annotations
 import json
 import math
 import time
-from typing import Callable, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 from navkf_ros.core.kinematics import AngleUnwrapper, yaw_from_quaternion
 from navkf_ros.nodes.common import default_qos, sensor_qos
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -40,6 +43,7 @@ class SetupClient(Node):
         self.left_joint, self.right_joint = left_joint, right_joint
         self.wheels: Optional[Tuple[float, float]] = None
         self.wheels_time = 0.0
+        self.wheels_stamp = 0.0
         self.gyro: List[Tuple[float, float, float]] = []   # (stamp s, yaw, rate) unread
         self.gyro_count = 0
         self.gyro_yaw: Optional[float] = None
@@ -60,6 +64,10 @@ class SetupClient(Node):
         if math.isfinite(left) and math.isfinite(right):
             self.wheels = (float(left), float(right))
             self.wheels_time = time.monotonic()
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            # motor_bridge stamps each reading when it arrives: the speeds need its
+            # times, not when this process got round to reading it.
+            self.wheels_stamp = stamp if stamp > 0.0 else time.time()
 
     def _on_imu(self, msg: Imu) -> None:
         q = msg.orientation
@@ -111,12 +119,13 @@ class SetupClient(Node):
                              'motor_bridge and gyro_driver running (same ROS_DOMAIN_ID)?')
 
     def drive(self, driver, control_rate_hz: float, timeout_s: float,
-              stale_s: float = 0.5) -> float:
+              stale_s: float = 2.0) -> float:
         """
         Run ``driver`` until it returns None; return the time it took [s].
 
-        ``driver.step(t, left, right)`` gives the wheel commands; if it has ``feed_gyro``
-        it gets every gyro sample first. Stale joint_states (older than ``stale_s``)
+        ``driver.step(t, left, right)`` gives the wheel commands, ``t`` the stamp of the
+        joint reading on the run's clock (the same reading twice: the same ``t``); if it
+        has ``feed_gyro`` it gets every gyro sample first, by its stamp. Stale joint_states (older than ``stale_s``)
         stop the wheels and raise :class:`SetupError`.
         """
         period = 1.0 / control_rate_hz
@@ -124,6 +133,7 @@ class SetupClient(Node):
         feed = getattr(driver, 'feed_gyro', None)
         self.take_gyro()
         stamp0: Optional[float] = None   # the gyro's stamps, on the loop's clock
+        joint0 = self.wheels_stamp - (time.monotonic() - t0)   # the same for the joints
         try:
             next_tick = t0
             while True:
@@ -138,15 +148,34 @@ class SetupClient(Node):
                         if stamp0 is None:
                             stamp0 = stamp - (now - t0)
                         feed(stamp - stamp0, yaw, rate)
-                command = driver.step(now - t0, *self.wheels)
+                command = driver.step(self.wheels_stamp - joint0, *self.wheels)
                 if command is None:
                     return now - t0
                 self.command(*command)
-                next_tick += period
+                # Late (a busy machine): catch up from now, and read what arrived anyway.
+                next_tick = max(next_tick + period, time.monotonic())
+                rclpy.spin_once(self, timeout_sec=0.0)
                 while time.monotonic() < next_tick:
                     rclpy.spin_once(self, timeout_sec=max(0.0, next_tick - time.monotonic()))
         finally:
             self.stop()
+
+    def node_parameters(self, node: str, names: List[str],
+                        timeout_s: float = 3.0) -> Dict[str, object]:
+        """Return the values ``node`` runs with (its get_parameters service); {} if none."""
+        client = self.create_client(GetParameters, f'/{node}/get_parameters')
+        try:
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                return {}
+            future = client.call_async(GetParameters.Request(names=list(names)))
+            self.spin_for(timeout_s, future.done)
+            if not future.done() or future.result() is None:
+                return {}
+            return {name: parameter_value_to_python(value)
+                    for name, value in zip(names, future.result().values)
+                    if value.type != ParameterType.PARAMETER_NOT_SET}
+        finally:
+            self.destroy_client(client)
 
     # -- the floor oracle (fake_hardware) ---------------------------------------------
     def _call(self, client, timeout_s: float = 5.0) -> str:

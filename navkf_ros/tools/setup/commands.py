@@ -70,6 +70,26 @@ def load_robot(params_files: List[str], overlay: str) -> Robot:
                  bool(gyro.get('invert', d.gyro_invert)), float(gyro.get('scale', 1.0)))
 
 
+def live_robot(robot: Robot, client, out: Out) -> Robot:
+    """Return ``robot`` with the values motor_bridge and gyro_driver really run with."""
+    bridge = client.node_parameters('motor_bridge', [
+        'wheel_radius', 'wheel_separation', 'ticks_per_rev', 'pid_rate', 'left_wheel_joint',
+        'right_wheel_joint'])
+    gyro = client.node_parameters('gyro_driver', ['invert', 'scale'])
+    if not bridge:
+        out('motor_bridge does not answer get_parameters: using the params files')
+    live = Robot(float(bridge.get('wheel_radius', robot.wheel_radius_m)),
+                 float(bridge.get('wheel_separation', robot.wheel_separation_m)),
+                 int(bridge.get('ticks_per_rev', robot.ticks_per_rev)),
+                 float(bridge.get('pid_rate', robot.pid_rate_hz)),
+                 str(bridge.get('left_wheel_joint', robot.left_joint)),
+                 str(bridge.get('right_wheel_joint', robot.right_joint)),
+                 bool(gyro.get('invert', robot.gyro_invert)),
+                 float(gyro.get('scale', robot.gyro_scale)))
+    client.left_joint, client.right_joint = live.left_joint, live.right_joint
+    return live
+
+
 def confirm(limits: List[str], args, out: Out, ask: Ask) -> bool:
     """Print the limits; True if ``--yes`` or the user answers y."""
     out('navkf_setup will move the robot within these limits (Ctrl-C stops the wheels):')
