@@ -98,3 +98,20 @@ def test_a_non_finite_value_is_never_written(tmp_path):
     with pytest.raises(OverlayError, match='nan'):
         write_overlay(str(path), {'/**': {'wheel_separation': math.nan}})
     assert not path.exists()
+
+
+def test_the_allan_plot_is_a_png_and_the_findings_table_has_every_row(tmp_path):
+    """navkf_setup's outputs: a PNG of the Allan deviation, one table row per finding."""
+    from navkf_ros.core.calibration.gyro import allan_deviation
+    from navkf_ros.core.calibration.wiring import Finding
+    from navkf_ros.tools.setup.report import findings_table, params_of, write_allan_plot
+    import numpy as np
+    taus, adev = allan_deviation(np.random.default_rng(2).normal(0.0, 1e-3, 5000), 0.01)
+    path = tmp_path / 'allan.png'
+    write_allan_plot(str(path), taus, adev, 'test')
+    assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    findings = [Finding('gyro sign', 'fault', 'inverted', {'gyro_driver': {'invert': False}}),
+                Finding('left step', 'info', 'rise time 100 ms')]
+    table = findings_table(findings).splitlines()
+    assert len(table) == 4 and 'FAULT' in table[2] and 'INFO' in table[3]
+    assert params_of(findings) == {'gyro_driver': {'invert': False}}

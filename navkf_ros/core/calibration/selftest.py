@@ -8,7 +8,8 @@ small commands on each wheel from rest (the smallest that moves; the ladder of a
 ends at the first). Phases run by time, not by the odometry, so a miswired robot still
 ends them. Each phase records its samples until the end of its stop (a turn's
 coasting counts); the step response only the samples before the stop. A wheel faster
-than ``runaway_factor`` times its command (plus a margin) is a runaway: the wheels are stopped at once and every later phase is skipped.
+than ``runaway_factor`` times its command (plus a margin) is a runaway: the wheels are
+stopped at once and every later phase is skipped.
 :func:`analyse` turns the recording into :class:`~.wiring.Finding` rows.
 """
 

@@ -125,8 +125,9 @@ class SetupClient(Node):
 
         ``driver.step(t, left, right)`` gives the wheel commands, ``t`` the stamp of the
         joint reading on the run's clock (the same reading twice: the same ``t``); if it
-        has ``feed_gyro`` it gets every gyro sample first, by its stamp. Stale joint_states (older than ``stale_s``)
-        stop the wheels and raise :class:`SetupError`.
+        has ``feed_gyro`` it gets every gyro sample first, by its stamp. Stale
+        joint_states (older than ``stale_s``) stop the wheels and raise
+        :class:`SetupError`.
         """
         period = 1.0 / control_rate_hz
         t0 = time.monotonic()

@@ -269,7 +269,7 @@ def _drive_squares(client, robot: Robot, args, out: Out, ask: Ask):
     if not confirm([f'a {args.side:g} m square, {args.runs} times clockwise and '
                     f'{args.runs} times counter-clockwise, at {args.speed:g} m/s',
                     f'the robot stays within {args.side + 0.3:.1f} m of its start, on '
-                    'the square\'s side',
+                    "the square's side",
                     f'about {per_run:.0f} s per run, {2 * args.runs * per_run:.0f} s in all'],
                    args, out, ask):
         return None, None
@@ -286,7 +286,7 @@ def _drive_squares(client, robot: Robot, args, out: Out, ask: Ask):
             if args.oracle:
                 x, y, _ = client.oracle_measure()
             else:
-                x, y = _ask_float(ask, f'{name}: the robot\'s end position from the mark, '
+                x, y = _ask_float(ask, f"{name}: the robot's end position from the mark, "
                                   'x (forward) y (left) [m]: ', 2)
             odo = script.odometry.pose
             errors[clockwise].append((x - odo.x, y - odo.y))
