@@ -14,7 +14,8 @@ EXIT_INTERRUPTED = 130
 
 
 def run_client(ros_args: List[str], make_node: Callable[[], NodeT],
-               body: Callable[[NodeT], int], interrupted: int = EXIT_INTERRUPTED) -> int:
+               body: Callable[[NodeT], int], interrupted: int = EXIT_INTERRUPTED,
+               **init_kwargs) -> int:
     """
     Initialise rclpy, build the node, return ``body(node)``; destroy and shut down always.
 
@@ -28,9 +29,12 @@ def run_client(ros_args: List[str], make_node: Callable[[], NodeT],
         The tool's work; its return value is the exit status.
     interrupted
         Exit status when the user presses Ctrl-C.
+    init_kwargs
+        More arguments for ``rclpy.init`` (``signal_handler_options``: a tool that must
+        still publish after Ctrl-C keeps its context alive with ``SignalHandlerOptions.NO``).
 
     """
-    rclpy.init(args=ros_args)
+    rclpy.init(args=ros_args, **init_kwargs)
     try:
         node = make_node()
     except BaseException:

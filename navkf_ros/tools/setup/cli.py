@@ -23,6 +23,7 @@ from navkf_ros.core.calibration.overlay import OverlayError
 from navkf_ros.tools.ros_client import run_client
 from navkf_ros.tools.setup.client import SetupClient, SetupError
 from navkf_ros.tools.setup.commands import COMMANDS, EXIT_USAGE, live_robot, load_robot
+from rclpy.signals import SignalHandlerOptions
 
 
 def _positive(text: str) -> float:
@@ -120,6 +121,9 @@ def main(argv: Optional[List[str]] = None) -> int:
             print(f'navkf_setup {args.command}: interrupted, wheels stopped', file=sys.stderr)
             raise
 
+    # rclpy's own SIGINT handler shuts the context down, and the wheels could then not
+    # be told to stop: Ctrl-C is a plain KeyboardInterrupt here (body stops the wheels).
     return run_client(['navkf_setup'] + ros_part,
                       lambda: SetupClient(robot.left_joint, robot.right_joint,
-                                          args.oracle or 'fake_hardware'), body)
+                                          args.oracle or 'fake_hardware'), body,
+                      signal_handler_options=SignalHandlerOptions.NO)
