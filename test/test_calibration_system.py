@@ -5,23 +5,37 @@ import os
 from harness import NodeProcess, ros_args, wait_until
 from navkf_ros.core.calibration.overlay import load_params_file
 import pytest
+import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(REPO, 'params', 'fake_hardware.yaml')
 
 
+def params_file(scratch, **wiring):
+    """Write params/fake_hardware.yaml with the links in ``scratch`` and ``wiring``."""
+    with open(PARAMS) as f:
+        data = yaml.safe_load(f)
+    gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
+    data['fake_hardware']['ros__parameters'].update(gyro_port=gyro, motor_port=motor,
+                                                    **wiring)
+    data['motor_bridge']['ros__parameters']['port'] = motor
+    data['gyro_driver']['ros__parameters']['port'] = gyro
+    path = os.path.join(scratch, 'params.yaml')
+    with open(path, 'w') as f:
+        yaml.safe_dump(data, f)
+    return path, gyro, motor
+
+
 def start_robot(domain_id, scratch, **wiring):
     """Start fake_hardware (wired as given), motor_bridge and gyro_driver; return them."""
-    gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    procs = [NodeProcess('fake_hardware', ros_args(
-        dict(gyro_port=gyro, motor_port=motor, **wiring), params_file=PARAMS),
-        domain_id=domain_id)]
+    path, gyro, motor = params_file(scratch, **wiring)
+    procs = [NodeProcess('fake_hardware', ros_args(params_file=path), domain_id=domain_id)]
     try:
         assert wait_until(lambda: os.path.exists(gyro) and os.path.exists(motor), 30.0), \
             procs[0].output()
-        procs.append(NodeProcess('motor_bridge', ros_args({'port': motor}, PARAMS),
+        procs.append(NodeProcess('motor_bridge', ros_args(params_file=path),
                                  domain_id=domain_id))
-        procs.append(NodeProcess('gyro_driver', ros_args({'port': gyro}, PARAMS),
+        procs.append(NodeProcess('gyro_driver', ros_args(params_file=path),
                                  domain_id=domain_id))
     except BaseException:
         stop_all(procs)
