@@ -1,6 +1,7 @@
 """navkf_setup on fake_hardware: real processes, real ptys, real DDS (issue 14)."""
 
 import os
+import signal
 
 from harness import NodeProcess, ros_args, wait_until
 from navkf_ros.core.calibration.overlay import load_params_file
@@ -94,3 +95,51 @@ def test_a_reversed_encoder_fails_the_selftest_and_is_named(domain_id, scratch):
         stop_all(procs)
     assert code == 1, out
     assert 'left ENCODER is reversed' in out, out
+
+
+@pytest.mark.timeout(150)
+def test_ctrl_c_stops_the_wheels_and_exits_130(ros, domain_id, scratch):
+    """SIGINT in the middle of a spin test: the wheels are stopped, the exit code is 130."""
+    from nav_msgs.msg import Odometry
+    from navkf_ros.nodes.common import sensor_qos
+    truth = ros.subscribe(Odometry, 'ground_truth/odom', sensor_qos())
+    procs = start_robot(domain_id, scratch)
+    tool = None
+    try:
+        tool = NodeProcess('navkf_setup', ['spin', '--yes', '--oracle', '--still', '1',
+                                           '--no-write'], domain_id=domain_id)
+        # Turning: the truth's yaw rate is well above zero.
+        assert truth.wait_for(lambda m: abs(m.twist.twist.angular.z) > 0.3, 60.0), \
+            tool.output()
+        tool.send_signal(signal.SIGINT)
+        assert tool.wait(timeout=30.0) == 130, tool.output()
+        assert 'wheels stopped' in tool.output()
+        truth.clear()
+        assert truth.wait_for(lambda m: abs(m.twist.twist.angular.z) < 1e-3, 10.0)
+    finally:
+        if tool is not None:
+            tool.stop()
+        stop_all(procs)
+
+
+@pytest.mark.timeout(90)
+def test_umbmark_from_an_ends_file_needs_no_robot_and_writes_the_overlay(domain_id, scratch):
+    """--ends: E_d and E_b from recorded ends; a bad line is exit 2 naming the line."""
+    from navkf_ros.core.calibration.umbmark import square_end_error
+    ends = os.path.join(scratch, 'ends.txt')
+    with open(ends, 'w') as f:
+        for clockwise in (True, False):
+            x, y = square_end_error(1.003, 1.01, 4.0, 0.16, clockwise)
+            f.write(f"{'cw' if clockwise else 'ccw'} {x:.6f} {y:.6f}  # run 1\n")
+    overlay = os.path.join(scratch, 'calibration.yaml')
+    code, out = run_setup(domain_id, ['umbmark', '--ends', ends, '--overlay', overlay], 60)
+    assert code == 0, out
+    values = load_params_file(overlay)['/**']
+    assert values['wheel_separation'] == pytest.approx(0.16 * 1.01, rel=1e-4)
+    assert values['right_wheel_radius_multiplier'] / values['left_wheel_radius_multiplier'] \
+        == pytest.approx(1.003, rel=1e-4)
+    assert 'wheel_separation_multiplier 1.0100' in out, out
+    with open(ends, 'a') as f:
+        f.write('cw 0.1\n')
+    code, out = run_setup(domain_id, ['umbmark', '--ends', ends, '--overlay', overlay], 60)
+    assert code == 2 and 'ends.txt:3' in out, out

@@ -199,9 +199,18 @@ def run_spin(client, robot: Robot, args, out: Out, ask: Ask) -> int:
     client.spin_for(0.3)
     gyro_turn = None if yaw0 is None or client.gyro_yaw is None else client.gyro_yaw - yaw0
     past = _measure_turn(client, args, ask, args.turns)
-    result = spin_test(robot.wheel_separation_m, script.odometry.pose.yaw,
-                       math.radians(past), gyro_turn,
-                       still.bias_rad_s if still else 0.0, duration, robot.gyro_scale)
+    bias = still.bias_rad_s if still else 0.0
+    try:
+        result = spin_test(robot.wheel_separation_m, script.odometry.pose.yaw,
+                           math.radians(past), gyro_turn, bias, duration, robot.gyro_scale)
+    except ValueError as exc:
+        if gyro_turn is None:
+            raise
+        # The wheelbase does not need the gyro: keep it, report the gyro.
+        out(f'gyro scale not computed: {exc} (run navkf_setup selftest)')
+        gyro_turn = None
+        result = spin_test(robot.wheel_separation_m, script.odometry.pose.yaw,
+                           math.radians(past))
     out(f'odometry turn {math.degrees(result.odometry_turn_rad):.2f} deg, true '
         f'{math.degrees(result.true_turn_rad):.2f} deg, gyro '
         + ('(none)' if gyro_turn is None else f'{math.degrees(gyro_turn):.2f} deg'))
@@ -290,7 +299,9 @@ def _drive_squares(client, robot: Robot, args, out: Out, ask: Ask):
                                   'x (forward) y (left) [m]: ', 2)
             odo = script.odometry.pose
             errors[clockwise].append((x - odo.x, y - odo.y))
-            out(f'{name}: end error ({x - odo.x:+.4f}, {y - odo.y:+.4f}) m')
+            # In the --ends format, so that runs done are not lost if a later one fails.
+            out(f"{name}: end error [m]: {'cw' if clockwise else 'ccw'} {x - odo.x:+.5f} "
+                f'{y - odo.y:+.5f}')
     return errors[True], errors[False]
 
 
