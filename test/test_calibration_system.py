@@ -85,16 +85,25 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
 
 
 @pytest.mark.timeout(200)
-def test_a_reversed_encoder_fails_the_selftest_and_is_named(domain_id, scratch):
-    """fake_hardware wired with the left encoder reversed: exit 1, the finding names it."""
-    procs = start_robot(domain_id, scratch, wiring_reverse_encoder='left')
+@pytest.mark.parametrize('wiring, fragment', [
+    ({'wiring_swap_motors': True}, 'MOTORS are swapped'),
+    ({'wiring_swap_encoders': True}, 'ENCODER cables are swapped'),
+    ({'wiring_reverse_motor': 'left'}, 'left MOTOR is reversed'),
+    ({'wiring_reverse_encoder': 'right'}, 'right ENCODER is reversed'),
+    ({'wiring_invert_gyro': True}, 'gyro is inverted'),
+    ({'wiring_ticks_per_rev': 2640}, 'ticks_per_rev 2640'),
+])
+def test_each_wiring_fault_fails_the_selftest_and_is_named(domain_id, scratch, wiring,
+                                                           fragment):
+    """fake_hardware wired wrong: exit 1, and the findings name the fault."""
+    procs = start_robot(domain_id, scratch, **wiring)
     try:
-        code, out = run_setup(domain_id, ['selftest', '--yes', '--no-write',
-                                          '--params', PARAMS], 150)
+        code, out = run_setup(domain_id, ['selftest', '--yes', '--no-write', '--rest', '2',
+                                          '--ladder-max', '2'], 150)
     finally:
         stop_all(procs)
     assert code == 1, out
-    assert 'left ENCODER is reversed' in out, out
+    assert fragment in out, out
 
 
 @pytest.mark.timeout(150)
