@@ -40,7 +40,7 @@ gyro_driver:
     frame_id: imu_link
     invert: true                 # the emulator is clockwise-positive, like the device
     scale: 1.0
-    angle_wrap_deg: 180.0        # [deg] the emulator wraps over [-180, 180)
+    angle_wrap_deg: 0.0          # [deg] 0: wrap period detected from the rate (either mode)
     yaw_rate_variance: 7.615e-07 # [(rad/s)^2] (0.05 deg/s)^2, the emulator's default noise
     yaw_variance: 3.046e-04      # [rad^2] (1 deg)^2
     configure_device: true       # exercise $MIA at start (the emulator answers it)
@@ -113,6 +113,7 @@ fake_hardware:
     motor_baud: 57600            # [baud] what the emulated board answers to `b`
     motor_reply_latency: 0.002   # [s] board reply latency
     gyro_rate_hz: 100            # [Hz] gyro output rate at power-up (gyro_driver rate_hz)
+    gyro_wrap_mode: pm180        # gyro angle wrap: pm180 ([-180, 180) deg) or int16 (+/-327.68)
     loop_rate: 500.0             # [Hz] device loop; the simulation advances on each pass
     sim_step: 0.001              # [s] simulator integration step
     ground_truth_rate: 50.0      # [Hz] ground_truth/odom

@@ -41,7 +41,8 @@ gyro_driver:
     frame_id: imu_link
     invert: true                 # negate the device's clockwise-positive values (REP 103)
     scale: 1.0                   # scale-factor correction applied to rate and yaw
-    angle_wrap_deg: 180.0        # [deg] the device angle wraps over [-180, 180)
+    angle_wrap_deg: 0.0          # [deg] 0: wrap period (360 or 655.36) detected from the
+                                 # rate; > 0 only if the unit's wrap is known: [-w, w)
     yaw_rate_variance: 7.615e-07 # [(rad/s)^2] (0.05 deg/s)^2, angular_velocity_covariance[8]
     yaw_variance: 3.046e-04      # [rad^2] (1 deg)^2, orientation_covariance[8] of imu/data
     configure_device: false      # true: send $MIA,I,B,<baud>,R,<rate_hz>,D,Y,N on open

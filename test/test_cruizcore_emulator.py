@@ -203,6 +203,6 @@ def test_constructor_validation():
     with pytest.raises(ValueError):
         CruizCoreEmulator(drop_rate=-0.1)
     with pytest.raises(ValueError):
-        GyroSensorModel(angle_wrap_deg=400.0)
+        GyroSensorModel(wrap_mode='pm400')
     with pytest.raises(ValueError):
         GyroSensorModel().sample(0.0, 0.0)

@@ -173,6 +173,48 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         gyro.close()
 
 
+@pytest.mark.timeout(90)
+def test_int16_wrapping_device_gives_no_64_deg_jump(ros, gyro_link):
+    """
+    A unit whose angle wraps at the int16 limit (+/-327.68 deg), default parameters.
+
+    Turning 1000 deg clockwise crosses the int16 wrap; the published yaw must follow the
+    device's own integrated angle (no 720 - 655.36 = 64.64 deg jump) and the diagnostics
+    must name the detected period.
+    """
+    emulator = CruizCoreEmulator(GyroErrorModel.ideal(), wrap_mode='int16')
+    gyro = EmulatedGyro(gyro_link, emulator)
+    data = ros.subscribe(Imu, 'imu/data')
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    try:
+        node = gyro.start_driver(ros.domain_id)
+        assert data.wait_for_count(1, 20.0), node.output()
+        with gyro.lock:
+            start = emulator.sensor.internal_angle_rad
+            gyro.rate_rad_s = -200.0 * DEG
+        assert wait_until(lambda: emulator.sensor.internal_angle_rad < start - 1000 * DEG,
+                          30.0)
+        with gyro.lock:
+            gyro.rate_rad_s = 0.0
+            truth = emulator.sensor.internal_angle_rad
+        time.sleep(0.3)  # the last packets of the turn land
+        data.clear()
+        assert data.wait_for_count(5, 10.0)
+        error = math.remainder(_yaw(data.last()) - truth, 2.0 * math.pi)
+        assert abs(error) < 0.5 * DEG, error / DEG
+        status = diag.wait_for(
+            lambda a: any(s.name.endswith(': gyro') and
+                          _values(s).get('angle_wrap_period_deg', '').startswith('655.36')
+                          for s in a.status), 10.0)
+        assert status is not None, node.output()
+        values = _values(_gyro_status(diag))
+        assert int(values['angle_wraps']) >= 1
+        assert int(values['unexplained_angle_jumps']) == 0
+        assert 'wraps with a period of 655.36 deg' in node.output()
+    finally:
+        gyro.close()
+
+
 @pytest.mark.timeout(60)
 def test_one_percent_corrupted_bytes(ros, gyro_link):
     """

@@ -74,6 +74,8 @@ SPECS = geometry_specs() + frame_specs() + [
               min_value=0.0, max_value=1.0),
     ParamSpec('gyro_rate_hz', 100, 'Gyro output rate at power-up', 'Hz',
               choices=[25, 50, 100]),
+    ParamSpec('gyro_wrap_mode', 'pm180', 'How the gyro angle wraps: pm180 over [-180, 180) '
+              'deg, int16 at the int16 limit (+/-327.68 deg)', choices=['int16', 'pm180']),
     ParamSpec('loop_rate', 500.0, 'Device loop rate (simulation advanced each pass)', 'Hz',
               min_value=50.0, max_value=5000.0),
     ParamSpec('sim_step', 0.001, 'Simulator internal integration step', 's',
@@ -159,7 +161,7 @@ class FakeHardware(Node):
             self.sim = RobotSimulator(geometry, motor, errors, seed=p['seed'],
                                       step_s=p['sim_step'])
             self.gyro = CruizCoreEmulator(gyro_errors, rate_hz=p['gyro_rate_hz'],
-                                          seed=p['seed'])
+                                          seed=p['seed'], wrap_mode=p['gyro_wrap_mode'])
             self.board = MotorBoardEmulator(
                 self.sim, p['ticks_per_rev'], pid_rate_hz=p['pid_rate'],
                 reply_latency_s=p['motor_reply_latency'], baud=p['motor_baud'],

@@ -12,7 +12,12 @@ reopens a lost port. It publishes
 * ``imu/data``: the same plus the device's integrated yaw as orientation, unwrapped so
   that it is continuous across the device's angle wrap;
 * ``/diagnostics`` at 1 Hz: packet rate, checksum failures, bytes skipped, resyncs,
-  reconnects, age of the last packet.
+  reconnects, age of the last packet, the angle's wrap period (detected or given) and
+  the jumps of the angle that its rate did not explain (a WARN for a while after one).
+
+The device's angle wrap is undocumented (+/-180 deg or the int16 +/-327.68 deg): by
+default (``angle_wrap_deg`` 0) it is found from the rate at the first wrap
+(:mod:`navkf_ros.devices.angle_unwrap`).
 
 Service ``~/reset`` (std_srvs/Trigger) sends ``$MIB,RESET*87``. When the port cannot be
 opened, vanishes or goes silent, the node says so once, retries with a backoff capped at
@@ -53,6 +58,19 @@ RESET_GRACE_S = 1.5
 #: Retry schedule when the port is missing or silent (the cap bounds recovery time).
 BACKOFF_INITIAL_S = 0.1
 BACKOFF_MAX_S = 1.0
+#: The diagnostics WARN for this long after an angle jump the rate did not explain.
+JUMP_WARN_S = 10.0
+
+
+def _jump_text(jump: Any) -> str:
+    return (f'angle jump of {jump.step_deg:.2f} deg in {jump.interval_s:.3f} s not explained '
+            f'by the rate (which says {jump.expected_deg:.2f} deg)')
+
+
+def _check_wrap(value: Any) -> Optional[str]:
+    if 0.0 < value < 1.0:
+        return 'must be 0 (automatic) or >= 1'
+    return None
 
 
 PARAMS = [
@@ -68,10 +86,12 @@ PARAMS = [
               'counter-clockwise-positive yaw)'),
     ParamSpec('scale', 1.0, 'Scale-factor correction applied to rate and yaw',
               min_value=0.5, max_value=2.0),
-    ParamSpec('angle_wrap_deg', 180.0,
-              'The device angle wraps over [-angle_wrap_deg, angle_wrap_deg); the yaw is '
-              'unwrapped with period 2*angle_wrap_deg', 'deg', min_value=1.0,
-              max_value=327.68),
+    ParamSpec('angle_wrap_deg', 0.0,
+              '0: the wrap period of the device angle (360 or 655.36 deg) is detected from '
+              "the packets' rate at the first wrap; > 0: the angle is known to wrap over "
+              '[-angle_wrap_deg, angle_wrap_deg) and the yaw is unwrapped with period '
+              '2*angle_wrap_deg', 'deg', min_value=0.0, max_value=327.68,
+              check=_check_wrap),
     ParamSpec('yaw_rate_variance', math.radians(0.05) ** 2,
               'Variance of angular_velocity.z (angular_velocity_covariance[8])', '(rad/s)^2',
               min_value=0.0, exclusive_min=True, max_value=1.0),
@@ -132,6 +152,8 @@ class GyroDriver(Node):
         self._reset_until_s = -math.inf
         self._resets_sent = 0
         self._diag_last: Tuple[float, int] = (time.monotonic(), 0)
+        self._period_logged: Optional[float] = self._host.unwrapper.period_deg
+        self._jumps_logged = 0
 
         self._diag = DiagnosticsPublisher(self, hardware_id=f'CruizCore R1001E on {p["port"]}')
         self._diag.add('gyro', self._diagnostics)
@@ -323,6 +345,22 @@ class GyroDriver(Node):
         self._had_data = True
         for sample in samples:
             self._publish(sample)
+        unwrapper = self._host.unwrapper
+        if unwrapper.period_deg != self._period_logged or \
+                unwrapper.unexplained_jumps != self._jumps_logged:
+            self._log_unwrap()
+
+    def _log_unwrap(self) -> None:
+        unwrapper = self._host.unwrapper
+        if unwrapper.period_deg != self._period_logged:
+            self._period_logged = unwrapper.period_deg
+            self.get_logger().info(
+                f'the device angle wraps with a period of {unwrapper.period_deg:g} deg '
+                '(detected from the rate at the first wrap)')
+        if unwrapper.unexplained_jumps != self._jumps_logged:
+            self._jumps_logged = unwrapper.unexplained_jumps
+            self.get_logger().warn(f'{_jump_text(unwrapper.last_jump)}; the yaw follows the '
+                                   f'rate over it (jumps so far: {self._jumps_logged})')
 
     # -- service and diagnostics ---------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
@@ -355,6 +393,7 @@ class GyroDriver(Node):
             'reconnects': self._reconnects, 'resets_sent': self._resets_sent,
             'last_packet_age_s': math.inf if age is None else age,
         }
+        values.update(self._unwrap_values())
         resetting = now < self._reset_until_s
         if not self._port.is_open:
             level, message = ERROR, self._problem or f'{self._port_name} not open'
@@ -366,7 +405,23 @@ class GyroDriver(Node):
             level, message = WARN, f'packet rate {rate:.1f} Hz < 80 % of {expected:g} Hz'
         else:
             level, message = OK, f'{rate:.1f} packets/s'
+        jump = self._host.unwrapper.last_jump
+        if level == OK and jump is not None and \
+                self.get_clock().now().nanoseconds - jump.stamp_ns < JUMP_WARN_S * 1e9:
+            level, message = WARN, _jump_text(jump)
         return level, message, values
+
+    def _unwrap_values(self) -> Dict[str, Any]:
+        unwrapper = self._host.unwrapper
+        period = unwrapper.period_deg
+        if not unwrapper.automatic:
+            how = f'{period:g} (angle_wrap_deg)'
+        elif period is None:
+            how = 'not detected yet (no wrap seen)'
+        else:
+            how = f'{period:g} (detected)'
+        return {'angle_wrap_period_deg': how, 'angle_wraps': unwrapper.wraps,
+                'unexplained_angle_jumps': unwrapper.unexplained_jumps}
 
     def close(self) -> None:
         """Stop the wake thread and close the port (run_node calls it on every way out)."""

@@ -47,7 +47,7 @@ class CruizCoreEmulator:
 
     Parameters
     ----------
-    errors, seed, angle_wrap_deg
+    errors, seed, wrap_mode
         As for :class:`GyroSensorModel` (faults use a separate generator derived from
         ``seed``, so switching faults on does not change the sensor's noise sequence).
     rate_hz
@@ -62,8 +62,8 @@ class CruizCoreEmulator:
     def __init__(self, errors: GyroErrorModel = GyroErrorModel(), rate_hz: int = 100,
                  seed: Optional[int] = 0, corrupt_rate: float = 0.0, drop_rate: float = 0.0,
                  silent: bool = False, reset_pause_s: float = 0.5,
-                 angle_wrap_deg: float = 180.0) -> None:
-        self.sensor = GyroSensorModel(errors, seed, angle_wrap_deg)
+                 wrap_mode: str = 'pm180') -> None:
+        self.sensor = GyroSensorModel(errors, seed, wrap_mode)
         self._check_rate(rate_hz)
         if not (math.isfinite(reset_pause_s) and reset_pause_s >= 0.0):
             raise ValueError(f'reset_pause_s must be >= 0, got {reset_pause_s!r}')

@@ -23,7 +23,10 @@ from typing import Any, Mapping, Optional
 from navkf_ros.devices.cruizcore import (
     ANGLE_LSB_DEG, decode_reading, GyroReading, quantise_rate)
 
-__all__ = ['GyroErrorModel', 'GyroReading', 'GyroSensorModel']
+__all__ = ['GyroErrorModel', 'GyroReading', 'GyroSensorModel', 'WRAP_MODES']
+
+#: The device's angle wrap modes and their periods in angle LSB (0.01 deg).
+WRAP_MODES = {'pm180': 36000, 'int16': 65536}
 
 _DEG_PER_H = math.radians(1.0) / 3600.0  # 1 deg/h in rad/s
 
@@ -118,8 +121,8 @@ class GyroSensorModel:
     Each :meth:`sample` advances the device by ``dt_s``: the bias random walk takes a step,
     the measured rate (scale factor, bias, white noise) is integrated into the device's
     internal angle (kept at full resolution, as the unit does internally), and the
-    outputs are quantised to 0.01 deg/s and 0.01 deg with the angle wrapped to
-    ``[-angle_wrap_deg, angle_wrap_deg)``.
+    outputs are quantised to 0.01 deg/s and 0.01 deg with the angle wrapped as
+    ``wrap_mode`` says.
 
     Parameters
     ----------
@@ -127,24 +130,25 @@ class GyroSensorModel:
         The error model.
     seed
         Seed of the private random generator (``None``: nondeterministic).
-    angle_wrap_deg
-        Half-span at which the device's angle output wraps. The wrap of the R1001E is not
-        documented; +/-180 deg is the natural choice and fits in int16.
+    wrap_mode
+        How the device's angle output wraps; the R1001E's wrap is undocumented, so both
+        plausible behaviours are offered (:data:`WRAP_MODES`): ``'pm180'`` wraps over
+        ``[-180, 180)`` deg (period 360 deg); ``'int16'`` lets the int16 angle word
+        overflow, i.e. wraps over ``[-327.68, 327.67]`` deg (period 655.36 deg).
 
     """
 
     def __init__(self, errors: GyroErrorModel = GyroErrorModel(), seed: Optional[int] = 0,
-                 angle_wrap_deg: float = 180.0) -> None:
+                 wrap_mode: str = 'pm180') -> None:
         if not isinstance(errors, GyroErrorModel):
             raise TypeError(f'errors must be a GyroErrorModel, got {type(errors).__name__}')
         _check_seed(seed)
-        if not (math.isfinite(angle_wrap_deg)
-                and 0.0 < angle_wrap_deg <= 32767 * ANGLE_LSB_DEG):
-            raise ValueError(
-                f'angle_wrap_deg must be in (0, 327.67] to fit int16, got {angle_wrap_deg!r}')
+        if wrap_mode not in WRAP_MODES:
+            raise ValueError(f'wrap_mode must be one of {sorted(WRAP_MODES)}, got {wrap_mode!r}')
         self._errors = errors
         self._rng = random.Random(seed)
-        self._wrap_deg = float(angle_wrap_deg)
+        self.wrap_mode = wrap_mode
+        self._span_lsb = WRAP_MODES[wrap_mode]
         self._bias_rad_s = errors.bias_rad_s
         self._angle_rad = 0.0  # internal angle, REP 103 sense, unwrapped, full resolution
 
@@ -195,7 +199,7 @@ class GyroSensorModel:
         return decode_reading(rate_raw, angle_raw)
 
     def _wrapped_angle_raw(self, angle_deg: float) -> int:
-        span_lsb = int(round(2.0 * self._wrap_deg / ANGLE_LSB_DEG))
+        span_lsb = self._span_lsb
         half_lsb = span_lsb // 2
         raw = int(round(angle_deg / ANGLE_LSB_DEG))
         return (raw + half_lsb) % span_lsb - half_lsb
