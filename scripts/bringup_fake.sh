@@ -36,6 +36,8 @@ params="$(cd "$(dirname "$params")" && pwd)/$(basename "$params")"
 
 navkf_setup
 navkf_log "params: $params"
+navkf_check_ports "$params" fake_hardware.gyro_port fake_hardware.motor_port \
+    gyro_driver.port motor_bridge.port
 navkf_start fake_hardware fake_hardware "$params"
 navkf_wait_up fake_hardware "$timeout" ground_truth/odom
 navkf_start_robot_nodes "$params" "$timeout" "$controller"

@@ -5,9 +5,14 @@
 # topics have a publisher, writes each node's output to <log dir>/<node>.log, and then
 # watches them: Ctrl-C / SIGTERM stops everything (exit 0); a node that dies stops the
 # rest and the script exits 1 naming it. A second copy on the same ROS_DOMAIN_ID is
-# refused (lock file in ${TMPDIR:-/tmp}).
+# refused (a lock file in ${TMPDIR:-/tmp} held with flock, so the kernel drops it when
+# the holder dies). Every node runs in a process group of its own (its PID is the group
+# id) and is stopped by group; each also gets SIGTERM from the kernel when this script
+# dies, even by SIGKILL (navkf_ros.tools.bringup_helper spawn). Before the nodes start,
+# a serial port that another process holds is named with that process's PID and
+# command line, and the script exits 1.
 
-navkf_pids=()
+navkf_pids=()   # each node's PID, which is also its process group id
 navkf_names=()
 navkf_stopping=0
 navkf_waiter=''   # the wait_topics of the node starting now (stopped with the nodes)
@@ -15,14 +20,11 @@ navkf_waiter=''   # the wait_topics of the node starting now (stopped with the n
 navkf_log() { printf 'navkf bring-up: %s\n' "$*"; }
 navkf_die() { printf 'navkf bring-up: ERROR: %s\n' "$*" >&2; navkf_stop_all; exit 1; }
 
-# Set NAVKF_CMD to the command of a node: `ros2 run` where the CLI exists, else the
-# installed executable found through AMENT_PREFIX_PATH.
+# Set NAVKF_CMD to the command of a node: the installed executable found through
+# AMENT_PREFIX_PATH (so the node itself is our child), else `ros2 run` where the CLI
+# exists (its group is stopped as a whole).
 navkf_command() {
     local exe="$1" prefix
-    if command -v ros2 >/dev/null 2>&1; then
-        NAVKF_CMD=(ros2 run navkf_ros "$exe")
-        return 0
-    fi
     local -a prefixes
     IFS=':' read -r -a prefixes <<<"${AMENT_PREFIX_PATH:-}"
     for prefix in "${prefixes[@]}"; do
@@ -31,33 +33,76 @@ navkf_command() {
             return 0
         fi
     done
+    if command -v ros2 >/dev/null 2>&1; then
+        NAVKF_CMD=(ros2 run navkf_ros "$exe")
+        return 0
+    fi
     return 1
 }
+
+# navkf_spawn CMD...: run CMD in the background in a process group of its own, tied to
+# this script's life; its PID (= its group id) is in $!.
+navkf_spawn() {
+    python3 -m navkf_ros.tools.bringup_helper spawn "$$" -- "$@" 9>&- </dev/null &
+}
+
+# Tell whether any process of the group PGID is left.
+navkf_group_alive() { kill -0 -- "-$1" 2>/dev/null; }
+
+# navkf_signal_group SIGNAL PGID
+navkf_signal_group() { kill "-$1" -- "-$2" 2>/dev/null || true; }
 
 # Print a script's leading comment block (its --help).
 navkf_usage() {
     awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$1"
 }
 
+# Take the lock of this ROS_DOMAIN_ID or exit 1 naming its holder. Atomic: flock on a
+# file that stays open (fd 9) for the life of the script; the kernel releases it when
+# the script dies however it dies. The file holds the holder's PID; a file whose PID is
+# not running is the lock of a bring-up that was killed: it is taken over, with a
+# message. After flock succeeds, the path must still be the file locked (a holder that
+# exits removes it; a lock on the removed file would not count).
 navkf_lock() {
     local lock="${TMPDIR:-/tmp}/navkf_bringup_domain${ROS_DOMAIN_ID:-0}.lock"
-    if [ -f "$lock" ]; then
-        local other
-        other="$(cat "$lock" 2>/dev/null || true)"
-        if [ -n "$other" ] && kill -0 "$other" 2>/dev/null; then
-            printf 'navkf bring-up: ERROR: another bring-up (pid %s) runs on ROS_DOMAIN_ID=%s; stop it first (lock %s)\n' \
-                "$other" "${ROS_DOMAIN_ID:-0}" "$lock" >&2
+    local attempt other
+    for attempt in 1 2 3 4 5; do
+        exec 9<>"$lock" || { printf 'navkf bring-up: ERROR: cannot open the lock file %s\n' "$lock" >&2; exit 1; }
+        if ! flock -n 9; then
+            other="$(head -n 1 "$lock" 2>/dev/null || true)"
+            exec 9>&-
+            printf 'navkf bring-up: ERROR: another bring-up (pid %s: %s) runs on ROS_DOMAIN_ID=%s; stop it first (lock %s)\n' \
+                "${other:-?}" "$(tr '\0' ' ' <"/proc/${other:-0}/cmdline" 2>/dev/null || echo 'starting')" \
+                "${ROS_DOMAIN_ID:-0}" "$lock" >&2
             exit 1
         fi
-    fi
-    printf '%s\n' "$$" > "$lock"
-    NAVKF_LOCK="$lock"
+        if [ "$lock" -ef "/proc/$$/fd/9" ]; then
+            other="$(head -n 1 "$lock" 2>/dev/null || true)"
+            if [ -n "$other" ] && [ "$other" != "$$" ]; then
+                navkf_log "taking over the stale lock $lock of bring-up pid $other (not running; it was killed)"
+            fi
+            printf '%s\n' "$$" >"$lock"
+            NAVKF_LOCK="$lock"
+            return 0
+        fi
+        exec 9>&-   # locked a file that was removed meanwhile: try again
+    done
+    printf 'navkf bring-up: ERROR: could not take the lock %s\n' "$lock" >&2
+    exit 1
 }
 
 navkf_unlock() {
-    if [ -n "${NAVKF_LOCK:-}" ] && [ "$(cat "$NAVKF_LOCK" 2>/dev/null)" = "$$" ]; then
+    if [ -n "${NAVKF_LOCK:-}" ] && [ "$NAVKF_LOCK" -ef "/proc/$$/fd/9" ]; then
         rm -f "$NAVKF_LOCK"
+        exec 9>&-
     fi
+    NAVKF_LOCK=''
+}
+
+# navkf_check_ports PARAMS_FILE NODE.PARAM...: exit 1 naming every process that holds one
+# of these ports open (a node left behind would make the new one fail to open it).
+navkf_check_ports() {
+    python3 -m navkf_ros.tools.bringup_helper ports "$@" || navkf_die "a port is in use (see above)"
 }
 
 # navkf_start NAME EXECUTABLE PARAMS_FILE [extra ros args...]
@@ -66,10 +111,10 @@ navkf_start() {
     shift 3
     navkf_command "$exe" || navkf_die "executable '$exe' not found (source the workspace's install/setup.bash)"
     local log="$NAVKF_LOG_DIR/$name.log"
-    "${NAVKF_CMD[@]}" --ros-args --params-file "$params" "$@" >"$log" 2>&1 </dev/null &
+    navkf_spawn "${NAVKF_CMD[@]}" --ros-args --params-file "$params" "$@" >"$log" 2>&1
     navkf_pids+=("$!")
     navkf_names+=("$name")
-    navkf_log "started $name (pid $!), log: $log"
+    navkf_log "started $name (pid $!, process group $!), log: $log"
 }
 
 # navkf_wait_up NAME TIMEOUT TOPIC...: wait for the node's topics, fail if it died.
@@ -78,13 +123,13 @@ navkf_wait_up() {
     shift 2
     local idx=$((${#navkf_pids[@]} - 1))
     local pid="${navkf_pids[$idx]}"
-    python3 -m navkf_ros.tools.wait_topics --timeout "$timeout" "$@" \
-        >>"$NAVKF_LOG_DIR/bringup_wait.log" 2>&1 &
+    navkf_spawn python3 -m navkf_ros.tools.wait_topics --timeout "$timeout" "$@" \
+        >>"$NAVKF_LOG_DIR/bringup_wait.log" 2>&1
     local waiter=$!
     navkf_waiter=$waiter
     while kill -0 "$waiter" 2>/dev/null; do
         if ! kill -0 "$pid" 2>/dev/null; then
-            kill "$waiter" 2>/dev/null || true
+            navkf_signal_group TERM "$waiter"
             wait "$pid" 2>/dev/null
             local code=$?
             navkf_tail "$name"
@@ -122,36 +167,40 @@ navkf_tail() {
     return 0
 }
 
+# Stop every node by process group, in reverse order (the controller first, the hardware
+# last): SIGINT (what Ctrl-C sends), after 2 s SIGTERM, after 6 s SIGKILL.
 navkf_stop_all() {
     [ "$navkf_stopping" -eq 1 ] && return 0
     navkf_stopping=1
     local i
     # A stop during the start: the waiter would otherwise run to its timeout below.
-    [ -n "$navkf_waiter" ] && { kill -TERM "$navkf_waiter" 2>/dev/null || true; }
-    # Reverse order: the controller first, the hardware last. SIGINT first (what Ctrl-C
-    # sends), then SIGTERM (background jobs of a script may ignore SIGINT), then SIGKILL.
+    [ -n "$navkf_waiter" ] && navkf_signal_group TERM "$navkf_waiter"
     for ((i = ${#navkf_pids[@]} - 1; i >= 0; i--)); do
-        kill -INT "${navkf_pids[$i]}" 2>/dev/null || true
+        navkf_signal_group INT "${navkf_pids[$i]}"
     done
     local waited=0
     while [ "$waited" -lt 60 ]; do
         local alive=0
         for i in "${!navkf_pids[@]}"; do
-            kill -0 "${navkf_pids[$i]}" 2>/dev/null && alive=1
+            navkf_group_alive "${navkf_pids[$i]}" && alive=1
         done
         [ "$alive" -eq 0 ] && break
         if [ "$waited" -eq 20 ]; then
             for i in "${!navkf_pids[@]}"; do
-                kill -TERM "${navkf_pids[$i]}" 2>/dev/null || true
+                navkf_signal_group TERM "${navkf_pids[$i]}"
             done
         fi
         sleep 0.1
         waited=$((waited + 1))
+        # reap the nodes that ended, so that they do not count as alive (zombies)
+        for i in "${!navkf_pids[@]}"; do
+            kill -0 "${navkf_pids[$i]}" 2>/dev/null || wait "${navkf_pids[$i]}" 2>/dev/null
+        done
     done
     for i in "${!navkf_pids[@]}"; do
-        if kill -0 "${navkf_pids[$i]}" 2>/dev/null; then
-            navkf_log "${navkf_names[$i]} did not stop in 6 s: killing it"
-            kill -KILL "${navkf_pids[$i]}" 2>/dev/null || true
+        if navkf_group_alive "${navkf_pids[$i]}"; then
+            navkf_log "${navkf_names[$i]} did not stop in 6 s: killing its process group ${navkf_pids[$i]}"
+            navkf_signal_group KILL "${navkf_pids[$i]}"
         fi
     done
     wait 2>/dev/null || true

@@ -62,5 +62,6 @@ PY
     params="$merged"
 fi
 navkf_log "params: $params"
+navkf_check_ports "$params" gyro_driver.port motor_bridge.port
 navkf_start_robot_nodes "$params" "$timeout" "$controller"
 navkf_watch

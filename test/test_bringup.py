@@ -1,0 +1,202 @@
+"""
+The bring-up scripts as real processes: nothing is left behind, one copy at a time.
+
+Each test runs ``scripts/bringup_fake.sh`` or ``scripts/bringup_robot.sh`` with its own
+ROS_DOMAIN_ID, TMPDIR (where the lock lives) and device links in a scratch folder, and
+in ``finally`` kills by process group whatever it started: the scripts (started in a
+session of their own) and every node they reported (each node leads its own group).
+"""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+
+from harness import ros_env, wait_until
+from navkf_ros.tools.launcher import default_params_file, write_params
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FAKE = os.path.join(REPO, 'scripts', 'bringup_fake.sh')
+ROBOT = os.path.join(REPO, 'scripts', 'bringup_robot.sh')
+STARTED = re.compile(r'started (\w+) \(pid (\d+)')
+
+
+class BringUp:
+    """A bring-up script run in a session of its own, its output collected by a thread."""
+
+    def __init__(self, script, args, env):
+        self.proc = subprocess.Popen(['bash', script] + list(args), stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, env=env,
+                                     start_new_session=True)
+        self._lines = []
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            with self._lock:
+                self._lines.append(line)
+
+    def text(self):
+        """Return everything the script printed so far."""
+        with self._lock:
+            return ''.join(self._lines)
+
+    def node_pids(self):
+        """Return ``{node: pid}`` of the nodes the script reported starting."""
+        return {m.group(1): int(m.group(2)) for m in STARTED.finditer(self.text())}
+
+    def wait_for_text(self, fragment, timeout):
+        """Wait until the output contains ``fragment`` (False on timeout or exit)."""
+        wait_until(lambda: fragment in self.text() or not self._reader.is_alive(), timeout,
+                   0.05)
+        return fragment in self.text()
+
+    def wait_exit(self, timeout):
+        """Wait for the script to end; return its exit code."""
+        code = self.proc.wait(timeout=timeout)
+        self._reader.join(timeout=5.0)
+        return code
+
+    def kill_everything(self):
+        """SIGKILL the script's group and every reported node's group (cleanup)."""
+        for pgid in [self.proc.pid] + list(self.node_pids().values()):
+            _killpg(pgid)
+        if self.proc.poll() is None:
+            self.proc.wait(timeout=10)
+
+
+def _killpg(pgid):
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _alive(pid):
+    """Tell whether ``pid`` runs (a zombie, dead but not reaped, does not count)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+@pytest.fixture
+def env(domain_id, scratch):
+    """Return the environment of the scripts: own domain, own TMPDIR (the lock's folder)."""
+    return ros_env(domain_id, {'TMPDIR': scratch})
+
+
+def _fake_params(scratch):
+    gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
+    return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+        'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
+        'gyro_driver': {'port': gyro},
+        'motor_bridge': {'port': motor},
+    })
+
+
+def _fake_args(scratch, name):
+    return ['--params', _fake_params(scratch), '--no-controller',
+            '--log-dir', os.path.join(scratch, name)]
+
+
+@pytest.mark.timeout(240)
+def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, scratch):
+    """
+    SIGKILL the bring-up script mid-run: its nodes stop by themselves; a second starts.
+
+    The nodes get SIGTERM from the kernel when their parent dies (they stop the motors
+    and close the ports as on Ctrl-C), so the second bring-up finds the ports free; it
+    takes over the dead one's lock with a message, comes up, and stops cleanly.
+    """
+    first = BringUp(FAKE, _fake_args(scratch, 'logs1'), env)
+    second = None
+    try:
+        assert first.wait_for_text('all nodes up', 120), first.text()
+        pids = first.node_pids()
+        assert set(pids) == {'fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node'}
+        assert all(os.getpgid(pid) == pid for pid in pids.values())  # own groups
+        os.kill(first.proc.pid, signal.SIGKILL)
+        first.wait_exit(10)
+        assert wait_until(lambda: not any(_alive(p) for p in pids.values()), 30.0), \
+            {name: _alive(pid) for name, pid in pids.items()}
+        assert 'stopping the motors' in open(os.path.join(scratch, 'logs1', 'motor_bridge.log'),
+                                             encoding='utf-8').read()
+
+        second = BringUp(FAKE, _fake_args(scratch, 'logs2'), env)
+        assert second.wait_for_text('all nodes up', 120), second.text()
+        assert 'taking over the stale lock' in second.text()
+        assert f'bring-up pid {first.proc.pid} (not running' in second.text()
+        pids2 = second.node_pids()
+        second.proc.send_signal(signal.SIGINT)
+        assert second.wait_exit(60) == 0, second.text()
+        assert not any(_alive(p) for p in pids2.values())
+        assert not os.path.exists(os.path.join(scratch, f'navkf_bringup_domain'
+                                               f'{env["ROS_DOMAIN_ID"]}.lock'))
+    finally:
+        first.kill_everything()
+        if second is not None:
+            second.kill_everything()
+
+
+@pytest.mark.timeout(240)
+def test_two_simultaneous_starts_exactly_one_wins(env, scratch):
+    """Two bring-ups started together, three times: one runs, the other exits 1 naming it."""
+    for round_ in range(3):
+        pair = [BringUp(FAKE, _fake_args(scratch, f'logs{round_}{i}'), env) for i in (0, 1)]
+        try:
+            assert wait_until(lambda: any(b.proc.poll() is not None for b in pair), 60.0), \
+                [b.text() for b in pair]
+            losers = [b for b in pair if b.proc.poll() is not None]
+            assert len(losers) == 1, [b.text() for b in pair]
+            loser = losers[0]
+            winner = pair[1 - pair.index(loser)]
+            assert loser.wait_exit(10) == 1
+            assert f'another bring-up (pid {winner.proc.pid}' in loser.text(), loser.text()
+            assert 'started' not in loser.text()
+            assert winner.wait_for_text('started fake_hardware', 60), winner.text()
+            assert winner.proc.poll() is None
+            pids = winner.node_pids()
+            winner.proc.send_signal(signal.SIGINT)  # a stop during the start
+            assert winner.wait_exit(60) == 0, winner.text()
+            assert not any(_alive(p) for p in pids.values())
+        finally:
+            for b in pair:
+                b.kill_everything()
+
+
+@pytest.mark.timeout(120)
+def test_a_port_held_by_another_process_is_named_and_nothing_starts(env, scratch):
+    """A process holding the gyro's port: the robot bring-up names it and exits 1."""
+    master, slave = os.openpty()
+    link = os.path.join(scratch, 'gyro')
+    os.symlink(os.ttyname(slave), link)
+    holder = subprocess.Popen(
+        [sys.executable, '-c', 'import sys, time; f = open(sys.argv[1], "rb"); '
+         'print("holding", flush=True); time.sleep(120)', link],
+        stdout=subprocess.PIPE, text=True, start_new_session=True)
+    os.close(slave)  # only the holder has the port open now
+    bringup = None
+    try:
+        assert holder.stdout.readline().strip() == 'holding'
+        bringup = BringUp(ROBOT, ['--gyro-port', link, '--motor-port',
+                                  os.path.join(scratch, 'motor'),
+                                  '--log-dir', os.path.join(scratch, 'logs')], env)
+        assert bringup.wait_exit(60) == 1, bringup.text()
+        text = bringup.text()
+        assert f'port {link} (-> {os.path.realpath(link)}) (gyro_driver.port) is held by ' \
+               f'pid {holder.pid}: {sys.executable} -c import sys' in text, text
+        assert 'started' not in text
+        assert holder.poll() is None  # named, not touched
+    finally:
+        if bringup is not None:
+            bringup.kill_everything()
+        _killpg(holder.pid)
+        holder.wait(timeout=10)
+        os.close(master)
