@@ -69,8 +69,15 @@ navkf_lock() {
     for attempt in 1 2 3 4 5; do
         exec 9<>"$lock" || { printf 'navkf bring-up: ERROR: cannot open the lock file %s\n' "$lock" >&2; exit 1; }
         if ! flock -n 9; then
-            other="$(head -n 1 "$lock" 2>/dev/null || true)"
             exec 9>&-
+            # The holder writes its PID right after taking the lock: give it a moment.
+            local tries=0
+            other="$(head -n 1 "$lock" 2>/dev/null || true)"
+            while { [ -z "$other" ] || ! kill -0 "$other" 2>/dev/null; } && [ "$tries" -lt 20 ]; do
+                sleep 0.05
+                tries=$((tries + 1))
+                other="$(head -n 1 "$lock" 2>/dev/null || true)"
+            done
             printf 'navkf bring-up: ERROR: another bring-up (pid %s: %s) runs on ROS_DOMAIN_ID=%s; stop it first (lock %s)\n' \
                 "${other:-?}" "$(tr '\0' ' ' <"/proc/${other:-0}/cmdline" 2>/dev/null || echo 'starting')" \
                 "${ROS_DOMAIN_ID:-0}" "$lock" >&2

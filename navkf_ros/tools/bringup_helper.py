@@ -28,8 +28,6 @@ import signal
 import sys
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 
-import yaml
-
 PR_SET_PDEATHSIG = 1
 PREFIX = 'navkf bring-up'
 
@@ -68,6 +66,8 @@ def spawn(parent_pid: int, command: Sequence[str]) -> int:
 
 def port_values(params_file: str, keys: Iterable[str]) -> List[Tuple[str, str]]:
     """Return ``(NODE.PARAM, value)`` for each key set in the params file (node, then /**)."""
+    import yaml  # here, not at the top: ``spawn`` starts every node and must be quick
+
     with open(params_file, encoding='utf-8') as f:
         data = yaml.safe_load(f) or {}
     out = []
