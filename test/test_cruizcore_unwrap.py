@@ -73,19 +73,42 @@ def test_both_wrap_modes_several_wraps_both_directions_every_rate(wrap_mode, rat
 
 @pytest.mark.parametrize('wrap_mode', sorted(PERIODS))
 @pytest.mark.parametrize('direction', [1, -1])
+@pytest.mark.parametrize('rate_hz', [25, 50, 100])
 @pytest.mark.parametrize('dropped', [(0,), (-1,), (-1, 0), (0, 1), (-2, -1, 0)])
-def test_packets_lost_around_a_wrap_are_resolved_by_the_rate(wrap_mode, direction, dropped):
-    packets = _packets(wrap_mode, 50, direction, seconds=14.0, noise_deg_s=1.0, seed=7)
+def test_packets_lost_around_a_wrap_are_resolved_by_the_rate(wrap_mode, direction, rate_hz,
+                                                            dropped):
+    packets = _packets(wrap_mode, rate_hz, direction, seconds=14.0, noise_deg_s=1.0, seed=7)
     raws = [int.from_bytes(data[4:6], 'little', signed=True) for _, data, _ in packets]
     wraps = [i for i in range(1, len(raws)) if abs(raws[i] - raws[i - 1]) > 9000]
     assert len(wraps) >= 3
     lost = {w + d for w in wraps for d in dropped}
     kept = [p for i, p in enumerate(packets) if i not in lost]
-    host = CruizCoreHost(rate_hz=50)
+    host = CruizCoreHost(rate_hz=rate_hz)
     samples, truths = _run(host, kept, jitter_ms=5.0)
     errors = [abs(s.yaw_rad - truth) for s, truth in zip(samples, truths)]
     assert max(errors) < 0.02 * DEG
     assert host.unwrapper.period_deg == pytest.approx(PERIODS[wrap_mode])
+    assert host.unwrapper.unexplained_jumps == 0
+
+
+@pytest.mark.parametrize('wrap_mode', sorted(PERIODS))
+def test_late_batched_reads_of_a_busy_host_do_not_confuse_it(wrap_mode):
+    """Reads up to 150 ms late, several packets each (stamps spread back from the read)."""
+    packets = _packets(wrap_mode, 100, -1, seconds=16.0, seed=11)
+    rnd = random.Random(3)
+    host = CruizCoreHost(rate_hz=100)
+    samples, truths, pending = [], [], []
+    next_read = 0.0
+    for t, data, truth in packets:
+        pending.append((data, truth))
+        if t >= next_read:
+            got = host.process(b''.join(d for d, _ in pending), int((t + 0.002) * NS))
+            samples += got
+            truths += [tr for _, tr in pending]
+            pending = []
+            next_read = t + rnd.uniform(0.0, 0.15)
+    assert _wraps_in(samples) >= 3
+    assert max(abs(s.yaw_rad - tr) for s, tr in zip(samples, truths)) < 0.02 * DEG
     assert host.unwrapper.unexplained_jumps == 0
 
 
