@@ -75,8 +75,8 @@ def test_both_wrap_modes_several_wraps_both_directions_every_rate(wrap_mode, rat
 @pytest.mark.parametrize('direction', [1, -1])
 @pytest.mark.parametrize('rate_hz', [25, 50, 100])
 @pytest.mark.parametrize('dropped', [(0,), (-1,), (-1, 0), (0, 1), (-2, -1, 0)])
-def test_packets_lost_around_a_wrap_are_resolved_by_the_rate(wrap_mode, direction, rate_hz,
-                                                            dropped):
+def test_packets_lost_around_a_wrap_are_resolved_by_the_rate(
+        wrap_mode, direction, rate_hz, dropped):
     packets = _packets(wrap_mode, rate_hz, direction, seconds=14.0, noise_deg_s=1.0, seed=7)
     raws = [int.from_bytes(data[4:6], 'little', signed=True) for _, data, _ in packets]
     wraps = [i for i in range(1, len(raws)) if abs(raws[i] - raws[i - 1]) > 9000]
