@@ -199,10 +199,6 @@ navkf_stop_all() {
         fi
         sleep 0.1
         waited=$((waited + 1))
-        # reap the nodes that ended, so that they do not count as alive (zombies)
-        for i in "${!navkf_pids[@]}"; do
-            kill -0 "${navkf_pids[$i]}" 2>/dev/null || wait "${navkf_pids[$i]}" 2>/dev/null
-        done
     done
     for i in "${!navkf_pids[@]}"; do
         if navkf_group_alive "${navkf_pids[$i]}"; then

@@ -200,3 +200,49 @@ def test_a_port_held_by_another_process_is_named_and_nothing_starts(env, scratch
         _killpg(holder.pid)
         holder.wait(timeout=10)
         os.close(master)
+
+
+STUBBORN_NODE = """#!/bin/bash
+# Stands in for fake_hardware: ignores SIGINT and SIGTERM, and so does its child.
+trap '' INT TERM
+sleep 300 &
+echo "$$ $!" > "$(dirname "$0")/pids"
+wait
+"""
+
+
+@pytest.mark.timeout(120)
+def test_a_node_that_ignores_int_and_term_is_killed_with_its_whole_group(env, scratch):
+    """
+    Ctrl-C while a node that ignores INT and TERM starts: its group gets SIGKILL.
+
+    The node is an executable found first on AMENT_PREFIX_PATH; it never publishes, so the
+    stop comes during the start. Its child (same group, signals ignored too) must die
+    with it: the stop is by process group, not by PID.
+    """
+    prefix = os.path.join(scratch, 'prefix')
+    lib = os.path.join(prefix, 'lib', 'navkf_ros')
+    os.makedirs(lib)
+    exe = os.path.join(lib, 'fake_hardware')
+    with open(exe, 'w', encoding='utf-8') as f:
+        f.write(STUBBORN_NODE)
+    os.chmod(exe, 0o755)
+    env = dict(env, AMENT_PREFIX_PATH=prefix + os.pathsep + env.get('AMENT_PREFIX_PATH', ''))
+    bringup = BringUp(FAKE, _fake_args(scratch, 'logs'), env)
+    pids = []
+    try:
+        pid_file = os.path.join(lib, 'pids')
+        assert wait_until(lambda: os.path.exists(pid_file) and
+                          len(open(pid_file, encoding='ascii').read().split()) == 2, 60.0), \
+            bringup.text()
+        pids = [int(p) for p in open(pid_file, encoding='ascii').read().split()]
+        assert os.getpgid(pids[1]) == pids[0]  # the child is in the node's group
+        bringup.proc.send_signal(signal.SIGINT)
+        assert bringup.wait_exit(60) == 0, bringup.text()
+        assert f'fake_hardware did not stop in 6 s: killing its process group {pids[0]}' \
+            in bringup.text()
+        assert wait_until(lambda: not any(_alive(p) for p in pids), 10.0)
+    finally:
+        bringup.kill_everything()
+        for pid in pids:
+            _killpg(pid)
