@@ -340,6 +340,7 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
     ({'port': ''}, "'port'"),
     ({'baud': 12345}, "'baud' must be one of"),
     ({'rate_hz': 30}, "'rate_hz' must be one of 25, 50, 100"),
+    ({'angle_wrap_deg': 0.5}, "'angle_wrap_deg': must be 0 (automatic) or >= 1"),
 ])
 def test_bad_parameter_exits_non_zero_with_the_message(domain_id, params, fragment):
     """A bad parameter ends the driver at start with exit code 2 and a clear message."""
