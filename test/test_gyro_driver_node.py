@@ -173,6 +173,20 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         gyro.close()
 
 
+def _driver_publishing(ros, gyro_link, emulator):
+    """Serve ``emulator``, start the driver with its defaults, wait for its first imu/data."""
+    gyro = EmulatedGyro(gyro_link, emulator)
+    try:
+        data = ros.subscribe(Imu, 'imu/data')
+        diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+        node = gyro.start_driver(ros.domain_id)
+        assert data.wait_for_count(1, 20.0), node.output()
+    except BaseException:
+        gyro.close()
+        raise
+    return gyro, data, diag, node
+
+
 @pytest.mark.timeout(90)
 def test_int16_wrapping_device_gives_no_64_deg_jump(ros, gyro_link):
     """
@@ -183,12 +197,8 @@ def test_int16_wrapping_device_gives_no_64_deg_jump(ros, gyro_link):
     must name the detected period.
     """
     emulator = CruizCoreEmulator(GyroErrorModel.ideal(), wrap_mode='int16')
-    gyro = EmulatedGyro(gyro_link, emulator)
-    data = ros.subscribe(Imu, 'imu/data')
-    diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+    gyro, data, diag, node = _driver_publishing(ros, gyro_link, emulator)
     try:
-        node = gyro.start_driver(ros.domain_id)
-        assert data.wait_for_count(1, 20.0), node.output()
         with gyro.lock:
             start = emulator.sensor.internal_angle_rad
             gyro.rate_rad_s = -200.0 * DEG
@@ -211,6 +221,37 @@ def test_int16_wrapping_device_gives_no_64_deg_jump(ros, gyro_link):
         assert int(values['angle_wraps']) >= 1
         assert int(values['unexplained_angle_jumps']) == 0
         assert 'wraps with a period of 655.36 deg' in node.output()
+    finally:
+        gyro.close()
+
+
+@pytest.mark.timeout(90)
+def test_an_angle_jump_the_rate_does_not_explain_is_a_warn_and_the_yaw_goes_on(
+        ros, gyro_link):
+    """
+    The unit restarts its angle at zero by itself at about 150 deg (a brown-out, say).
+
+    The -150 deg step agrees with no wrap and not with the rate: the yaw must not jump
+    (it follows the rate over the step), and the diagnostics must WARN naming the jump.
+    """
+    emulator = CruizCoreEmulator(GyroErrorModel.ideal())
+    gyro, data, diag, node = _driver_publishing(ros, gyro_link, emulator)
+    try:
+        gyro.rate_rad_s = 60.0 * DEG
+        assert wait_until(lambda: emulator.sensor.internal_angle_rad > 150 * DEG, 20.0)
+        data.clear()
+        with gyro.lock:
+            emulator.sensor.reset_angle()
+        assert data.wait_for_count(100, 10.0)
+        yaws = [_yaw(m) for m in data.messages]
+        steps = [math.remainder(b - a, 2.0 * math.pi) for a, b in zip(yaws, yaws[1:])]
+        assert max(abs(s) for s in steps) < 5 * DEG, max(steps, key=abs) / DEG
+        status = diag.wait_for(
+            lambda a: any(s.name.endswith(': gyro') and s.level == DiagnosticStatus.WARN and
+                          'not explained by the rate' in s.message for s in a.status), 10.0)
+        assert status is not None, node.output()
+        assert int(_values(_gyro_status(diag))['unexplained_angle_jumps']) == 1
+        assert 'not explained by the rate' in node.output()
     finally:
         gyro.close()
 

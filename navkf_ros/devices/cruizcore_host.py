@@ -5,9 +5,8 @@ Host side of the CruizCore link, without I/O: bytes in, published-convention sam
 building messages: parse, apply the sign convention and scale, unwrap the device's
 angle into a continuous yaw (:mod:`navkf_ros.devices.angle_unwrap`: the wrap period is
 found from the packets' rate unless it is given), and stamp each sample with its arrival
-time. It is pure,
-so it is tested with the emulator's bytes and no ROS. The port itself and its retry
-schedule are :mod:`navkf_ros.devices.serial_port`.
+time. It is pure, so it is tested with the emulator's bytes and no ROS. The port itself
+and its retry schedule are :mod:`navkf_ros.devices.serial_port`.
 """
 
 from __future__ import annotations
