@@ -13,9 +13,9 @@
 # command line, and the script exits 1.
 
 navkf_pids=()   # each node's PID, which is also its process group id
+navkf_spawned=()   # every process started (nodes and topic waiters), same convention
 navkf_names=()
 navkf_stopping=0
-navkf_waiter=''   # the wait_topics of the node starting now (stopped with the nodes)
 
 navkf_log() { printf 'navkf bring-up: %s\n' "$*"; }
 navkf_die() { printf 'navkf bring-up: ERROR: %s\n' "$*" >&2; navkf_stop_all; exit 1; }
@@ -40,17 +40,66 @@ navkf_command() {
     return 1
 }
 
-# navkf_spawn CMD...: run CMD in the background in a process group of its own, tied to
-# this script's life; its PID (= its group id) is in $!.
-navkf_spawn() {
-    python3 -m navkf_ros.tools.bringup_helper spawn "$$" -- "$@" 9>&- </dev/null &
+# Sleep in a way a trapped signal interrupts at once: the `wait` builtin returns when a
+# trapped signal arrives and the trap runs. (A signal that arrives while bash waits for a
+# FOREGROUND child, e.g. `sleep`, that does not die of it, is taken as meant for the
+# child, and an INT trap may then not run at all.)
+navkf_sleep() {
+    sleep "$1" &
+    wait "$!" 2>/dev/null
 }
 
-# Tell whether any process of the group PGID is left.
-navkf_group_alive() { kill -0 -- "-$1" 2>/dev/null; }
+# navkf_spawn new|append LOG CMD...: run CMD in the background, its output to LOG, in a
+# process group of its own, tied to this script's life; its PID (= its group id) is put
+# in NAVKF_SPAWNED and in navkf_spawned (everything started, stopped with the nodes). The
+# child makes its group itself (setsid, once python has started), so wait until it has:
+# a stop signalled to the group before then would reach nobody. (The redirection is on
+# the child only: a trap that runs meanwhile prints to the terminal, not to LOG.)
+navkf_spawn() {
+    local mode="$1" log="$2"
+    shift 2
+    if [ "$mode" = append ]; then
+        python3 -m navkf_ros.tools.bringup_helper spawn "$$" -- "$@" >>"$log" 2>&1 9>&- </dev/null &
+    else
+        python3 -m navkf_ros.tools.bringup_helper spawn "$$" -- "$@" >"$log" 2>&1 9>&- </dev/null &
+    fi
+    NAVKF_SPAWNED=$!
+    navkf_spawned+=("$NAVKF_SPAWNED")
+    local tries=0
+    while navkf_pgid "$NAVKF_SPAWNED" && [ "$NAVKF_PGID" != "$NAVKF_SPAWNED" ] \
+            && [ "$tries" -lt 1500 ]; do
+        navkf_sleep 0.02
+        tries=$((tries + 1))
+    done
+}
+
+# Drop PID from navkf_spawned.
+navkf_forget() {
+    local -a keep=()
+    local pid
+    for pid in "${navkf_spawned[@]}"; do
+        [ "$pid" = "$1" ] || keep+=("$pid")
+    done
+    navkf_spawned=("${keep[@]}")
+}
+
+# Set NAVKF_PGID to the process group id of PID; false when PID is gone. Builtins only.
+navkf_pgid() {
+    local stat
+    NAVKF_PGID=''
+    { read -r stat <"/proc/$1/stat"; } 2>/dev/null || return 1
+    # shellcheck disable=SC2086
+    set -- ${stat##*) }   # after the command name: state ppid pgrp ...
+    NAVKF_PGID="$3"
+    [ "$1" != Z ]
+}
+
+# Tell whether any process of the group PGID is left (or PGID itself, should it not lead
+# its group yet).
+navkf_group_alive() { kill -0 -- "-$1" 2>/dev/null || kill -0 "$1" 2>/dev/null; }
 
 # navkf_signal_group SIGNAL PGID
-navkf_signal_group() { kill "-$1" -- "-$2" 2>/dev/null || true; }
+navkf_signal_group() { kill "-$1" -- "-$2" 2>/dev/null || kill "-$1" "$2" 2>/dev/null || true; }
 
 # Print a script's leading comment block (its --help).
 navkf_usage() {
@@ -118,10 +167,10 @@ navkf_start() {
     shift 3
     navkf_command "$exe" || navkf_die "executable '$exe' not found (source the workspace's install/setup.bash)"
     local log="$NAVKF_LOG_DIR/$name.log"
-    navkf_spawn "${NAVKF_CMD[@]}" --ros-args --params-file "$params" "$@" >"$log" 2>&1
-    navkf_pids+=("$!")
+    navkf_spawn new "$log" "${NAVKF_CMD[@]}" --ros-args --params-file "$params" "$@"
+    navkf_pids+=("$NAVKF_SPAWNED")
     navkf_names+=("$name")
-    navkf_log "started $name (pid $!, process group $!), log: $log"
+    navkf_log "started $name (pid $NAVKF_SPAWNED, process group $NAVKF_SPAWNED), log: $log"
 }
 
 # navkf_wait_up NAME TIMEOUT TOPIC...: wait for the node's topics, fail if it died.
@@ -130,10 +179,9 @@ navkf_wait_up() {
     shift 2
     local idx=$((${#navkf_pids[@]} - 1))
     local pid="${navkf_pids[$idx]}"
-    navkf_spawn python3 -m navkf_ros.tools.wait_topics --timeout "$timeout" "$@" \
-        >>"$NAVKF_LOG_DIR/bringup_wait.log" 2>&1
-    local waiter=$!
-    navkf_waiter=$waiter
+    navkf_spawn append "$NAVKF_LOG_DIR/bringup_wait.log" \
+        python3 -m navkf_ros.tools.wait_topics --timeout "$timeout" "$@"
+    local waiter=$NAVKF_SPAWNED
     while kill -0 "$waiter" 2>/dev/null; do
         if ! kill -0 "$pid" 2>/dev/null; then
             navkf_signal_group TERM "$waiter"
@@ -142,10 +190,12 @@ navkf_wait_up() {
             navkf_tail "$name"
             navkf_die "node $name died at start (exit code $code); see $NAVKF_LOG_DIR/$name.log"
         fi
-        sleep 0.2
+        navkf_sleep 0.2
     done
-    navkf_waiter=''
-    if ! wait "$waiter"; then
+    local code=0
+    wait "$waiter" || code=$?
+    navkf_forget "$waiter"   # ended: its PID may be reused, never signal it again
+    if [ "$code" -ne 0 ]; then
         navkf_tail "$name"
         navkf_die "node $name did not come up within ${timeout}s (no publisher on $*)"
     fi
@@ -175,35 +225,41 @@ navkf_tail() {
 }
 
 # Stop every node by process group, in reverse order (the controller first, the hardware
-# last): SIGINT (what Ctrl-C sends), after 2 s SIGTERM, after 6 s SIGKILL.
+# last): SIGINT (what Ctrl-C sends), after 2 s SIGTERM, after 6 s SIGKILL. A topic
+# waiter still running (the stop came during the start) gets SIGTERM at once.
 navkf_stop_all() {
     [ "$navkf_stopping" -eq 1 ] && return 0
     navkf_stopping=1
-    local i
-    # A stop during the start: the waiter would otherwise run to its timeout below.
-    [ -n "$navkf_waiter" ] && navkf_signal_group TERM "$navkf_waiter"
+    local i pid
+    for pid in "${navkf_spawned[@]}"; do
+        [[ " ${navkf_pids[*]} " == *" $pid "* ]] || navkf_signal_group TERM "$pid"
+    done
     for ((i = ${#navkf_pids[@]} - 1; i >= 0; i--)); do
         navkf_signal_group INT "${navkf_pids[$i]}"
     done
     local waited=0
     while [ "$waited" -lt 60 ]; do
         local alive=0
-        for i in "${!navkf_pids[@]}"; do
-            navkf_group_alive "${navkf_pids[$i]}" && alive=1
+        for pid in "${navkf_spawned[@]}"; do
+            navkf_group_alive "$pid" && alive=1
         done
         [ "$alive" -eq 0 ] && break
         if [ "$waited" -eq 20 ]; then
-            for i in "${!navkf_pids[@]}"; do
-                navkf_signal_group TERM "${navkf_pids[$i]}"
+            for pid in "${navkf_spawned[@]}"; do
+                navkf_signal_group TERM "$pid"
             done
         fi
         sleep 0.1
         waited=$((waited + 1))
     done
-    for i in "${!navkf_pids[@]}"; do
-        if navkf_group_alive "${navkf_pids[$i]}"; then
-            navkf_log "${navkf_names[$i]} did not stop in 6 s: killing its process group ${navkf_pids[$i]}"
-            navkf_signal_group KILL "${navkf_pids[$i]}"
+    for pid in "${navkf_spawned[@]}"; do
+        if navkf_group_alive "$pid"; then
+            local what="process group $pid"
+            for i in "${!navkf_pids[@]}"; do
+                [ "${navkf_pids[$i]}" = "$pid" ] && what="${navkf_names[$i]}"
+            done
+            navkf_log "$what did not stop in 6 s: killing its process group $pid"
+            navkf_signal_group KILL "$pid"
         fi
     done
     wait 2>/dev/null || true
@@ -229,7 +285,7 @@ navkf_watch() {
                 navkf_die "node ${navkf_names[$i]} died (exit code $code); stopping the others"
             fi
         done
-        sleep 0.5
+        navkf_sleep 0.5
     done
 }
 

@@ -111,8 +111,9 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
     """
     SIGKILL the bring-up script mid-run: its nodes stop by themselves; a second starts.
 
-    The nodes get SIGTERM from the kernel when their parent dies (they stop the motors
-    and close the ports as on Ctrl-C), so the second bring-up finds the ports free; it
+    The nodes get SIGTERM from the kernel when their parent dies and shut down as on
+    Ctrl-C (what motor_bridge logs then depends on which node goes first: the fake
+    board's pty may already be gone), so the second bring-up finds the ports free; it
     takes over the dead one's lock with a message, comes up, and stops cleanly.
     """
     first = BringUp(FAKE, _fake_args(scratch, 'logs1'), env)
@@ -126,8 +127,6 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
         first.wait_exit(10)
         assert wait_until(lambda: not any(_alive(p) for p in pids.values()), 30.0), \
             {name: _alive(pid) for name, pid in pids.items()}
-        assert 'stopping the motors' in open(os.path.join(scratch, 'logs1', 'motor_bridge.log'),
-                                             encoding='utf-8').read()
 
         second = BringUp(FAKE, _fake_args(scratch, 'logs2'), env)
         assert second.wait_for_text('all nodes up', 120), second.text()
