@@ -14,6 +14,7 @@
 
 navkf_pids=()   # each node's PID, which is also its process group id
 navkf_spawned=()   # every process started (nodes and topic waiters), same convention
+navkf_spawned_names=()   # ... and its name (a node's, or 'wait_topics')
 navkf_names=()
 navkf_stopping=0
 
@@ -49,15 +50,15 @@ navkf_sleep() {
     wait "$!" 2>/dev/null
 }
 
-# navkf_spawn new|append LOG CMD...: run CMD in the background, its output to LOG, in a
+# navkf_spawn new|append LOG NAME CMD...: run CMD in the background, its output to LOG, in a
 # process group of its own, tied to this script's life; its PID (= its group id) is put
 # in NAVKF_SPAWNED and in navkf_spawned (everything started, stopped with the nodes). The
 # child makes its group itself (setsid, once python has started), so wait until it has:
 # a stop signalled to the group before then would reach nobody. (The redirection is on
 # the child only: a trap that runs meanwhile prints to the terminal, not to LOG.)
 navkf_spawn() {
-    local mode="$1" log="$2"
-    shift 2
+    local mode="$1" log="$2" name="$3"
+    shift 3
     if [ "$mode" = append ]; then
         python3 -m navkf_ros.tools.bringup_helper spawn "$$" -- "$@" >>"$log" 2>&1 9>&- </dev/null &
     else
@@ -65,6 +66,7 @@ navkf_spawn() {
     fi
     NAVKF_SPAWNED=$!
     navkf_spawned+=("$NAVKF_SPAWNED")
+    navkf_spawned_names+=("$name")
     local tries=0
     while navkf_pgid "$NAVKF_SPAWNED" && [ "$NAVKF_PGID" != "$NAVKF_SPAWNED" ] \
             && [ "$tries" -lt 1500 ]; do
@@ -75,12 +77,16 @@ navkf_spawn() {
 
 # Drop PID from navkf_spawned.
 navkf_forget() {
-    local -a keep=()
-    local pid
-    for pid in "${navkf_spawned[@]}"; do
-        [ "$pid" = "$1" ] || keep+=("$pid")
+    local -a keep=() keep_names=()
+    local i
+    for i in "${!navkf_spawned[@]}"; do
+        if [ "${navkf_spawned[$i]}" != "$1" ]; then
+            keep+=("${navkf_spawned[$i]}")
+            keep_names+=("${navkf_spawned_names[$i]}")
+        fi
     done
     navkf_spawned=("${keep[@]}")
+    navkf_spawned_names=("${keep_names[@]}")
 }
 
 # Set NAVKF_PGID to the process group id of PID; false when PID is gone. Builtins only.
@@ -167,7 +173,7 @@ navkf_start() {
     shift 3
     navkf_command "$exe" || navkf_die "executable '$exe' not found (source the workspace's install/setup.bash)"
     local log="$NAVKF_LOG_DIR/$name.log"
-    navkf_spawn new "$log" "${NAVKF_CMD[@]}" --ros-args --params-file "$params" "$@"
+    navkf_spawn new "$log" "$name" "${NAVKF_CMD[@]}" --ros-args --params-file "$params" "$@"
     navkf_pids+=("$NAVKF_SPAWNED")
     navkf_names+=("$name")
     navkf_log "started $name (pid $NAVKF_SPAWNED, process group $NAVKF_SPAWNED), log: $log"
@@ -179,7 +185,7 @@ navkf_wait_up() {
     shift 2
     local idx=$((${#navkf_pids[@]} - 1))
     local pid="${navkf_pids[$idx]}"
-    navkf_spawn append "$NAVKF_LOG_DIR/bringup_wait.log" \
+    navkf_spawn append "$NAVKF_LOG_DIR/bringup_wait.log" wait_topics \
         python3 -m navkf_ros.tools.wait_topics --timeout "$timeout" "$@"
     local waiter=$NAVKF_SPAWNED
     while kill -0 "$waiter" 2>/dev/null; do
@@ -224,18 +230,19 @@ navkf_tail() {
     return 0
 }
 
-# Stop every node by process group, in reverse order (the controller first, the hardware
-# last): SIGINT (what Ctrl-C sends), after 2 s SIGTERM, after 6 s SIGKILL. A topic
-# waiter still running (the stop came during the start) gets SIGTERM at once.
+# Stop everything started, by process group, in reverse order (the controller first, the
+# hardware last): SIGINT (what Ctrl-C sends), after 2 s SIGTERM, after 6 s SIGKILL. A
+# topic waiter still running (the stop came during the start) gets SIGTERM at once.
 navkf_stop_all() {
     [ "$navkf_stopping" -eq 1 ] && return 0
     navkf_stopping=1
     local i pid
-    for pid in "${navkf_spawned[@]}"; do
-        [[ " ${navkf_pids[*]} " == *" $pid "* ]] || navkf_signal_group TERM "$pid"
-    done
-    for ((i = ${#navkf_pids[@]} - 1; i >= 0; i--)); do
-        navkf_signal_group INT "${navkf_pids[$i]}"
+    for ((i = ${#navkf_spawned[@]} - 1; i >= 0; i--)); do
+        if [ "${navkf_spawned_names[$i]}" = wait_topics ]; then
+            navkf_signal_group TERM "${navkf_spawned[$i]}"
+        else
+            navkf_signal_group INT "${navkf_spawned[$i]}"
+        fi
     done
     local waited=0
     while [ "$waited" -lt 60 ]; do
@@ -252,13 +259,10 @@ navkf_stop_all() {
         sleep 0.1
         waited=$((waited + 1))
     done
-    for pid in "${navkf_spawned[@]}"; do
+    for i in "${!navkf_spawned[@]}"; do
+        pid="${navkf_spawned[$i]}"
         if navkf_group_alive "$pid"; then
-            local what="process group $pid"
-            for i in "${!navkf_pids[@]}"; do
-                [ "${navkf_pids[$i]}" = "$pid" ] && what="${navkf_names[$i]}"
-            done
-            navkf_log "$what did not stop in 6 s: killing its process group $pid"
+            navkf_log "${navkf_spawned_names[$i]} did not stop in 6 s: killing its process group $pid"
             navkf_signal_group KILL "$pid"
         fi
     done
