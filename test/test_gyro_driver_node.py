@@ -173,6 +173,89 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         gyro.close()
 
 
+def _driver_publishing(ros, gyro_link, emulator):
+    """Serve ``emulator``, start the driver with its defaults, wait for its first imu/data."""
+    gyro = EmulatedGyro(gyro_link, emulator)
+    try:
+        data = ros.subscribe(Imu, 'imu/data')
+        diag = ros.subscribe(DiagnosticArray, '/diagnostics')
+        node = gyro.start_driver(ros.domain_id)
+        assert data.wait_for_count(1, 20.0), node.output()
+    except BaseException:
+        gyro.close()
+        raise
+    return gyro, data, diag, node
+
+
+@pytest.mark.timeout(90)
+def test_int16_wrapping_device_gives_no_64_deg_jump(ros, gyro_link):
+    """
+    A unit whose angle wraps at the int16 limit (+/-327.68 deg), default parameters.
+
+    Turning 1000 deg clockwise crosses the int16 wrap; the published yaw must follow the
+    device's own integrated angle (no 720 - 655.36 = 64.64 deg jump) and the diagnostics
+    must name the detected period.
+    """
+    emulator = CruizCoreEmulator(GyroErrorModel.ideal(), wrap_mode='int16')
+    gyro, data, diag, node = _driver_publishing(ros, gyro_link, emulator)
+    try:
+        with gyro.lock:
+            start = emulator.sensor.internal_angle_rad
+            gyro.rate_rad_s = -200.0 * DEG
+        assert wait_until(lambda: emulator.sensor.internal_angle_rad < start - 1000 * DEG,
+                          30.0)
+        with gyro.lock:
+            gyro.rate_rad_s = 0.0
+            truth = emulator.sensor.internal_angle_rad
+        time.sleep(0.3)  # the last packets of the turn land
+        data.clear()
+        assert data.wait_for_count(5, 10.0)
+        error = math.remainder(_yaw(data.last()) - truth, 2.0 * math.pi)
+        assert abs(error) < 0.5 * DEG, error / DEG
+        status = diag.wait_for(
+            lambda a: any(s.name.endswith(': gyro') and
+                          _values(s).get('angle_wrap_period_deg', '').startswith('655.36')
+                          for s in a.status), 10.0)
+        assert status is not None, node.output()
+        values = _values(_gyro_status(diag))
+        assert int(values['angle_wraps']) >= 1
+        assert int(values['unexplained_angle_jumps']) == 0
+        assert 'wraps with a period of 655.36 deg' in node.output()
+    finally:
+        gyro.close()
+
+
+@pytest.mark.timeout(90)
+def test_an_angle_jump_the_rate_does_not_explain_is_a_warn_and_the_yaw_goes_on(
+        ros, gyro_link):
+    """
+    The unit restarts its angle at zero by itself at about 150 deg (a brown-out, say).
+
+    The -150 deg step agrees with no wrap and not with the rate: the yaw must not jump
+    (it follows the rate over the step), and the diagnostics must WARN naming the jump.
+    """
+    emulator = CruizCoreEmulator(GyroErrorModel.ideal())
+    gyro, data, diag, node = _driver_publishing(ros, gyro_link, emulator)
+    try:
+        gyro.rate_rad_s = 60.0 * DEG
+        assert wait_until(lambda: emulator.sensor.internal_angle_rad > 150 * DEG, 20.0)
+        data.clear()
+        with gyro.lock:
+            emulator.sensor.reset_angle()
+        assert data.wait_for_count(100, 10.0)
+        yaws = [_yaw(m) for m in data.messages]
+        steps = [math.remainder(b - a, 2.0 * math.pi) for a, b in zip(yaws, yaws[1:])]
+        assert max(abs(s) for s in steps) < 5 * DEG, max(steps, key=abs) / DEG
+        status = diag.wait_for(
+            lambda a: any(s.name.endswith(': gyro') and s.level == DiagnosticStatus.WARN and
+                          'not explained by the rate' in s.message for s in a.status), 10.0)
+        assert status is not None, node.output()
+        assert int(_values(_gyro_status(diag))['unexplained_angle_jumps']) == 1
+        assert 'not explained by the rate' in node.output()
+    finally:
+        gyro.close()
+
+
 @pytest.mark.timeout(60)
 def test_one_percent_corrupted_bytes(ros, gyro_link):
     """
@@ -298,6 +381,7 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
     ({'port': ''}, "'port'"),
     ({'baud': 12345}, "'baud' must be one of"),
     ({'rate_hz': 30}, "'rate_hz' must be one of 25, 50, 100"),
+    ({'angle_wrap_deg': 0.5}, "'angle_wrap_deg': must be 0 (automatic) or >= 1"),
 ])
 def test_bad_parameter_exits_non_zero_with_the_message(domain_id, params, fragment):
     """A bad parameter ends the driver at start with exit code 2 and a clear message."""
