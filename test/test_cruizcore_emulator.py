@@ -1,6 +1,7 @@
 """CruizCore emulator: error model, measurement, byte stream, commands, faults."""
 
 import math
+import random
 import statistics
 
 from navkf_ros.devices.cruizcore import (
@@ -206,3 +207,48 @@ def test_constructor_validation():
         GyroSensorModel(wrap_mode='pm400')
     with pytest.raises(ValueError):
         GyroSensorModel().sample(0.0, 0.0)
+
+
+def _uneven_calls(seed=3, duration_s=20.0):
+    """Call times 1-60 ms apart (a loaded device loop) and a turning, rippling heading."""
+    rng = random.Random(seed)
+    t, times = 0.0, []
+    while t < duration_s:
+        times.append(t)
+        t += rng.uniform(0.001, 0.06)
+
+    def yaw(t_s):   # 0.4 rad/s turn plus a PID-frame ripple (30.3 Hz) of 0.05 rad/s
+        return 0.4 * t_s + 0.05 / (2 * math.pi * 30.3) * math.sin(2 * math.pi * 30.3 * t_s)
+    return times, yaw
+
+
+def _turns_of(readings):
+    """Return the device's unwrapped turn [rad] at each sample after the first, REP 103."""
+    period = 655.36 * DEG   # the int16 wrap: the emulator runs in that mode below
+    total, turns = 0.0, []
+    for before, after in zip(readings, readings[1:]):
+        total += math.remainder(after.angle_rad - before.angle_rad, period)
+        turns.append(-(total + readings[0].angle_rad))
+    return turns
+
+
+def test_step_to_yaw_integrates_the_true_heading_however_uneven_the_calls():
+    """The device angle follows the true heading; one rate per call walks off it."""
+    times, yaw = _uneven_calls()
+    by_yaw, by_rate = (CruizCoreEmulator(GyroErrorModel.ideal(), wrap_mode='int16')
+                       for _ in range(2))
+    data_yaw, data_rate = bytearray(), bytearray()
+    for t0, t1 in zip(times, times[1:]):
+        data_yaw += by_yaw.step_to_yaw(t1, yaw(t1))
+        data_rate += by_rate.step(t1, (yaw(t1) - yaw(t0)) / (t1 - t0))
+    errors = {}
+    for name, data in (('yaw', data_yaw), ('rate', data_rate)):
+        readings, _ = _parse(bytes(data))
+        assert len(readings) > 1900
+        sample_s = [times[1] + (k + 1) * 0.01 for k in range(len(readings) - 1)]
+        errors[name] = max(abs(turn - (yaw(t_s) - yaw(times[1])))
+                           for turn, t_s in zip(_turns_of(readings), sample_s))
+    # the ripple between two calls (linear there) and the 0.01 deg quantisation only
+    assert errors['yaw'] < 0.05 * DEG, errors
+    # the old way: a sample charged with its call's mean rate over a whole period
+    assert errors['rate'] > 0.2 * DEG, errors

@@ -316,13 +316,8 @@ class FakeHardware(Node):
 
     def _service(self, t: float) -> None:
         sim = self.sim
-        yaw_before, t_before = sim.gyro_truth.yaw_rad, sim.time_s
-        if t > t_before:
-            sim.advance(t - t_before)
-        # The mean rate over this pass (the yaw change), not the last 1 ms step's rate,
-        # which carries the slip jitter of a single step.
-        dt = sim.time_s - t_before
-        yaw_rate = (sim.gyro_truth.yaw_rad - yaw_before) / dt if dt > 0.0 else 0.0
+        if t > sim.time_s:
+            sim.advance(t - sim.time_s)
         command = self.motor_port.receive()
         if self.motor_port.device.is_open and self.motor_port.device.take_opened():
             self.board.power_cycle(t)
@@ -332,7 +327,9 @@ class FakeHardware(Node):
         host = self.gyro_port.receive()
         if host:
             self.gyro.feed(host, t)
-        packets = self.gyro.step(t, self.wired.gyro_rate(yaw_rate))
+        # The true heading, not a rate: the emulator integrates its changes exactly, however
+        # uneven this loop's passes are (CruizCoreEmulator.step_to_yaw).
+        packets = self.gyro.step_to_yaw(t, self.wired.gyro_yaw(sim.gyro_truth.yaw_rad))
         self.gyro_port.send(packets)
         if self._packet_pub is not None and packets and self.gyro_port.device.is_open:
             wall_ns = time.time_ns()

@@ -77,6 +77,9 @@ class CruizCoreEmulator:
         self._t_last: Optional[float] = None
         self._t_next: Optional[float] = None
         self._paused_until = -math.inf
+        # step_to_yaw: (t, true heading) of the previous call, true heading at the last sample
+        self._yaw_call: Optional[Tuple[float, float]] = None
+        self._yaw_at_sample: Optional[float] = None
         #: Verified commands received, as ``(t_s, body)``.
         self.commands: List[Tuple[float, str]] = []
         self.resets = 0
@@ -131,8 +134,48 @@ class CruizCoreEmulator:
         """
         Advance to ``t_s`` [s] at the true yaw rate (REP 103); return the bytes due.
 
-        A ``t_s`` earlier than the previous call's returns nothing.
+        Every sample due gets the same rate: right when the rate is constant between
+        calls. A caller whose calls are uneven and whose rate varies should use
+        :meth:`step_to_yaw`. A ``t_s`` earlier than the previous call's returns nothing.
         """
+        if not math.isfinite(true_yaw_rate_rad_s):
+            raise ValueError(f'true_yaw_rate_rad_s must be finite, got {true_yaw_rate_rad_s!r}')
+        return self._advance(t_s, lambda t_k: true_yaw_rate_rad_s)
+
+    def step_to_yaw(self, t_s: float, true_yaw_rad: float) -> bytes:
+        """
+        Advance to ``t_s`` [s], where the true heading is ``true_yaw_rad`` (REP 103).
+
+        The heading is taken as linear between this call and the previous one, and each
+        sample gets the true heading change since the sample before it as its rate, so
+        the device angle integrates the true heading exactly, however unevenly the caller
+        calls (a loaded machine) and however the rate ripples between calls (a PID-held
+        wheel). Sampling the rate once per call instead (:meth:`step`) turns uneven calls
+        and a rippling rate into a heading random walk that is not the gyro's.
+        """
+        if not (math.isfinite(t_s) and math.isfinite(true_yaw_rad)):
+            raise ValueError(f't_s and true_yaw_rad must be finite, got {t_s!r}, '
+                             f'{true_yaw_rad!r}')
+        previous = self._yaw_call
+        if previous is not None and t_s < previous[0]:
+            return b''
+        self._yaw_call = (t_s, true_yaw_rad)
+        if previous is None or self._yaw_at_sample is None:
+            self._yaw_at_sample = true_yaw_rad
+            previous = (t_s, true_yaw_rad)
+        t0, yaw0 = previous
+        span = t_s - t0
+        period = 1.0 / self._rate_hz
+
+        def rate_of_sample(t_k: float) -> float:
+            yaw_k = yaw0 + (true_yaw_rad - yaw0) * min(1.0, max(0.0, (t_k - t0) / span)) \
+                if span > 0.0 else true_yaw_rad
+            rate = (yaw_k - self._yaw_at_sample) / period
+            self._yaw_at_sample = yaw_k
+            return rate
+        return self._advance(t_s, rate_of_sample)
+
+    def _advance(self, t_s: float, rate_of_sample) -> bytes:
         if not math.isfinite(t_s):
             raise ValueError(f't_s must be finite, got {t_s!r}')
         if self._t_next is None:
@@ -146,9 +189,10 @@ class CruizCoreEmulator:
         while self._t_next <= t_s + 1e-9:
             t_k = self._t_next
             self._t_next = t_k + period
+            rate = rate_of_sample(t_k)   # also for a paused sample: the heading moves on
             if t_k < self._paused_until:
                 continue
-            reading = self.sensor.sample(period, true_yaw_rate_rad_s)
+            reading = self.sensor.sample(period, rate)
             self.last_reading = reading
             if not self.silent:
                 out += encode_packet(reading.rate_raw, reading.angle_raw)

@@ -8,9 +8,9 @@ robot builder's wires. The motors' side: the board's left output drives the righ
 when the motors are swapped, and a reversed motor turns backwards. The encoders' side:
 each encoder counts its wheel's true rotation at its true counts per revolution
 (``ticks_per_rev``, which may differ from the one configured), a reversed one counts
-down, and swapped cables give the board the other wheel's count. :meth:`gyro_rate`
-inverts the gyro's input when it is mounted upside down. The UMBmark errors (E_d, E_b,
-the mean radius) are the simulator's own.
+down, and swapped cables give the board the other wheel's count. :meth:`gyro_rate` and
+:meth:`gyro_yaw` invert the gyro's input when it is mounted upside down. The UMBmark
+errors (E_d, E_b, the mean radius) are the simulator's own.
 
 :class:`FloorOracle` answers what a person would measure on the floor, from the ground
 truth: the angle past a heading mark and the end position in the mark's frame, with a
@@ -116,6 +116,10 @@ class WiredPlant:
     def gyro_rate(self, yaw_rate_rad_s: float) -> float:
         """Return the yaw rate the gyro feels (negated when it is mounted inverted)."""
         return -yaw_rate_rad_s if self.faults.invert_gyro else yaw_rate_rad_s
+
+    def gyro_yaw(self, yaw_rad: float) -> float:
+        """Return the heading the gyro feels (negated when it is mounted inverted)."""
+        return -yaw_rad if self.faults.invert_gyro else yaw_rad
 
     def __getattr__(self, name: str) -> Any:
         """Give the simulator's other attributes (pose, advance, ...)."""
