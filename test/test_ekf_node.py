@@ -251,7 +251,7 @@ def test_stamps_duplicates_out_of_order_nan_and_time_jump(ros):
         assert odom_at(odom, t_good) is not None
         # A duplicate, a late message and NaN angles, each with wild wheel angles.
         robot.send_joints(t_good, 50.0, 50.0)
-        robot.send_joints(t_good - 0.1, 80.0, -80.0)
+        robot.send_joints(t_good - 0.7, 80.0, -80.0)   # older than the 0.5 s history
         robot.send_joints(t_good + 0.01, float('nan'), 1.0)
         robot.send_gyro(t_good + 0.005, float('nan'), 0.0)
         robot.send_joints(t_good + 0.015, robot.left, robot.right, names=('a', 'b'))
@@ -445,7 +445,7 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
 
 @pytest.mark.timeout(90)
 def test_messages_out_of_stamp_order_are_fused_in_stamp_order(ros):
-    """A late IMU and swapped joint_states (within the hold) are reordered, not dropped."""
+    """A late IMU and swapped joint_states (within the history) are reordered, not dropped."""
     odom = ros.subscribe(Odometry, 'odom', 200)
     diag = ros.subscribe(DiagnosticArray, '/diagnostics', 100)
     node = start(ros, mode='ekf', publish_on_gyro=False)

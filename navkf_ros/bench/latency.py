@@ -3,37 +3,44 @@ Gyro-to-odometry latency through the running fake-hardware system.
 
 Brings up fake_hardware, gyro_driver, motor_bridge and ekf_node as processes, and
 measures, for each gyro packet, the time from the moment fake_hardware wrote it on the
-pty to the arrival of the ``odom`` message that includes it: pty, driver read and
-decode, DDS to the ekf_node, the filter update, DDS to this probe.
+pty to the reception of the ``odom`` message that includes it by this probe's DDS: pty,
+driver read and decode, DDS to the ekf_node, the filter update, DDS to this probe. (The
+probe's own executor, which a consumer in C++ or with another executor would not have,
+is shown apart: time to the probe's Python callback.)
 
 How a packet is matched to its odometry: fake_hardware publishes the wall time of every
 packet it writes (``publish_packet_times``); the driver stamps ``imu/data`` with the
 packet's arrival time, and the ekf_node stamps the odometry it publishes on a gyro
 update with that imu stamp. For every odom whose stamp is an imu stamp, the packet is
-the newest one written before that stamp; latency = odom arrival - packet write.
-On a busy machine messages bunch up: the ekf_node then takes a wheel reading newer than
-the queued gyro messages first and, since odom stamps never go back, publishes no odom
-at their stamps; the next gyro-stamped odom includes them (the filter handles gyro
-messages in order), which bounds their latency from above. Those are counted and
-their bound reported, but not mixed into the percentiles. Recording goes on (up to a
-deadline) until the packets are written and at least one is matched exactly.
-The ekf_node runs as on the robot (``publish_comparison`` off). Targets: p50 <= 3 ms,
-p99 <= 10 ms.
+the newest one written before that stamp; latency = odom reception - packet write.
+On a busy machine messages bunch up: the ekf_node may take a wheel reading newer than
+queued gyro messages first and, since odom stamps never go back, publishes no odom at
+their stamps; the next gyro-stamped odom includes them, which bounds their latency from
+above. Those are counted and their bound reported, but not mixed into the percentiles.
+Recording goes on (up to a deadline) until the packets are written and one is matched.
+The ekf_node runs as on the robot (``publish_comparison`` off). Targets: p99 <= 5 ms,
+max <= 20 ms.
+
+Per stage (:data:`TIMES`, for the exactly matched packets): the packet's write time;
+the imu stamp (the driver stamps a packet with the time its bytes were read); the imu
+message's DDS source and reception times and the callback's entry and the odom's
+publication in ekf_node (its ``publish_timing`` debug topic); the odom's DDS reception
+time here (rmw's message info). All are one machine's system clock.
 """
 
 from __future__ import annotations
 
 import argparse
 import bisect
+import os
 import sys
 import threading
 import time
-from typing import List, NamedTuple, Tuple
+from typing import Any, Dict, List, NamedTuple, Tuple
 
 from nav_msgs.msg import Odometry
 from navkf_ros.bench._system import add_domain_argument, FakeSystem
-from sensor_msgs.msg import Imu
-from std_msgs.msg import Header
+from std_msgs.msg import Header, Int64MultiArray
 
 
 def _ns(stamp) -> int:
@@ -85,6 +92,76 @@ def match_latencies(packet_ns: List[int], imu_ns: List[int],
     return out
 
 
+#: The times of one packet, in this order: written on the pty, read by the driver (the
+#: imu stamp), imu published by the driver and received by ekf_node (DDS's source and
+#: reception times), ekf_node's callback entered, odom published, odom received by the
+#: probe's DDS (its reception time), the probe's callback.
+TIMES = ('written', 'read', 'imu published', 'imu received', 'callback', 'odom published',
+         'odom received', 'probe callback')
+
+#: The stages of the breakdown: (label, index of the start time, of the end time).
+STAGES = (
+    ('packet written -> driver read (pty, driver wake-up, read)', 0, 1),
+    ('driver read -> imu published (decode, imu/data_raw, imu/data)', 1, 2),
+    ('imu published -> received by ekf_node (DDS)', 2, 3),
+    ('imu received -> ekf_node callback entered (executor)', 3, 4),
+    ('callback entered -> odom published (fusion, message)', 4, 5),
+    ('odom published -> received by the probe (DDS)', 5, 6),
+    ('**total: packet written -> odom received**', 0, 6),
+    ('(odom received -> probe callback: the probe\'s own executor)', 6, 7),
+    ('(packet written -> probe callback)', 0, 7),
+)
+
+
+class Timing(NamedTuple):
+    """ekf_node's debug record of one imu message (``publish_timing``), ns."""
+
+    imu_published: int
+    imu_received: int
+    entered: int
+    odom_published: int
+
+
+def stage_times(packet_ns: List[int], timings: Dict[int, Timing],
+                odoms: List[Tuple[int, int, int]]) -> List[Tuple[int, ...]]:
+    """
+    Return the :data:`TIMES` of each packet with an odom of its own at its imu stamp.
+
+    ``packet_ns``: write times (sorted); ``timings``: imu stamp -> :class:`Timing`;
+    ``odoms``: (stamp, DDS reception, probe callback) of each odom message; all ns.
+    """
+    first: Dict[int, Tuple[int, int]] = {}
+    for stamp, received, callback in odoms:
+        first.setdefault(stamp, (received, callback))
+    out = []
+    for imu, t in sorted(timings.items()):
+        i = bisect.bisect_right(packet_ns, imu) - 1
+        if i < 0 or imu not in first or not (t.odom_published and t.imu_published
+                                             and t.imu_received):
+            continue
+        out.append((packet_ns[i], imu, t.imu_published, t.imu_received, t.entered,
+                    t.odom_published) + first[imu])
+    return out
+
+
+def print_breakdown(times: List[Tuple[int, ...]]) -> None:
+    """Print p50/p99/max of every stage, and the stages of the slowest 1 % of packets."""
+    if not times:
+        print('\n(no per-stage times: ekf_node published no timing record)')
+        return
+    by_total = sorted(range(len(times)), key=lambda k: times[k][6] - times[k][0])
+    worst = by_total[-max(1, len(times) // 100):]
+    print(f'\nPer stage ({len(times)} packets; the last column: mean over the '
+          f'{len(worst)} slowest):\n')
+    print('| stage | p50 [ms] | p99 [ms] | max [ms] | slowest 1 % [ms] |')
+    print('|---|---|---|---|---|')
+    for label, a, b in STAGES:
+        values = sorted((t[b] - t[a]) / 1e6 for t in times)
+        slow = sum((times[k][b] - times[k][a]) / 1e6 for k in worst) / len(worst)
+        print(f'| {label} | {percentile(values, 0.5):.2f} | {percentile(values, 0.99):.2f} '
+              f'| {values[-1]:.2f} | {slow:.2f} |')
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the benchmark's options."""
     parser.add_argument('--packets', type=int, default=1500,
@@ -95,11 +172,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the benchmark and print p50/p99/max."""
+    """Run the benchmark and print p50/p99/max and the per-stage breakdown."""
     lock = threading.Lock()
     packets: List[int] = []
-    imus: List[int] = []
-    odoms: List[Tuple[int, int]] = []
+    odoms: List[Tuple[int, int, int]] = []
+    timings: Dict[int, Timing] = {}
     recording = threading.Event()
 
     def on_packet(msg: Header) -> None:
@@ -107,52 +184,61 @@ def run(args: argparse.Namespace) -> int:
             with lock:
                 packets.append(_ns(msg.stamp))
 
-    def on_imu(msg: Imu) -> None:
-        if recording.is_set():
+    def on_timing(msg: Int64MultiArray) -> None:
+        if recording.is_set() and len(msg.data) == 5:
             with lock:
-                imus.append(_ns(msg.header.stamp))
+                timings[int(msg.data[0])] = Timing(*(int(v) for v in msg.data[1:]))
 
-    def on_odom(msg: Odometry) -> None:
-        arrival = time.time_ns()
+    def on_odom(msg: Odometry, info: Dict[str, Any]) -> None:
+        callback = time.time_ns()
         if recording.is_set():
+            received = int(info.get('received_timestamp') or 0) or callback
             with lock:
-                odoms.append((_ns(msg.header.stamp), arrival))
+                odoms.append((_ns(msg.header.stamp), received, callback))
 
     # As on the robot (params/robot.yaml): no comparison topics, only the ekf's odometry.
     overrides = {'fake_hardware': {'publish_packet_times': True},
-                 'ekf_node': {'publish_comparison': False}}
+                 'ekf_node': {'publish_comparison': False, 'publish_timing': True}}
     nodes = ('fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node')
     print(f'latency: bringing up {", ".join(nodes)}', file=sys.stderr, flush=True)
     with FakeSystem(overrides, domain_id=args.domain_id, nodes=nodes) as system:
         node = system.node
         node.create_subscription(Header, '/fake_hardware/gyro_packet_times', on_packet, 1000)
-        node.create_subscription(Imu, '/imu/data', on_imu, 1000)
+        node.create_subscription(Int64MultiArray, '/ekf_node/timing', on_timing, 1000)
         node.create_subscription(Odometry, '/odom', on_odom, 1000)
         time.sleep(args.warmup)
+        load_start = os.getloadavg()[0]
         recording.set()
         deadline = time.monotonic() + args.packets / 100.0 * 2.0 + 10.0
         while time.monotonic() < deadline:
             with lock:
-                if len(packets) >= args.packets and match_latencies(
-                        sorted(packets), imus, odoms).exact:
-                    break
+                done = len(packets) >= args.packets and any(
+                    stamp in timings for stamp, _, _ in odoms[-50:])
+            if done:
+                break
             time.sleep(0.1)
         time.sleep(0.2)
         recording.clear()
+        load_end = os.getloadavg()[0]
     with lock:
-        matches = match_latencies(sorted(packets), imus, odoms)
+        packet_ns = sorted(packets)
+        matches = match_latencies(packet_ns, list(timings),
+                                  [(stamp, received) for stamp, received, _ in odoms])
+        times = stage_times(packet_ns, timings, odoms)
     latencies = sorted(matches.exact)
     print(f'\nGyro packet written on the pty -> odom received ({len(latencies)} packets '
-          f'matched of {len(packets)} written):\n')
-    print('| p50 [ms] | p99 [ms] | max [ms] | target p50 / p99 [ms] |')
+          f'matched of {len(packets)} written; load average {load_start:.2f} at the start, '
+          f'{load_end:.2f} at the end):\n')
+    print('| p50 [ms] | p99 [ms] | max [ms] | target p99 / max [ms] |')
     print('|---|---|---|---|')
     if not latencies:
-        print('| - | - | - | 3 / 10 |')
+        print('| - | - | - | 5 / 20 |')
         print('latency: no odometry message could be matched to a gyro packet '
               '(does ekf_node publish on gyro updates?)', file=sys.stderr)
         return 1
     print(f'| {percentile(latencies, 0.5):.2f} | {percentile(latencies, 0.99):.2f} | '
-          f'{latencies[-1]:.2f} | 3 / 10 |')
+          f'{latencies[-1]:.2f} | 5 / 20 |')
+    print_breakdown(times)
     if matches.bounded:
         bounds = sorted(matches.bounded)
         print(f'\n{len(bounds)} more packets came in a bunch behind a newer wheel reading '

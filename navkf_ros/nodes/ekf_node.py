@@ -22,12 +22,13 @@ default; every endpoint can be overridden from the parameters file
 moves every estimate; ``~/reset`` (std_srvs/Trigger) starts every estimator over at the
 origin.
 
-Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`). Both streams are
-fused in stamp order through the short hold of
-:class:`~navkf_ros.core.estimators.reorder.StampOrderBuffer` (so the result does not depend
-on the order messages arrive in; everything held is fused when no message arrived for
-``REORDER_FLUSH_S``); duplicates and messages older than what was already fused are
-dropped and counted, a stamp that jumps back by more than
+Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`). Every message is
+fused the moment it arrives, in stamp order through
+:class:`~navkf_ros.core.estimators.reorder.RewindReplay`: one that belongs before what was
+already fused rewinds the estimators to a snapshot and fuses the last ``REPLAY_HISTORY_S``
+again in stamp order, so the result does not depend on the order messages arrive in and
+nothing waits; duplicates and messages older than the history are dropped and counted,
+a stamp that jumps back by more than
 ``time_jump_threshold`` resets with a warning, NaN/inf inputs are dropped and counted. A
 gyro silent for ``gyro_timeout`` (stamp time) makes the estimators fall back to the
 encoders' heading (diagnostics WARN); they take the gyro back at its next samples.
@@ -38,13 +39,13 @@ Parameters: :mod:`navkf_ros.nodes.ekf_parameters` (one table: parameter, config 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Dict, List, Optional, Tuple
 
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import Estimator, EstimatorError, ESTIMATORS, make_estimator
-from navkf_ros.core.estimators.reorder import (
-    GYRO, Released, StampOrderBuffer, StreamKind, WHEELS)
+from navkf_ros.core.estimators.reorder import Entry, GYRO, RewindReplay, WHEELS
 from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
@@ -53,6 +54,7 @@ from navkf_ros.nodes.common import (
 from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Int64MultiArray
 from std_srvs.srv import Trigger
 
 #: Variance put on what a planar estimator does not estimate (z, roll, pitch and their
@@ -62,9 +64,14 @@ UNESTIMATED_VARIANCE = 1e6
 WHEELS_STALE_S = 1.0
 #: Input rates are measured over this many seconds of arrivals.
 RATE_WINDOW_S = 2.0
-#: Messages held in the stamp-order buffer are all released when nothing arrived for
-#: this long (wall time): the end of a stream, or a pause.
-REORDER_FLUSH_S = 0.2
+#: How far back (stamp time) behind the newest message a late one is still fused in
+#: stamp order (rewind and replay); an older one is dropped and counted.
+REPLAY_HISTORY_S = 0.5
+#: A wheel reading's odometry waits at most this long (wall time) for the gyro sample
+#: after it, so that what is published has the gyro's heading interpolated (not without
+#: it, when the gyro's messages arrive a little after the wheels'); none waits when the
+#: gyro sent nothing for gyro_timeout.
+WHEEL_WAIT_S = 0.12
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -131,14 +138,19 @@ class EkfNode(Node):
         self._estimators: Dict[str, Estimator] = {
             m: make_estimator(m, self._config) for m in modes}
         self._primary = self._estimators[self._mode]
-        self._last_pub_s = -math.inf  # stamp of the newest odom published (primary)
+        # Stamp of the newest odom published, per mode (odom stamps never go back).
+        self._last_pub_s = {m: -math.inf for m in modes}
+        # The guards see the newest stamp of each stream (time jumps); stamp order is the
+        # rewind-and-replay history's (core.estimators.reorder).
         self._wheel_guard = StampGuard(p['time_jump_threshold'])
         self._gyro_guard = StampGuard(p['time_jump_threshold'])
-        # Fused in stamp order (core.estimators.reorder); the guards see released stamps.
-        self._buffer = StampOrderBuffer()
-        self._held_stamps: Dict[Tuple[StreamKind, float], Any] = {}
-        self._last_arrival_s = -math.inf
-        self.create_timer(0.05, self._flush_stale)
+        self._history = RewindReplay(self._fuse, self._snapshot, self._restore,
+                                     history_s=REPLAY_HISTORY_S)
+        # The newest wheel reading fused whose odometry waits for the gyro sample after it
+        # (and its arrival, wall time).
+        self._waiting: Optional[Entry] = None
+        self._waiting_since_s = 0.0
+        self.create_timer(0.05, self._publish_overdue)
         self._counts: Dict[str, int] = {
             'wheel_messages': 0, 'gyro_messages': 0, 'duplicates': 0, 'out_of_order': 0,
             'not_finite': 0, 'missing_joints': 0, 'time_jumps': 0, 'resets': 0,
@@ -154,12 +166,17 @@ class EkfNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joints, sensor_qos(),
                                  qos_overriding_options=OVERRIDABLE)
         gyro_topic = 'imu/data' if p['gyro_input'] == 'angle' else 'imu/data_raw'
-        self.create_subscription(Imu, gyro_topic, self._on_imu, sensor_qos(),
-                                 qos_overriding_options=OVERRIDABLE)
+        self.create_subscription(Imu, gyro_topic,
+                                 self._on_imu_timed if p['publish_timing'] else self._on_imu,
+                                 sensor_qos(), qos_overriding_options=OVERRIDABLE)
         self.create_subscription(PoseWithCovarianceStamped, 'set_pose', self._on_set_pose,
                                  default_qos(), qos_overriding_options=OVERRIDABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._tf = self._make_tf_broadcaster() if p['publish_tf'] else None
+        self._timing = self.create_publisher(Int64MultiArray, '~/timing', default_qos(100)) \
+            if p['publish_timing'] else None
+        self._published_ns = 0   # system clock right after the last odom publish
+        self._imu_info: Dict[str, Any] = {}
         self._diag = DiagnosticsPublisher(self, period_s=p['diagnostics_period'])
         self._diag.add('inputs', self._inputs_status)
         self._diag.add('estimator', self._estimator_status)
@@ -200,12 +217,11 @@ class EkfNode(Node):
     def _check_stamp(self, guard: StampGuard, t_s: float) -> bool:
         verdict = guard.classify(t_s)
         if verdict is StampVerdict.ACCEPT:
+            guard.accept(t_s)
             return True
-        if verdict is StampVerdict.DUPLICATE:
-            self._counts['duplicates'] += 1
-        elif verdict is StampVerdict.OUT_OF_ORDER:
-            self._counts['out_of_order'] += 1
-        elif verdict is StampVerdict.NOT_FINITE:
+        if verdict in (StampVerdict.DUPLICATE, StampVerdict.OUT_OF_ORDER):
+            return True   # the history decides: fused in order, a duplicate, or too late
+        if verdict is StampVerdict.NOT_FINITE:
             self._counts['not_finite'] += 1
         elif verdict is StampVerdict.JUMP_BACK:
             self._counts['time_jumps'] += 1
@@ -213,6 +229,7 @@ class EkfNode(Node):
                 f'time jumped back from {guard.last_s:.3f} s to {t_s:.3f} s (restarted '
                 'simulation or bag loop?): resetting the estimators')
             self._reset_all()
+            guard.accept(t_s)
             return True
         return False
 
@@ -237,56 +254,74 @@ class EkfNode(Node):
             return
         if not self._check_stamp(self._wheel_guard, t_s):
             return
-        self._hold(WHEELS, t_s, msg.header.stamp, self._buffer.push_wheels, left, right)
-
-    def _hold(self, kind: StreamKind, t_s: float, stamp: Any, push: Any, a: Optional[float],
-              b: Optional[float]) -> None:
-        duplicates = self._buffer.duplicates
-        self._held_stamps[(kind, t_s)] = stamp
-        self._last_arrival_s = self._now_s()
-        released = push(t_s, a, b)
-        self._counts['duplicates'] += self._buffer.duplicates - duplicates
-        self._take(released)
-
-    def _flush_stale(self) -> None:
-        if len(self._buffer) and self._now_s() - self._last_arrival_s > REORDER_FLUSH_S:
-            self._take(self._buffer.flush())
-
-    def _take(self, released: List[Released]) -> None:
-        gyro_stamps = []
-        for r in released:
-            stamp = self._held_stamps.pop((r.kind, r.t_s), None)
-            if stamp is None:
-                continue   # dropped by a reset while held
-            if r.kind == GYRO:
-                self._gyro_guard.accept(r.t_s)
-                if self._take_gyro(r.t_s, r.a, r.b):
-                    gyro_stamps.append((r.t_s, stamp))
-            else:
-                self._wheel_guard.accept(r.t_s)
-                self._take_wheels(r.t_s, r.a, r.b, stamp)
-        # After the batch: the gyro sample after a wheel reading is released just before
-        # it, and odometry at the gyro's time must not hide the wheel reading's.
-        for t_s, stamp in gyro_stamps:
-            self._publish_at_gyro(t_s, stamp)
-
-    def _take_wheels(self, t_s: float, left: float, right: float, stamp: Any) -> None:
-        advanced = {}
-        try:
-            for mode, est in self._estimators.items():
-                advanced[mode] = est.update_wheels(t_s, left, right)
-        except EstimatorError as exc:
-            self._counts['not_finite'] += 1
-            self.get_logger().warning(f'wheel sample rejected: {exc}')
+        entry = self._push(WHEELS, t_s, msg.header.stamp, left, right)
+        if entry is None:
             return
+        advanced = entry.result
         if not advanced[self._mode] and self._primary.stats['wheel_outliers']:
             self._warn_once('outlier', f'joint_states implying a wheel faster than '
                             f"wheel_speed_limit {self._params['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
         self._watch_gyro()
-        self._publish(stamp, advanced, t_s)
+        now = self._now_s()
+        gyro_age = self._gyro_rate.age(now)
+        if entry.anchor is None and self._primary.uses_gyro and gyro_age is not None \
+                and gyro_age <= self._params['gyro_timeout']:
+            self._waiting = entry   # published with the gyro sample after it
+            self._waiting_since_s = now
+            return
+        self._waiting = None
+        self._publish(entry.tag, advanced, t_s)
+
+    def _publish_waiting(self) -> None:
+        entry = self._waiting
+        self._waiting = None
+        if entry is not None and self._primary.t_s == entry.t_s:
+            self._publish(entry.tag, entry.result, entry.t_s)
+
+    def _publish_overdue(self) -> None:
+        if self._waiting is not None and self._now_s() - self._waiting_since_s > WHEEL_WAIT_S:
+            self._publish_waiting()
+
+    def _push(self, kind: Any, t_s: float, stamp: Any, a: Optional[float], b: Optional[float]
+              ) -> Optional[Entry]:
+        """Fuse one message now (in stamp order: rewind and replay); None when dropped."""
+        history = self._history
+        duplicates, late = history.duplicates, history.late
+        entry = history.push(kind, t_s, a, b, stamp)
+        self._counts['duplicates'] += history.duplicates - duplicates
+        self._counts['out_of_order'] += history.late - late
+        return entry
+
+    def _fuse(self, entry: Entry) -> bool:
+        """Hand one message of the history to every estimator (False: refused)."""
+        try:
+            if entry.kind is GYRO:
+                for est in self._estimators.values():
+                    est.update_gyro(entry.t_s, yaw_rad=entry.a, yaw_rate_rad_s=entry.b)
+            else:
+                entry.result = {mode: est.update_wheels(entry.t_s, entry.a, entry.b)
+                                for mode, est in self._estimators.items()}
+        except EstimatorError as exc:
+            self._counts['not_finite'] += 1
+            self.get_logger().warning(f'{entry.kind.value} sample rejected: {exc}')
+            return False
+        return True
+
+    def _snapshot(self) -> List[Dict[str, Any]]:
+        return [est.snapshot() for est in self._estimators.values()]
+
+    def _restore(self, states: List[Dict[str, Any]]) -> None:
+        for est, state in zip(self._estimators.values(), states):
+            est.restore(state)
+
+    def _on_imu_timed(self, msg: Imu, info: Dict[str, Any]) -> None:
+        """With publish_timing: the imu callback, given the DDS times of the message."""
+        self._imu_info = info
+        self._on_imu(msg)
 
     def _on_imu(self, msg: Imu) -> None:
+        entered_ns = time.time_ns()
         self._gyro_rate.tick(self._now_s())
         self._counts['gyro_messages'] += 1
         t_s = stamp_seconds(msg.header.stamp)
@@ -311,27 +346,34 @@ class EkfNode(Node):
             return
         if not self._check_stamp(self._gyro_guard, t_s):
             return
-        self._hold(GYRO, t_s, msg.header.stamp, self._buffer.push_gyro,
-                   kwargs.get('yaw_rad'), kwargs.get('yaw_rate_rad_s'))
+        entry = self._push(GYRO, t_s, msg.header.stamp, kwargs.get('yaw_rad'),
+                           kwargs.get('yaw_rate_rad_s'))
+        if entry is not None:
+            if self._waiting is not None and self._waiting.anchor is not None:
+                self._publish_waiting()
+            published = self._publish_at_gyro(t_s, entry.tag)
+            if self._timing is not None:
+                self._publish_timing(msg, entered_ns, published)
 
-    def _take_gyro(self, t_s: float, yaw_rad: Optional[float], yaw_rate_rad_s: Optional[float]
-                   ) -> bool:
-        try:
-            for est in self._estimators.values():
-                est.update_gyro(t_s, yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate_rad_s)
-        except EstimatorError as exc:
-            self._counts['not_finite'] += 1
-            self.get_logger().warning(f'gyro sample rejected: {exc}')
-            return False
-        return True
+    def _publish_timing(self, msg: Imu, entered_ns: int, published: bool) -> None:
+        """Debug record of one imu message (publish_timing; see doc/nodes/ekf_node.md)."""
+        info = self._imu_info
+        self._timing.publish(Int64MultiArray(data=[
+            msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+            int(info.get('source_timestamp') or 0), int(info.get('received_timestamp') or 0),
+            entered_ns, self._published_ns if published else 0]))
 
-    def _publish_at_gyro(self, t_s: float, stamp: Any) -> None:
+    def _publish_at_gyro(self, t_s: float, stamp: Any) -> bool:
         if self._params['publish_on_gyro'] and self._primary.uses_gyro \
-                and self._primary.t_s is not None and t_s > self._last_pub_s:
+                and self._primary.t_s is not None and t_s >= self._primary.t_s \
+                and t_s > self._last_pub_s[self._mode]:
             # Odometry at the gyro's time, so the heading reaches the controller without
             # waiting up to a whole wheel poll period (only the primary estimator: the
-            # comparison topics stay at the wheel rate).
+            # comparison topics stay at the wheel rate). A gyro sample older than the
+            # newest wheel reading fused gets none: the next odometry includes it.
             self._publish_one(self._mode, self._primary.pose_at(t_s), stamp, t_s)
+            return True
+        return False
 
     def _watch_gyro(self) -> None:
         uses = [e for e in self._estimators.values() if e.uses_gyro]
@@ -380,10 +422,11 @@ class EkfNode(Node):
             est.reset()
         self._wheel_guard.reset()
         self._gyro_guard.reset()
-        self._buffer.clear()
-        self._held_stamps.clear()
+        self._history.clear()
+        self._waiting = None
         self._gyro_was_in_use = None
-        self._last_pub_s = -math.inf
+        for mode in self._last_pub_s:
+            self._last_pub_s[mode] = -math.inf
         self._counts['resets'] += 1
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
@@ -400,10 +443,11 @@ class EkfNode(Node):
         for mode, est in self._estimators.items():
             if not advanced[mode]:
                 continue   # latched (first message) or dropped: nothing new
-            if mode == self._mode and t_s < self._last_pub_s:
-                # Already published at a newer gyro stamp: odom stamps never go back.
-                # The next gyro sample's odometry includes this wheel reading. (At an
-                # equal stamp the wheel step's pose is published: it is the better one.)
+            if t_s < self._last_pub_s[mode] or est.t_s != t_s:
+                # Already published at a newer stamp (a gyro sample's, or a late wheel
+                # reading fused into the history): odom stamps never go back. The next
+                # odometry includes this wheel reading. (At an equal stamp the wheel
+                # step's pose is published: it is the better one.)
                 continue
             self._publish_one(mode, est.pose, stamp, t_s)
 
@@ -418,8 +462,9 @@ class EkfNode(Node):
         msg.twist.twist.angular.z = w
         msg.twist.covariance = twist_covariance_6x6(est.twist_covariance)
         self._odom_pubs[mode].publish(msg)
+        self._published_ns = time.time_ns()
+        self._last_pub_s[mode] = t_s
         if mode == self._mode:
-            self._last_pub_s = t_s
             if self._tf is not None:
                 tf = TransformStamped()
                 tf.header = msg.header

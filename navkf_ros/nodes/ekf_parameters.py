@@ -146,6 +146,11 @@ SPECS: List[ParamSpec] = frame_specs() + [
     ParamSpec('publish_on_gyro', True,
               'Also publish odom at every gyro sample (pose extrapolated from the last '
               'wheel reading to the sample time), not only at every wheel reading'),
+    ParamSpec('publish_timing', False,
+              'Debug: publish ~/timing (std_msgs/Int64MultiArray) for every imu message '
+              'fused: its stamp, published by the driver and received (DDS times), callback '
+              'entered, odom published (0: none), ns of the system clock; for navkf_bench '
+              'latency'),
     ParamSpec('time_jump_threshold', 1.0,
               'A stamp this much older than the previous one resets the estimators', 's',
               min_value=0.0, max_value=3600.0, exclusive_min=True),

@@ -23,6 +23,7 @@ estimators then use the encoders' heading until the gyro is back (``stats['gyro_
 from __future__ import annotations
 
 import abc
+import copy
 import math
 from typing import Any, Dict, NamedTuple, Optional, Sequence, Tuple
 
@@ -33,6 +34,10 @@ from navkf_ros.core.kinematics import integrate_arc, Pose2D, wheel_travel_to_bod
 
 #: A small matrix as nested tuples (row-major), what the estimators' outputs are.
 Matrix = Tuple[Tuple[float, ...], ...]
+
+#: State members of these types are shared, not copied, by :meth:`Estimator.snapshot`
+#: (every tuple in an estimator's state holds numbers).
+_SHARED = (int, float, bool, str, type(None), tuple)
 
 
 class WheelStep(NamedTuple):
@@ -217,6 +222,19 @@ class Estimator(abc.ABC):
         self._step(WheelStep(t_s, dt, left_m, right_m, ds, dyaw_enc, dyaw_gyro, still,
                              self._still_s))
         return True
+
+    def snapshot(self) -> Dict[str, Any]:
+        """
+        Return a copy of the whole state (filter, learned values, gyro track, counters).
+
+        For rewinding: :meth:`restore` puts it back. The configuration is shared.
+        """
+        return {k: v if k == 'config' or isinstance(v, _SHARED) else copy.deepcopy(v)
+                for k, v in self.__dict__.items()}
+
+    def restore(self, state: Dict[str, Any]) -> None:
+        """Put back a :meth:`snapshot` (it becomes the live state: restore it only once)."""
+        self.__dict__.update(state)
 
     def pose_at(self, t_s: float) -> Pose2D:
         """

@@ -24,7 +24,7 @@ from __future__ import annotations
 from enum import Enum
 import heapq
 import math
-from typing import Dict, List, NamedTuple, Optional, Tuple
+from typing import Any, Callable, Dict, List, NamedTuple, Optional, Tuple
 
 
 class StreamKind(Enum):
@@ -154,3 +154,182 @@ class StampOrderBuffer:
         self._pending_stamps[kind].discard(t_s)
         self._released[kind] = t_s
         return Released(kind, t_s, a, b)
+
+
+class Entry:
+    """
+    One message in the history of a :class:`RewindReplay`.
+
+    ``kind``, ``t_s``, ``a``, ``b`` as in :class:`Released`; ``tag`` is the caller's (a ROS
+    stamp, say); ``result`` is what the caller's ``apply`` stored on its last fusion;
+    ``anchor`` is the stamp of the gyro sample a wheel reading is fused after (None: no
+    gyro sample within ``max_wheel_lag_s`` after it yet).
+    """
+
+    __slots__ = ('kind', 't_s', 'a', 'b', 'tag', 'result', 'anchor', 'snap')
+
+    def __init__(self, kind: StreamKind, t_s: float, a: Optional[float], b: Optional[float],
+                 tag: Any = None) -> None:
+        self.kind = kind
+        self.t_s = t_s
+        self.a = a
+        self.b = b
+        self.tag = tag
+        self.result: Any = None
+        self.anchor: Optional[float] = None
+        self.snap: Any = None
+
+    def key(self) -> Tuple[float, int, float]:
+        """Return the sort key of the fusion order (see :class:`RewindReplay`)."""
+        if self.kind is GYRO:
+            return (self.t_s, 0, self.t_s)
+        return (self.t_s if self.anchor is None else self.anchor, 1, self.t_s)
+
+
+class RewindReplay:
+    """
+    Fuse every message at once, in stamp order whatever the arrival order: rewind, replay.
+
+    The fusion order is stamp order, with each wheel reading just after the first gyro
+    sample stamped at or after it (within ``max_wheel_lag_s``), so that its gyro heading
+    is interpolated, never extrapolated, once that sample is in. A message is fused the
+    moment it arrives: appended when it belongs at the end; otherwise the estimators are
+    restored to a snapshot from before its place and the history from there is fused
+    again in the new order (a wheel reading fused before the gyro sample after it arrived
+    is fused again once it has). So the end state depends only on the messages, not on
+    the order they came in, as long as none is later than ``history_s`` behind the newest
+    stamp: older ones are dropped and counted (``late``), like exact duplicates of a
+    stamp in the history (``duplicates``).
+
+    The caller fuses: ``apply(entry)`` hands one :class:`Entry` to the estimators and
+    returns False when they refused it (the entry then leaves the history);
+    ``snapshot()`` returns a copy of the estimators' state and ``restore(state)`` puts one
+    back. Snapshots are taken before every wheel reading (gyro samples between are fused
+    again from the one before), and at least every ``snapshot_every_s`` of stamps.
+    """
+
+    def __init__(self, apply: Callable[[Entry], bool], snapshot: Callable[[], Any],
+                 restore: Callable[[Any], None], history_s: float = 0.5,
+                 max_wheel_lag_s: float = 0.12, snapshot_every_s: float = 0.1,
+                 max_entries: int = 4096) -> None:
+        for name, value in (('history_s', history_s), ('max_wheel_lag_s', max_wheel_lag_s),
+                            ('snapshot_every_s', snapshot_every_s)):
+            if isinstance(value, bool) or not math.isfinite(value) or value < 0.0:
+                raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
+        if max_entries < 2:
+            raise ValueError(f'max_entries must be >= 2, got {max_entries!r}')
+        self._apply = apply
+        self._snapshot = snapshot
+        self._restore = restore
+        self._history_s = float(history_s)
+        self._lag_s = float(max_wheel_lag_s)
+        self._snap_every_s = float(snapshot_every_s)
+        self._max = int(max_entries)
+        self._entries: List[Entry] = []
+        self._floor: Optional[Tuple[float, int, float]] = None
+        self._newest: Optional[float] = None
+        self.late = 0
+        self.duplicates = 0
+        self.rewinds = 0
+        self.refused = 0
+
+    @property
+    def history_s(self) -> float:
+        """Return how far back a late message is still fused in order [s]."""
+        return self._history_s
+
+    @property
+    def newest_s(self) -> Optional[float]:
+        """Return the newest stamp fused (None before the first)."""
+        return self._newest
+
+    def __len__(self) -> int:
+        """Return the number of messages in the history."""
+        return len(self._entries)
+
+    def clear(self) -> None:
+        """Forget the history (after the caller reset the estimators)."""
+        self._entries.clear()
+        self._floor = None
+        self._newest = None
+
+    def push(self, kind: StreamKind, t_s: float, a: Optional[float], b: Optional[float],
+             tag: Any = None) -> Optional[Entry]:
+        """
+        Fuse one message now; return its :class:`Entry` (None: dropped and counted).
+
+        Raises
+        ------
+        ValueError
+            ``t_s`` is not finite.
+
+        """
+        if not math.isfinite(t_s):
+            raise ValueError(f'stamp must be finite, got {t_s!r}')
+        entries = self._entries
+        entry = Entry(kind, t_s, a, b, tag)
+        if any(e.t_s == t_s and e.kind is kind for e in entries):
+            self.duplicates += 1
+            return None
+        if kind is WHEELS:
+            entry.anchor = next((e.t_s for e in entries if e.kind is GYRO
+                                 and t_s <= e.t_s <= t_s + self._lag_s), None)
+        if self._floor is not None and entry.key() <= self._floor:
+            self.late += 1
+            return None
+        if kind is GYRO:
+            for e in entries:
+                if e.kind is WHEELS and e.t_s <= t_s <= e.t_s + self._lag_s \
+                        and (e.anchor is None or e.anchor > t_s):
+                    e.anchor = t_s
+        new = sorted(entries + [entry], key=Entry.key)
+        i = 0
+        n = len(entries)
+        while i < n and new[i] is entries[i]:
+            i += 1
+        if i < n:
+            # Rewind to the newest snapshot from before the first change; fuse on from it.
+            # (entries[0] always has one, and the entries before i did not move.)
+            if entries[i].snap is not None:
+                self._restore(entries[i].snap)
+                new[i].snap = True   # forces a snapshot below
+            else:
+                i -= 1
+                while new[i].snap is None:
+                    i -= 1
+                self._restore(new[i].snap)
+            self.rewinds += 1
+        self._entries = self._fuse(new, i)
+        if self._newest is None or t_s > self._newest:
+            self._newest = t_s
+        self._prune()
+        return entry if entry in self._entries else None
+
+    def _fuse(self, entries: List[Entry], start: int) -> List[Entry]:
+        kept = entries[:start]
+        last_snap = next((e.t_s for e in reversed(kept) if e.snap is not None), -math.inf)
+        for e in entries[start:]:
+            if not kept or e.snap is not None or e.kind is WHEELS \
+                    or e.t_s - last_snap >= self._snap_every_s:
+                e.snap = self._snapshot()
+                last_snap = e.t_s
+            if self._apply(e):
+                kept.append(e)
+            else:
+                self.refused += 1
+                if e.snap is not None:
+                    self._restore(e.snap)   # nothing of it is left in the state
+        return kept
+
+    def _prune(self) -> None:
+        entries = self._entries
+        cutoff = self._newest - self._history_s
+        k = 0
+        for idx, e in enumerate(entries):
+            if e.t_s > cutoff and len(entries) - idx <= self._max:
+                break
+            if e.snap is not None:
+                k = idx
+        if k:
+            self._floor = entries[k - 1].key()
+            del entries[:k]
