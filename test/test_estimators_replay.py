@@ -1,7 +1,7 @@
 """Issue 13: rewind and replay, every message fused at once and still in stamp order."""
 
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
-from navkf_ros.core.estimators.reorder import GYRO, RewindReplay, WHEELS
+from navkf_ros.core.estimators.reorder import EstimatorSet, GYRO, RewindReplay, WHEELS
 from navkf_ros.sim.robustness_scenarios import SCENARIOS_BY_KEY, simulate_world
 from navkf_ros.sim.sensor_feed import replay
 import pytest
@@ -16,23 +16,8 @@ class Fusion:
         self.ests = {m: make_estimator(m, CONFIG) for m in modes}
         for est in self.ests.values():
             est.reset(w.start, w.start_t_s)
-        self.rr = RewindReplay(self.apply, self.snapshot, self.restore, **kwargs)
-
-    def apply(self, entry):
-        if entry.kind is GYRO:
-            for est in self.ests.values():
-                est.update_gyro(entry.t_s, yaw_rad=entry.a, yaw_rate_rad_s=entry.b)
-        else:
-            entry.result = [est.update_wheels(entry.t_s, entry.a, entry.b)
-                            for est in self.ests.values()]
-        return True
-
-    def snapshot(self):
-        return [est.snapshot() for est in self.ests.values()]
-
-    def restore(self, states):
-        for est, state in zip(self.ests.values(), states):
-            est.restore(state)
+        self.set = EstimatorSet(self.ests)
+        self.rr = RewindReplay(self.set.apply, self.set.snapshot, self.set.restore, **kwargs)
 
 
 def world(key):
@@ -55,6 +40,7 @@ def test_any_arrival_order_gives_what_the_stamp_order_buffer_gives(key):
         f = Fusion(w)
         for m in messages:
             assert f.rr.push(m.kind, m.t_s, m.a, m.b) is not None
+        f.rr.release()
         assert f.rr.late == 0 and f.rr.duplicates == 0
         for mode, est in f.ests.items():
             assert est.pose == ref[mode].pose, (mode, order)
@@ -62,20 +48,45 @@ def test_any_arrival_order_gives_what_the_stamp_order_buffer_gives(key):
             assert est.stats == ref[mode].stats, (mode, order)
 
 
-def test_a_message_is_fused_at_once_and_the_history_stays_short():
-    """The wheel reading just pushed is in the pose; the history keeps about history_s."""
-    w = world('nominal')
+@pytest.mark.parametrize('jitter', [0.0, 0.03])
+def test_nothing_waits_but_a_wheel_reading_for_its_gyro_sample(jitter):
+    """A gyro sample is fused at once, a wheel reading with the gyro sample after it."""
+    w = world('reordered')
     f = Fusion(w, modes=('ekf',), history_s=0.3)
     est = f.ests['ekf']
     sizes = []
-    for m in w.arrivals(0, 0.0):
+    wheels = []
+    for m in w.arrivals(1, jitter):
         entry = f.rr.push(m.kind, m.t_s, m.a, m.b, tag='x')
         assert entry is not None and entry.tag == 'x'
-        if m.kind is WHEELS and entry.result[0]:
-            assert est.t_s == m.t_s    # fused now, not held
+        if m.kind is WHEELS:
+            wheels.append(m.t_s)
+            if f.rr.is_held(entry):
+                assert est.t_s is None or est.t_s < m.t_s
+                continue
+        else:
+            assert est._track.yaw_at(m.t_s, 0.0) is not None   # in the track now
+        newest_gyro = max(e.t_s for e in f.rr._entries if e.kind is GYRO)
+        assert f.rr.held == sum(t > newest_gyro for t in wheels)
         sizes.append(len(f.rr))
-    assert f.rr.rewinds > 0            # wheel readings fused again after their gyro sample
     assert max(sizes) < 0.3 * 200 + 20  # 100 Hz gyro + 50 Hz wheels, and one snapshot step
+    assert f.rr.late == 0 and f.rr.refused == 0
+
+
+def test_a_held_wheel_reading_is_released_on_request():
+    """Without a gyro sample after it, release() fuses the wheel reading (gyro silent)."""
+    w = world('nominal')
+    f = Fusion(w, modes=('ekf',))
+    messages = [m for m in w.arrivals(0, 0.0) if m.t_s < w.start_t_s + 1.0]
+    for m in messages:
+        f.rr.push(m.kind, m.t_s, m.a, m.b)
+    last = max(m.t_s for m in messages if m.kind is WHEELS)
+    entry = f.rr.push(WHEELS, last + 0.5, 0.0, 0.0)   # long after the last gyro sample
+    assert f.rr.is_held(entry) and f.rr.held == 1
+    assert f.rr.release() == [entry] and f.rr.held == 0
+    assert f.ests['ekf'].t_s == last + 0.5
+    assert f.rr.push(WHEELS, last + 0.6, 0.0, 0.0, hold=False) is not None
+    assert f.ests['ekf'].t_s == last + 0.6
 
 
 def test_late_and_duplicate_messages_are_dropped_and_counted():
@@ -85,6 +96,7 @@ def test_late_and_duplicate_messages_are_dropped_and_counted():
     messages = w.arrivals(0, 0.0)
     for m in messages:
         f.rr.push(m.kind, m.t_s, m.a, m.b)
+    f.rr.release()
     est = f.ests['ekf']
     pose, stats = est.pose, est.stats
     last_wheel = [m for m in messages if m.kind is WHEELS][-1]
@@ -95,7 +107,7 @@ def test_late_and_duplicate_messages_are_dropped_and_counted():
     with pytest.raises(ValueError):
         f.rr.push(GYRO, float('nan'), 0.0, 0.0)
     with pytest.raises(ValueError):
-        RewindReplay(f.apply, f.snapshot, f.restore, history_s=-1.0)
+        RewindReplay(f.set.apply, f.set.snapshot, f.set.restore, history_s=-1.0)
 
 
 def test_snapshot_and_restore_give_back_the_whole_state():

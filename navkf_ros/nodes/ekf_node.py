@@ -45,7 +45,8 @@ from typing import Any, Dict, List, Optional, Tuple
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import Estimator, EstimatorError, ESTIMATORS, make_estimator
-from navkf_ros.core.estimators.reorder import Entry, GYRO, RewindReplay, WHEELS
+from navkf_ros.core.estimators.reorder import (
+    Entry, EstimatorSet, GYRO, RewindReplay, WHEELS)
 from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
@@ -67,10 +68,9 @@ RATE_WINDOW_S = 2.0
 #: How far back (stamp time) behind the newest message a late one is still fused in
 #: stamp order (rewind and replay); an older one is dropped and counted.
 REPLAY_HISTORY_S = 0.5
-#: A wheel reading's odometry waits at most this long (wall time) for the gyro sample
-#: after it, so that what is published has the gyro's heading interpolated (not without
-#: it, when the gyro's messages arrive a little after the wheels'); none waits when the
-#: gyro sent nothing for gyro_timeout.
+#: A wheel reading newer than every gyro sample waits at most this long (wall time) for
+#: the gyro sample after it before it is fused without it (its gyro heading then
+#: extrapolated); none waits when the gyro sent nothing for gyro_timeout.
 WHEEL_WAIT_S = 0.12
 
 
@@ -144,13 +144,12 @@ class EkfNode(Node):
         # rewind-and-replay history's (core.estimators.reorder).
         self._wheel_guard = StampGuard(p['time_jump_threshold'])
         self._gyro_guard = StampGuard(p['time_jump_threshold'])
-        self._history = RewindReplay(self._fuse, self._snapshot, self._restore,
+        fusion = EstimatorSet(self._estimators, self._refused)
+        self._history = RewindReplay(fusion.apply, fusion.snapshot, fusion.restore,
                                      history_s=REPLAY_HISTORY_S)
-        # The newest wheel reading fused whose odometry waits for the gyro sample after it
-        # (and its arrival, wall time).
-        self._waiting: Optional[Entry] = None
-        self._waiting_since_s = 0.0
-        self.create_timer(0.05, self._publish_overdue)
+        # When the oldest wheel reading held for its gyro sample arrived.
+        self._held_since_s = 0.0
+        self.create_timer(0.02, self._release_overdue)
         self._counts: Dict[str, int] = {
             'wheel_messages': 0, 'gyro_messages': 0, 'duplicates': 0, 'out_of_order': 0,
             'not_finite': 0, 'missing_joints': 0, 'time_jumps': 0, 'resets': 0,
@@ -254,66 +253,48 @@ class EkfNode(Node):
             return
         if not self._check_stamp(self._wheel_guard, t_s):
             return
-        entry = self._push(WHEELS, t_s, msg.header.stamp, left, right)
-        if entry is None:
+        # A wheel reading newer than every gyro sample waits for the one after it (its
+        # gyro heading is then interpolated), unless the gyro is silent.
+        now = self._now_s()
+        gyro_age = self._gyro_rate.age(now)
+        hold = self._primary.uses_gyro and gyro_age is not None \
+            and gyro_age <= self._params['gyro_timeout']
+        if self._history.held == 0:
+            self._held_since_s = now
+        entry = self._push(WHEELS, t_s, msg.header.stamp, left, right, hold)
+        if entry is not None and not self._history.is_held(entry):
+            self._took_wheels([entry])
+
+    def _took_wheels(self, entries: List[Entry]) -> None:
+        """After wheel readings were fused: warn, watch the gyro, publish the newest."""
+        if not entries:
             return
-        advanced = entry.result
+        self._watch_gyro()
+        newest = max(entries, key=lambda e: e.t_s)
+        advanced = newest.result
         if not advanced[self._mode] and self._primary.stats['wheel_outliers']:
             self._warn_once('outlier', f'joint_states implying a wheel faster than '
                             f"wheel_speed_limit {self._params['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
-        self._watch_gyro()
-        now = self._now_s()
-        gyro_age = self._gyro_rate.age(now)
-        if entry.anchor is None and self._primary.uses_gyro and gyro_age is not None \
-                and gyro_age <= self._params['gyro_timeout']:
-            self._waiting = entry   # published with the gyro sample after it
-            self._waiting_since_s = now
-            return
-        self._waiting = None
-        self._publish(entry.tag, advanced, t_s)
+        self._publish(newest.tag, advanced, newest.t_s)
 
-    def _publish_waiting(self) -> None:
-        entry = self._waiting
-        self._waiting = None
-        if entry is not None and self._primary.t_s == entry.t_s:
-            self._publish(entry.tag, entry.result, entry.t_s)
+    def _release_overdue(self) -> None:
+        if self._history.held and self._now_s() - self._held_since_s > WHEEL_WAIT_S:
+            self._took_wheels(self._history.release())
 
-    def _publish_overdue(self) -> None:
-        if self._waiting is not None and self._now_s() - self._waiting_since_s > WHEEL_WAIT_S:
-            self._publish_waiting()
-
-    def _push(self, kind: Any, t_s: float, stamp: Any, a: Optional[float], b: Optional[float]
-              ) -> Optional[Entry]:
+    def _push(self, kind: Any, t_s: float, stamp: Any, a: Optional[float], b: Optional[float],
+              hold: bool = True) -> Optional[Entry]:
         """Fuse one message now (in stamp order: rewind and replay); None when dropped."""
         history = self._history
         duplicates, late = history.duplicates, history.late
-        entry = history.push(kind, t_s, a, b, stamp)
+        entry = history.push(kind, t_s, a, b, stamp, hold)
         self._counts['duplicates'] += history.duplicates - duplicates
         self._counts['out_of_order'] += history.late - late
         return entry
 
-    def _fuse(self, entry: Entry) -> bool:
-        """Hand one message of the history to every estimator (False: refused)."""
-        try:
-            if entry.kind is GYRO:
-                for est in self._estimators.values():
-                    est.update_gyro(entry.t_s, yaw_rad=entry.a, yaw_rate_rad_s=entry.b)
-            else:
-                entry.result = {mode: est.update_wheels(entry.t_s, entry.a, entry.b)
-                                for mode, est in self._estimators.items()}
-        except EstimatorError as exc:
-            self._counts['not_finite'] += 1
-            self.get_logger().warning(f'{entry.kind.value} sample rejected: {exc}')
-            return False
-        return True
-
-    def _snapshot(self) -> List[Dict[str, Any]]:
-        return [est.snapshot() for est in self._estimators.values()]
-
-    def _restore(self, states: List[Dict[str, Any]]) -> None:
-        for est, state in zip(self._estimators.values(), states):
-            est.restore(state)
+    def _refused(self, entry: Entry, exc: Exception) -> None:
+        self._counts['not_finite'] += 1
+        self.get_logger().warning(f'{entry.kind.value} sample rejected: {exc}')
 
     def _on_imu_timed(self, msg: Imu, info: Dict[str, Any]) -> None:
         """With publish_timing: the imu callback, given the DDS times of the message."""
@@ -348,9 +329,8 @@ class EkfNode(Node):
             return
         entry = self._push(GYRO, t_s, msg.header.stamp, kwargs.get('yaw_rad'),
                            kwargs.get('yaw_rate_rad_s'))
+        self._took_wheels(self._history.released)
         if entry is not None:
-            if self._waiting is not None and self._waiting.anchor is not None:
-                self._publish_waiting()
             published = self._publish_at_gyro(t_s, entry.tag)
             if self._timing is not None:
                 self._publish_timing(msg, entered_ns, published)
@@ -423,7 +403,6 @@ class EkfNode(Node):
         self._wheel_guard.reset()
         self._gyro_guard.reset()
         self._history.clear()
-        self._waiting = None
         self._gyro_was_in_use = None
         for mode in self._last_pub_s:
             self._last_pub_s[mode] = -math.inf

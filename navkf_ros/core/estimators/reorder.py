@@ -24,7 +24,9 @@ from __future__ import annotations
 from enum import Enum
 import heapq
 import math
-from typing import Any, Callable, Dict, List, NamedTuple, Optional, Tuple
+from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Tuple
+
+from navkf_ros.core.estimators.errors import EstimatorError
 
 
 class StreamKind(Enum):
@@ -188,18 +190,19 @@ class Entry:
 
 class RewindReplay:
     """
-    Fuse every message at once, in stamp order whatever the arrival order: rewind, replay.
+    Fuse every message in stamp order as soon as it can be, whatever the arrival order.
 
     The fusion order is stamp order, with each wheel reading just after the first gyro
     sample stamped at or after it (within ``max_wheel_lag_s``), so that its gyro heading
-    is interpolated, never extrapolated, once that sample is in. A message is fused the
-    moment it arrives: appended when it belongs at the end; otherwise the estimators are
-    restored to a snapshot from before its place and the history from there is fused
-    again in the new order (a wheel reading fused before the gyro sample after it arrived
-    is fused again once it has). So the end state depends only on the messages, not on
-    the order they came in, as long as none is later than ``history_s`` behind the newest
-    stamp: older ones are dropped and counted (``late``), like exact duplicates of a
-    stamp in the history (``duplicates``).
+    is interpolated, never extrapolated. A gyro sample is fused the moment it arrives; a
+    wheel reading newer than every gyro sample is held (``hold``) until the gyro sample
+    after it arrives and then fused with it, or until the caller calls :meth:`release`
+    (the gyro is late or silent). A message that belongs before what was already fused
+    rewinds: the estimators are restored to a snapshot from before its place and the
+    history from there is fused again in the new order. So the end state depends only on
+    the messages, not on the order they came in, as long as none is later than
+    ``history_s`` behind the newest stamp: older ones are dropped and counted (``late``),
+    like exact duplicates of a stamp in the history (``duplicates``).
 
     The caller fuses: ``apply(entry)`` hands one :class:`Entry` to the estimators and
     returns False when they refused it (the entry then leaves the history);
@@ -226,8 +229,12 @@ class RewindReplay:
         self._snap_every_s = float(snapshot_every_s)
         self._max = int(max_entries)
         self._entries: List[Entry] = []
+        self._held: List[Entry] = []
         self._floor: Optional[Tuple[float, int, float]] = None
         self._newest: Optional[float] = None
+        self._newest_gyro = -math.inf
+        #: The held wheel readings the last :meth:`push` or :meth:`release` fused.
+        self.released: List[Entry] = []
         self.late = 0
         self.duplicates = 0
         self.rewinds = 0
@@ -239,24 +246,32 @@ class RewindReplay:
         return self._history_s
 
     @property
-    def newest_s(self) -> Optional[float]:
-        """Return the newest stamp fused (None before the first)."""
-        return self._newest
+    def held(self) -> int:
+        """Return the number of wheel readings held for the gyro sample after them."""
+        return len(self._held)
 
     def __len__(self) -> int:
-        """Return the number of messages in the history."""
+        """Return the number of messages in the history (fused ones)."""
         return len(self._entries)
 
     def clear(self) -> None:
-        """Forget the history (after the caller reset the estimators)."""
+        """Forget the history and what is held (after the caller reset the estimators)."""
         self._entries.clear()
+        self._held.clear()
+        self.released = []
         self._floor = None
         self._newest = None
+        self._newest_gyro = -math.inf
 
     def push(self, kind: StreamKind, t_s: float, a: Optional[float], b: Optional[float],
-             tag: Any = None) -> Optional[Entry]:
+             tag: Any = None, hold: bool = True) -> Optional[Entry]:
         """
-        Fuse one message now; return its :class:`Entry` (None: dropped and counted).
+        Take one message; return its :class:`Entry` (None: dropped and counted).
+
+        A gyro sample is fused now, with the held wheel readings it is the sample after
+        (in :attr:`released`). A wheel reading is fused now unless ``hold`` and no gyro
+        sample at or after its stamp is in: then it is held (``entry in`` nothing yet,
+        :attr:`held` counts it) and fused later.
 
         Raises
         ------
@@ -266,9 +281,11 @@ class RewindReplay:
         """
         if not math.isfinite(t_s):
             raise ValueError(f'stamp must be finite, got {t_s!r}')
+        self.released = []
         entries = self._entries
         entry = Entry(kind, t_s, a, b, tag)
-        if any(e.t_s == t_s and e.kind is kind for e in entries):
+        if any(e.t_s == t_s and e.kind is kind for e in entries) \
+                or any(e.t_s == t_s for e in self._held if kind is WHEELS):
             self.duplicates += 1
             return None
         if kind is WHEELS:
@@ -277,12 +294,47 @@ class RewindReplay:
         if self._floor is not None and entry.key() <= self._floor:
             self.late += 1
             return None
-        if kind is GYRO:
-            for e in entries:
-                if e.kind is WHEELS and e.t_s <= t_s <= e.t_s + self._lag_s \
-                        and (e.anchor is None or e.anchor > t_s):
+        if self._newest is None or t_s > self._newest:
+            self._newest = t_s
+        if kind is WHEELS:
+            if hold and t_s > self._newest_gyro:
+                self._held.append(entry)
+                return entry
+            self._insert([entry])
+            return entry if self._fused(entry) else None
+        self._newest_gyro = max(self._newest_gyro, t_s)
+        for e in entries:
+            if e.kind is WHEELS and e.t_s <= t_s <= e.t_s + self._lag_s \
+                    and (e.anchor is None or e.anchor > t_s):
+                e.anchor = t_s
+        due = [e for e in self._held if e.t_s <= t_s]
+        if due:
+            self._held = [e for e in self._held if e.t_s > t_s]
+            for e in due:
+                if t_s <= e.t_s + self._lag_s:
                     e.anchor = t_s
-        new = sorted(entries + [entry], key=Entry.key)
+        self._insert([entry] + due)
+        self.released = [e for e in due if self._fused(e)]
+        return entry if self._fused(entry) else None
+
+    def release(self) -> List[Entry]:
+        """Fuse every held wheel reading now (the gyro is late or silent); return them."""
+        due, self._held = self._held, []
+        if due:
+            self._insert(due)
+        self.released = [e for e in due if self._fused(e)]
+        return self.released
+
+    def is_held(self, entry: Entry) -> bool:
+        """Return whether ``entry`` is a wheel reading still waiting to be fused."""
+        return any(e is entry for e in self._held)
+
+    def _fused(self, entry: Entry) -> bool:
+        return any(e is entry for e in reversed(self._entries))
+
+    def _insert(self, added: List[Entry]) -> None:
+        entries = self._entries
+        new = sorted(entries + added, key=Entry.key)
         i = 0
         n = len(entries)
         while i < n and new[i] is entries[i]:
@@ -300,10 +352,7 @@ class RewindReplay:
                 self._restore(new[i].snap)
             self.rewinds += 1
         self._entries = self._fuse(new, i)
-        if self._newest is None or t_s > self._newest:
-            self._newest = t_s
         self._prune()
-        return entry if entry in self._entries else None
 
     def _fuse(self, entries: List[Entry], start: int) -> List[Entry]:
         kept = entries[:start]
@@ -333,3 +382,42 @@ class RewindReplay:
         if k:
             self._floor = entries[k - 1].key()
             del entries[:k]
+
+
+class EstimatorSet:
+    """
+    The ``apply``, ``snapshot`` and ``restore`` of a :class:`RewindReplay` for estimators.
+
+    ``apply`` hands an :class:`Entry` to every estimator; a wheel reading's ``result`` is
+    ``{name: whether that estimator advanced}``. An :class:`EstimatorError` refuses the
+    entry and is passed to ``on_refused(entry, error)``.
+    """
+
+    def __init__(self, estimators: Mapping[str, Any],
+                 on_refused: Optional[Callable[[Entry, Exception], None]] = None) -> None:
+        self.estimators = estimators
+        self._on_refused = on_refused
+
+    def apply(self, entry: Entry) -> bool:
+        """Fuse one message into every estimator (False: refused)."""
+        try:
+            if entry.kind is GYRO:
+                for est in self.estimators.values():
+                    est.update_gyro(entry.t_s, yaw_rad=entry.a, yaw_rate_rad_s=entry.b)
+            else:
+                entry.result = {name: est.update_wheels(entry.t_s, entry.a, entry.b)
+                                for name, est in self.estimators.items()}
+        except EstimatorError as exc:
+            if self._on_refused is not None:
+                self._on_refused(entry, exc)
+            return False
+        return True
+
+    def snapshot(self) -> List[Dict[str, Any]]:
+        """Return every estimator's :meth:`~Estimator.snapshot`."""
+        return [est.snapshot() for est in self.estimators.values()]
+
+    def restore(self, states: List[Dict[str, Any]]) -> None:
+        """Put back what :meth:`snapshot` returned."""
+        for est, state in zip(self.estimators.values(), states):
+            est.restore(state)
