@@ -22,13 +22,14 @@ default; every endpoint can be overridden from the parameters file
 moves every estimate; ``~/reset`` (std_srvs/Trigger) starts every estimator over at the
 origin.
 
-Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`). Every message is
-fused the moment it arrives, in stamp order through
-:class:`~navkf_ros.core.estimators.reorder.RewindReplay`: one that belongs before what was
-already fused rewinds the estimators to a snapshot and fuses the last ``REPLAY_HISTORY_S``
-again in stamp order, so the result does not depend on the order messages arrive in and
-nothing waits; duplicates and messages older than the history are dropped and counted,
-a stamp that jumps back by more than
+Time is the messages' stamps (:mod:`navkf_ros.core.estimators.stamps`), fused in stamp
+order through :class:`~navkf_ros.core.estimators.reorder.RewindReplay`: a gyro sample the
+moment it arrives (and its odometry published), a wheel reading newer than every gyro
+sample with the sample after it (at most ``WHEEL_WAIT_S`` later); one that belongs before
+what was already fused rewinds the estimators to a snapshot and fuses the last
+``REPLAY_HISTORY_S`` again in stamp order, so the result does not depend on the order
+messages arrive in. Duplicates and messages older than the history are dropped and
+counted, a stamp that jumps back by more than
 ``time_jump_threshold`` resets with a warning, NaN/inf inputs are dropped and counted. A
 gyro silent for ``gyro_timeout`` (stamp time) makes the estimators fall back to the
 encoders' heading (diagnostics WARN); they take the gyro back at its next samples.
@@ -265,7 +266,7 @@ class EkfNode(Node):
         if entry is not None and not self._history.is_held(entry):
             self._took_wheels([entry])
 
-    def _took_wheels(self, entries: List[Entry]) -> None:
+    def _took_wheels(self, entries: List[Entry], primary: bool = True) -> None:
         """After wheel readings were fused: warn, watch the gyro, publish the newest."""
         if not entries:
             return
@@ -276,7 +277,7 @@ class EkfNode(Node):
             self._warn_once('outlier', f'joint_states implying a wheel faster than '
                             f"wheel_speed_limit {self._params['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
-        self._publish(newest.tag, advanced, newest.t_s)
+        self._publish(newest.tag, advanced, newest.t_s, primary)
 
     def _release_overdue(self) -> None:
         if self._history.held and self._now_s() - self._held_since_s > WHEEL_WAIT_S:
@@ -329,11 +330,12 @@ class EkfNode(Node):
             return
         entry = self._push(GYRO, t_s, msg.header.stamp, kwargs.get('yaw_rad'),
                            kwargs.get('yaw_rate_rad_s'))
-        self._took_wheels(self._history.released)
-        if entry is not None:
-            published = self._publish_at_gyro(t_s, entry.tag)
-            if self._timing is not None:
-                self._publish_timing(msg, entered_ns, published)
+        # The gyro's odometry first: it includes the wheel readings this sample released
+        # (their own odom on the comparison topics only, or when none is published here).
+        published = entry is not None and self._publish_at_gyro(t_s, entry.tag)
+        self._took_wheels(self._history.released, primary=not published)
+        if entry is not None and self._timing is not None:
+            self._publish_timing(msg, entered_ns, published)
 
     def _publish_timing(self, msg: Imu, entered_ns: int, published: bool) -> None:
         """Debug record of one imu message (publish_timing; see doc/nodes/ekf_node.md)."""
@@ -418,9 +420,10 @@ class EkfNode(Node):
 
     # ------------------------------------------------------------------ outputs
 
-    def _publish(self, stamp: Any, advanced: Dict[str, bool], t_s: float) -> None:
+    def _publish(self, stamp: Any, advanced: Dict[str, bool], t_s: float,
+                 primary: bool = True) -> None:
         for mode, est in self._estimators.items():
-            if not advanced[mode]:
+            if not advanced[mode] or (mode == self._mode and not primary):
                 continue   # latched (first message) or dropped: nothing new
             if t_s < self._last_pub_s[mode] or est.t_s != t_s:
                 # Already published at a newer stamp (a gyro sample's, or a late wheel
