@@ -162,37 +162,12 @@ def print_breakdown(times: List[Tuple[int, ...]]) -> None:
               f'| {values[-1]:.2f} | {slow:.2f} |')
 
 
-def set_realtime(pids: List[int], priority: int) -> List[str]:
-    """
-    Put every thread of ``pids`` under SCHED_FIFO at ``priority``; return the errors.
-
-    What ``chrt -a -f -p PRIORITY PID`` does (it needs CAP_SYS_NICE, or root).
-    """
-    errors = []
-    for pid in pids:
-        try:
-            tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
-        except OSError as exc:
-            errors.append(f'{pid}: {exc}')
-            continue
-        for tid in tids:
-            try:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-            except OSError as exc:
-                errors.append(f'{pid}/{tid}: {exc}')
-    return errors
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the benchmark's options."""
     parser.add_argument('--packets', type=int, default=1500,
                         help='gyro packets to measure (default 1500, at 100 Hz)')
     parser.add_argument('--warmup', type=float, default=2.0,
                         help='seconds to skip after the system is up (default 2)')
-    parser.add_argument('--priority', type=int, default=0,
-                        help='run the nodes and the probe under SCHED_FIFO at this priority '
-                             '(1-99, as chrt -f; needs root or CAP_SYS_NICE); default 0: '
-                             'the normal scheduler')
     add_domain_argument(parser)
 
 
@@ -226,18 +201,8 @@ def run(args: argparse.Namespace) -> int:
                  'ekf_node': {'publish_comparison': False, 'publish_timing': True}}
     nodes = ('fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node')
     print(f'latency: bringing up {", ".join(nodes)}', file=sys.stderr, flush=True)
-    if not 0 <= args.priority <= 99:
-        print(f'latency: --priority must be 0..99, got {args.priority}', file=sys.stderr)
-        return 2
     with FakeSystem(overrides, domain_id=args.domain_id, nodes=nodes) as system:
         node = system.node
-        if args.priority:
-            errors = set_realtime([system.launcher.pid(n) for n in nodes] + [os.getpid()],
-                                  args.priority)
-            if errors:
-                print(f'latency: SCHED_FIFO {args.priority} refused ({errors[0]}): run as '
-                      'root or with CAP_SYS_NICE, or without --priority', file=sys.stderr)
-                return 1
         node.create_subscription(Header, '/fake_hardware/gyro_packet_times', on_packet, 1000)
         node.create_subscription(Int64MultiArray, '/ekf_node/timing', on_timing, 1000)
         node.create_subscription(Odometry, '/odom', on_odom, 1000)
@@ -261,9 +226,8 @@ def run(args: argparse.Namespace) -> int:
                                   [(stamp, received) for stamp, received, _ in odoms])
         times = stage_times(packet_ns, timings, odoms)
     latencies = sorted(matches.exact)
-    scheduler = f'SCHED_FIFO {args.priority}' if args.priority else 'the normal scheduler'
     print(f'\nGyro packet written on the pty -> odom received ({len(latencies)} packets '
-          f'matched of {len(packets)} written; {scheduler}; load average {load_start:.2f} '
+          f'matched of {len(packets)} written; load average {load_start:.2f} '
           f'at the start, {load_end:.2f} at the end):\n')
     print('| p50 [ms] | p99 [ms] | max [ms] | target p99 / max [ms] |')
     print('|---|---|---|---|')

@@ -23,6 +23,7 @@ estimators then use the encoders' heading until the gyro is back (``stats['gyro_
 from __future__ import annotations
 
 import abc
+from collections import deque
 import copy
 import math
 from typing import Any, Dict, NamedTuple, Optional, Sequence, Tuple
@@ -31,6 +32,7 @@ from navkf_ros.core.estimators.config import EstimatorConfig
 from navkf_ros.core.estimators.errors import EstimatorInputError, OutOfOrderError
 from navkf_ros.core.estimators.gyro_track import GyroTrack
 from navkf_ros.core.kinematics import integrate_arc, Pose2D, wheel_travel_to_body
+import numpy as np
 
 #: A small matrix as nested tuples (row-major), what the estimators' outputs are.
 Matrix = Tuple[Tuple[float, ...], ...]
@@ -38,6 +40,26 @@ Matrix = Tuple[Tuple[float, ...], ...]
 #: State members of these types are shared, not copied, by :meth:`Estimator.snapshot`
 #: (every tuple in an estimator's state holds numbers).
 _SHARED = (int, float, bool, str, type(None), tuple)
+
+
+def _copy_state(value: Any) -> Any:
+    """Copy a piece of estimator state: containers and objects anew, numbers shared."""
+    if isinstance(value, _SHARED):
+        return value
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    if isinstance(value, list):
+        return [_copy_state(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _copy_state(v) for k, v in value.items()}
+    if isinstance(value, deque):
+        return deque((_copy_state(v) for v in value), value.maxlen)
+    new = copy.copy(value)   # an object: its attributes copied in turn
+    for name in getattr(type(value), '__slots__', ()):
+        object.__setattr__(new, name, _copy_state(getattr(value, name)))
+    if hasattr(value, '__dict__'):
+        new.__dict__ = {k: _copy_state(v) for k, v in value.__dict__.items()}
+    return new
 
 
 class WheelStep(NamedTuple):
@@ -229,8 +251,7 @@ class Estimator(abc.ABC):
 
         For rewinding: :meth:`restore` puts it back. The configuration is shared.
         """
-        return {k: v if k == 'config' or isinstance(v, _SHARED) else copy.deepcopy(v)
-                for k, v in self.__dict__.items()}
+        return {k: v if k == 'config' else _copy_state(v) for k, v in self.__dict__.items()}
 
     def restore(self, state: Dict[str, Any]) -> None:
         """Put back a :meth:`snapshot` (it becomes the live state: restore it only once)."""
