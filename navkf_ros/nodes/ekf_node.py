@@ -150,7 +150,8 @@ class EkfNode(Node):
                                      history_s=REPLAY_HISTORY_S)
         # When the oldest wheel reading held for its gyro sample arrived.
         self._held_since_s = 0.0
-        self.create_timer(0.02, self._release_overdue)
+        # (checked at every wheel reading, and by a slow timer for when all input stops)
+        self.create_timer(0.1, self._release_overdue)
         self._counts: Dict[str, int] = {
             'wheel_messages': 0, 'gyro_messages': 0, 'duplicates': 0, 'out_of_order': 0,
             'not_finite': 0, 'missing_joints': 0, 'time_jumps': 0, 'resets': 0,
@@ -260,6 +261,7 @@ class EkfNode(Node):
         gyro_age = self._gyro_rate.age(now)
         hold = self._primary.uses_gyro and gyro_age is not None \
             and gyro_age <= self._params['gyro_timeout']
+        self._release_overdue()
         if self._history.held == 0:
             self._held_since_s = now
         entry = self._push(WHEELS, t_s, msg.header.stamp, left, right, hold)
