@@ -256,11 +256,12 @@ class EkfNode(Node):
         if not self._check_stamp(self._wheel_guard, t_s):
             return
         # A wheel reading newer than every gyro sample waits for the one after it (its
-        # gyro heading is then interpolated), unless the gyro is silent.
+        # gyro heading is then interpolated), unless the gyro is silent: by the stamps,
+        # so that a node catching up after a stall does not fuse wheels ahead of queued
+        # gyro messages (each would then rewind).
         now = self._now_s()
-        gyro_age = self._gyro_rate.age(now)
-        hold = self._primary.uses_gyro and gyro_age is not None \
-            and gyro_age <= self._params['gyro_timeout']
+        hold = self._primary.uses_gyro \
+            and t_s - self._history.newest_gyro_s <= self._params['gyro_timeout']
         self._release_overdue()
         if self._history.held == 0:
             self._held_since_s = now

@@ -246,6 +246,11 @@ class RewindReplay:
         return self._history_s
 
     @property
+    def newest_gyro_s(self) -> float:
+        """Return the newest gyro stamp taken (-inf before the first)."""
+        return self._newest_gyro
+
+    @property
     def held(self) -> int:
         """Return the number of wheel readings held for the gyro sample after them."""
         return len(self._held)
