@@ -3,7 +3,7 @@
 import re
 
 from harness import run_to_exit
-from navkf_ros.bench.latency import match_latencies
+from navkf_ros.bench.latency import match_latencies, packet_writes
 import pytest
 
 
@@ -48,3 +48,17 @@ def test_bunched_gyro_messages_are_bounded_not_matched_to_a_wheel_odom():
     assert matches.exact == [3.0, 12.0]
     # Packets 1 and 2 (imu stamps 11, 21 ms) are in the odom stamped 31 ms, not in 25's.
     assert matches.bounded == [32.0, 22.0]
+
+
+def test_packets_read_together_are_matched_to_their_own_writes():
+    """Two packets written in one burst, read together: the back-dated stamp is the first."""
+    ms = 1_000_000
+    packets = [0, 10 * ms, 25 * ms, 25 * ms + 1000]    # the last two in one burst
+    a, b, c = 1 * ms, 11 * ms + 300_000, 26 * ms + 200_000
+    imus = [a, b, c - 10 * ms, c]                      # the driver: one read, back-dated
+    assert packet_writes(packets, imus, 10 * ms) == {
+        a: 0, b: 10 * ms, c - 10 * ms: 25 * ms, c: 25 * ms + 1000}
+    # Without the period the back-dated stamp would be matched to the packet at 10 ms.
+    assert packet_writes(packets, imus)[c - 10 * ms] == 10 * ms
+    odoms = [(c - 10 * ms, 28 * ms), (c, 28 * ms)]
+    assert match_latencies(packets, imus, odoms, 10 * ms).exact == [3.0, 2.999]

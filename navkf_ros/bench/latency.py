@@ -36,7 +36,7 @@ import os
 import sys
 import threading
 import time
-from typing import Any, Dict, List, NamedTuple, Tuple
+from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 from navkf_ros.bench._system import add_domain_argument, FakeSystem
@@ -64,17 +64,51 @@ class Matches(NamedTuple):
     bounded: List[float]
 
 
+#: The gyro's sample period in the fake-hardware system [ns] (100 Hz).
+GYRO_PERIOD_NS = 10_000_000
+
+
+def packet_writes(packet_ns: List[int], imu_ns: List[int],
+                  period_ns: Optional[int] = None) -> Dict[int, int]:
+    """
+    Return imu stamp -> write time of its packet.
+
+    The packet of a stamp is the newest one written before it; but packets the driver
+    read together (written in one burst by a late fake_hardware loop) are back-dated by
+    one ``period_ns`` each, so stamps exactly ``period_ns`` apart are one read: its ``k``
+    stamps get the ``k`` newest packets written before the read (the last stamp).
+    """
+    out: Dict[int, int] = {}
+    stamps = sorted(set(imu_ns))
+    k = 0
+    while k < len(stamps):
+        end = k
+        while period_ns and end + 1 < len(stamps) \
+                and stamps[end + 1] - stamps[end] == period_ns:
+            end += 1
+        i = bisect.bisect_right(packet_ns, stamps[end]) - 1
+        for j in range(end, k - 1, -1):
+            if i >= 0:
+                out[stamps[j]] = packet_ns[i]
+            i -= 1
+        k = end + 1
+    return out
+
+
 def match_latencies(packet_ns: List[int], imu_ns: List[int],
-                    odoms: List[Tuple[int, int]]) -> Matches:
+                    odoms: List[Tuple[int, int]], period_ns: Optional[int] = None
+                    ) -> Matches:
     """
     Match each gyro packet that reached the ekf_node to the odometry that includes it.
 
     ``packet_ns``: write times of the packets (sorted); ``imu_ns``: imu stamps;
-    ``odoms``: (stamp, arrival) of each odom message, all in ns of one wall clock.
-    An imu stamp with an odom of its own gives an exact latency; one without (it came
-    in a bunch behind a newer wheel reading) is bounded by the next gyro-stamped odom.
+    ``odoms``: (stamp, arrival) of each odom message, all in ns of one wall clock;
+    ``period_ns``: see :func:`packet_writes`. An imu stamp with an odom of its own gives
+    an exact latency; one without (it came in a bunch behind a newer wheel reading) is
+    bounded by the next gyro-stamped odom.
     """
     imu_set = set(imu_ns)
+    writes = packet_writes(packet_ns, imu_ns, period_ns)
     gyro_odoms: List[Tuple[int, int]] = []   # (stamp, first arrival), stamps increasing
     for stamp, arrival in odoms:
         if stamp in imu_set and (not gyro_odoms or stamp > gyro_odoms[-1][0]):
@@ -82,11 +116,10 @@ def match_latencies(packet_ns: List[int], imu_ns: List[int],
     stamps = [stamp for stamp, _ in gyro_odoms]
     out = Matches([], [])
     for imu in sorted(imu_set):
-        i = bisect.bisect_right(packet_ns, imu) - 1
         j = bisect.bisect_left(stamps, imu)
-        if i < 0 or j == len(stamps):
+        if imu not in writes or j == len(stamps):
             continue
-        latency_ms = (gyro_odoms[j][1] - packet_ns[i]) / 1e6
+        latency_ms = (gyro_odoms[j][1] - writes[imu]) / 1e6
         if 0.0 <= latency_ms < 1000.0:
             (out.exact if stamps[j] == imu else out.bounded).append(latency_ms)
     return out
@@ -123,23 +156,25 @@ class Timing(NamedTuple):
 
 
 def stage_times(packet_ns: List[int], timings: Dict[int, Timing],
-                odoms: List[Tuple[int, int, int]]) -> List[Tuple[int, ...]]:
+                odoms: List[Tuple[int, int, int]], period_ns: Optional[int] = None
+                ) -> List[Tuple[int, ...]]:
     """
     Return the :data:`TIMES` of each packet with an odom of its own at its imu stamp.
 
     ``packet_ns``: write times (sorted); ``timings``: imu stamp -> :class:`Timing`;
-    ``odoms``: (stamp, DDS reception, probe callback) of each odom message; all ns.
+    ``odoms``: (stamp, DDS reception, probe callback) of each odom message; all ns;
+    ``period_ns``: see :func:`packet_writes`.
     """
+    writes = packet_writes(packet_ns, list(timings), period_ns)
     first: Dict[int, Tuple[int, int]] = {}
     for stamp, received, callback in odoms:
         first.setdefault(stamp, (received, callback))
     out = []
     for imu, t in sorted(timings.items()):
-        i = bisect.bisect_right(packet_ns, imu) - 1
-        if i < 0 or imu not in first or not (t.odom_published and t.imu_published
-                                             and t.imu_received):
+        if imu not in writes or imu not in first or not (
+                t.odom_published and t.imu_published and t.imu_received):
             continue
-        out.append((packet_ns[i], imu, t.imu_published, t.imu_received, t.entered,
+        out.append((writes[imu], imu, t.imu_published, t.imu_received, t.entered,
                     t.odom_published) + first[imu])
     return out
 
@@ -223,8 +258,9 @@ def run(args: argparse.Namespace) -> int:
     with lock:
         packet_ns = sorted(packets)
         matches = match_latencies(packet_ns, list(timings),
-                                  [(stamp, received) for stamp, received, _ in odoms])
-        times = stage_times(packet_ns, timings, odoms)
+                                  [(stamp, received) for stamp, received, _ in odoms],
+                                  GYRO_PERIOD_NS)
+        times = stage_times(packet_ns, timings, odoms, GYRO_PERIOD_NS)
     latencies = sorted(matches.exact)
     print(f'\nGyro packet written on the pty -> odom received ({len(latencies)} packets '
           f'matched of {len(packets)} written; load average {load_start:.2f} '
