@@ -263,9 +263,9 @@ class FakeHardware(Node):
         if host:
             self.gyro.feed(host, t)
         packets = self.gyro.step(t, yaw_rate)
+        wall_ns = time.time_ns()   # before the write: the driver may read the bytes at once
         self.gyro_port.send(packets)
         if self._packet_pub is not None and packets and self.gyro_port.device.is_open:
-            wall_ns = time.time_ns()
             for _ in range(len(packets) // 8):
                 self._packets_written += 1
                 stamp = Header(frame_id=str(self._packets_written))
