@@ -269,7 +269,7 @@ class EkfNode(Node):
         if entry is not None and not self._history.is_held(entry):
             self._took_wheels([entry])
 
-    def _took_wheels(self, entries: List[Entry], primary: bool = True) -> None:
+    def _took_wheels(self, entries: List[Entry]) -> None:
         """After wheel readings were fused: warn, watch the gyro, publish the newest."""
         if not entries:
             return
@@ -280,7 +280,7 @@ class EkfNode(Node):
             self._warn_once('outlier', f'joint_states implying a wheel faster than '
                             f"wheel_speed_limit {self._params['wheel_speed_limit']} rad/s "
                             'dropped as corrupted (counted in the diagnostics)')
-        self._publish(newest.tag, advanced, newest.t_s, primary)
+        self._publish(newest.tag, advanced, newest.t_s)
 
     def _release_overdue(self) -> None:
         if self._history.held and self._now_s() - self._held_since_s > WHEEL_WAIT_S:
@@ -333,10 +333,9 @@ class EkfNode(Node):
             return
         entry = self._push(GYRO, t_s, msg.header.stamp, kwargs.get('yaw_rad'),
                            kwargs.get('yaw_rate_rad_s'))
-        # The gyro's odometry first: it includes the wheel readings this sample released
-        # (their own odom on the comparison topics only, or when none is published here).
+        # The wheel readings this sample released first (odom stamps never go back).
+        self._took_wheels(self._history.released)
         published = entry is not None and self._publish_at_gyro(t_s, entry.tag)
-        self._took_wheels(self._history.released, primary=not published)
         if entry is not None and self._timing is not None:
             self._publish_timing(msg, entered_ns, published)
 
@@ -423,10 +422,9 @@ class EkfNode(Node):
 
     # ------------------------------------------------------------------ outputs
 
-    def _publish(self, stamp: Any, advanced: Dict[str, bool], t_s: float,
-                 primary: bool = True) -> None:
+    def _publish(self, stamp: Any, advanced: Dict[str, bool], t_s: float) -> None:
         for mode, est in self._estimators.items():
-            if not advanced[mode] or (mode == self._mode and not primary):
+            if not advanced[mode]:
                 continue   # latched (first message) or dropped: nothing new
             if t_s < self._last_pub_s[mode] or est.t_s != t_s:
                 # Already published at a newer stamp (a gyro sample's, or a late wheel
