@@ -330,9 +330,9 @@ class FakeHardware(Node):
         # The true heading, not a rate: the emulator integrates its changes exactly, however
         # uneven this loop's passes are (CruizCoreEmulator.step_to_yaw).
         packets = self.gyro.step_to_yaw(t, self.wired.gyro_yaw(sim.gyro_truth.yaw_rad))
+        wall_ns = time.time_ns()   # before the write: the driver may read the bytes at once
         self.gyro_port.send(packets)
         if self._packet_pub is not None and packets and self.gyro_port.device.is_open:
-            wall_ns = time.time_ns()
             for _ in range(len(packets) // 8):
                 self._packets_written += 1
                 stamp = Header(frame_id=str(self._packets_written))
