@@ -245,3 +245,38 @@ def test_a_node_that_ignores_int_and_term_is_killed_with_its_whole_group(env, sc
         bringup.kill_everything()
         for pid in pids:
             _killpg(pid)
+
+
+_PTY_DEVICE = """
+import os, time
+master, slave = os.openpty()
+print(os.ttyname(slave), flush=True)
+time.sleep(60)              # an emulator: both sides of its pty open
+"""
+_PTY_USER = """
+import os, sys, time
+fd = os.open(sys.argv[1], os.O_RDWR | os.O_NOCTTY)
+print('open', flush=True)
+time.sleep(60)              # a node left behind, holding the port
+"""
+
+
+@pytest.mark.timeout(30)
+def test_an_emulator_holding_its_own_pty_is_not_a_holder_but_another_process_is():
+    """The device side of a pseudo-terminal is the robot's device, not a stale node."""
+    from navkf_ros.tools.bringup_helper import port_holders
+    procs = []
+    try:
+        procs.append(subprocess.Popen([sys.executable, '-c', _PTY_DEVICE], text=True,
+                                      stdout=subprocess.PIPE, start_new_session=True))
+        name = procs[0].stdout.readline().strip()
+        assert name.startswith('/dev/pts/'), name
+        assert port_holders(name) == []
+        procs.append(subprocess.Popen([sys.executable, '-c', _PTY_USER, name], text=True,
+                                      stdout=subprocess.PIPE, start_new_session=True))
+        assert procs[1].stdout.readline().strip() == 'open'
+        assert [pid for pid, _ in port_holders(name)] == [procs[1].pid]
+    finally:
+        for proc in procs:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)

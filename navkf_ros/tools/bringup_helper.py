@@ -93,9 +93,30 @@ def _cmdline(pid: int) -> str:
     return ' '.join(part.decode('utf-8', 'replace') for part in raw.split(b'\0') if part)
 
 
+def _holds_pty_master(fd_dir: str, fds: Sequence[str], tty_index: str, proc_pid: str) -> bool:
+    """Tell whether a process holds the master side of pseudo-terminal ``tty_index``."""
+    for fd in fds:
+        try:
+            if os.readlink(f'{fd_dir}/{fd}') not in ('/dev/ptmx', '/dev/pts/ptmx'):
+                continue
+            with open(f'{proc_pid}/fdinfo/{fd}') as f:
+                if f'tty-index:\t{tty_index}\n' in f.read():
+                    return True
+        except OSError:
+            continue
+    return False
+
+
 def port_holders(path: str, proc: str = '/proc') -> List[Tuple[int, str]]:
-    """Return ``(pid, command line)`` of every process with ``path`` (resolved) open."""
+    """
+    Return ``(pid, command line)`` of every process with ``path`` (resolved) open.
+
+    A pseudo-terminal's own device side is not a holder: a process that has the
+    terminal's master open as well (an emulator such as ``fake_hardware``, or socat) is
+    the device the node talks to, not a competitor for the port.
+    """
     target = os.path.realpath(path)
+    pty = target[len('/dev/pts/'):] if target.startswith('/dev/pts/') else ''
     holders: Dict[int, str] = {}
     me = os.getpid()
     try:
@@ -116,7 +137,9 @@ def port_holders(path: str, proc: str = '/proc') -> List[Tuple[int, str]]:
             except OSError:
                 continue
             if link == target:
-                holders[pid] = _cmdline(pid)
+                if not (pty.isdigit()
+                        and _holds_pty_master(fd_dir, fds, pty, f'{proc}/{pid}')):
+                    holders[pid] = _cmdline(pid)
                 break
     return sorted(holders.items())
 
