@@ -25,7 +25,6 @@ still up and its messages still go out.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import gc
 import math
 import signal
 import sys
@@ -397,11 +396,6 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
         node = node_factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        # Start-up objects (modules, rclpy, the node) out of the garbage collector's sight:
-        # a full collection in a callback then scans only what the node made since, not
-        # tens of thousands of objects (a pause of tens of ms in the gyro-to-odom path).
-        gc.collect()
-        gc.freeze()
         # The wait returns at least every SPIN_PERIOD_S, so a signal is seen that soon.
         while stop['signal'] is None and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
