@@ -59,7 +59,7 @@ def test_a_correctly_wired_robot_passes_and_the_board_minimum_is_found():
     findings, _, _ = findings_of(WiringFaults())
     assert summary(findings) == 0, faults_text(findings)
     minimum = [f for f in findings if f.check.endswith('smallest command')]
-    assert [f.params['motor_bridge']['board_min_counts'] for f in minimum] == [3, 3]
+    assert [f.params['/**']['board_min_counts'] for f in minimum] == [3, 3]
     assert {f.check for f in findings} >= {'gyro', 'encoders at rest', 'gyro sign',
                                            'turn ratio', 'left step', 'right step'}
 

@@ -81,7 +81,7 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
     # fake_hardware's e_b 1.01 over its radius_scale 0.998 (params/fake_hardware.yaml).
     assert values['/**']['wheel_separation'] == pytest.approx(0.16 * 1.01 / 0.998, rel=2e-3)
     assert values['ekf_node']['wheelbase_scale_std'] == 0.0005
-    assert 'board_min_counts' in values['motor_bridge']
+    assert 'board_min_counts' in values['/**']
 
 
 @pytest.mark.timeout(200)

@@ -229,7 +229,7 @@ def analyse(test: SelfTest, wheel_radius_m: float, wheel_separation_m: float,
                                     'rad/s moved the wheel from rest'))
             continue
         counts = max(1, counts_per_frame(smallest, ticks_per_rev, pid_rate_hz))
-        fix = {'motor_bridge': {'board_min_counts': counts}}
+        fix = {'/**': {'board_min_counts': counts}}   # motor_bridge and the controller
         findings.append(Finding(
             f'{wheel} smallest command', INFO, f'{smallest:.2f} rad/s ({counts} counts per '
             'PID frame) moves the wheel from rest', fix))
