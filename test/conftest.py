@@ -46,3 +46,29 @@ def ros(domain_id):
 def scratch(tmp_path):
     """Give a short temporary folder for symlinks and logs (removed by pytest)."""
     return str(tmp_path)
+
+
+#: Test files that take longest (real processes waiting on real time), measured with
+#: ``--durations=0`` and summed per file, longest first. They are collected first so that
+#: ``pytest-xdist --dist loadfile`` (scripts/run_tests.sh) starts them at once on separate
+#: workers instead of leaving one of them for the end. A file not named here keeps its
+#: place after these; a stale list only costs time, never a result.
+SLOW_FILES_FIRST = (
+    'test_calibration_system.py',
+    'test_system.py',
+    'test_motor_bridge_node.py',
+    'test_record_replay_system.py',
+    'test_bench_system.py',
+    'test_table2_paper.py',
+    'test_gyro_driver_node.py',
+    'test_bringup.py',
+    'test_estimators_bench.py',
+    'test_quadratic_controller_node.py',
+    'test_lint.py',
+)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Put the slowest files first (a stable sort: the order inside a file is kept)."""
+    rank = {name: k for k, name in enumerate(SLOW_FILES_FIRST)}
+    items.sort(key=lambda item: rank.get(os.path.basename(str(item.path)), len(rank)))

@@ -80,7 +80,8 @@ def _drive_and_record(ros, domain_id, scratch):
         time.sleep(2.0)   # stand: the EKF learns the gyro bias
         done = run_to_exit('send_goal', list(GOAL) + ['--wait', '--timeout', '120'],
                            domain_id=domain_id, timeout=150)
-        assert done.returncode == 0, done.stdout + done.stderr
+        assert done.returncode == 0, (done.stdout + done.stderr + '\n'
+                                      + launcher.tail('quadratic_controller', 30))
         time.sleep(2.0)   # standing: no heading extrapolated at the last live message
         time.sleep(1.5)   # at least one flush after the stop, for the killed recorder
         killed = recorders['mcap_killed']
