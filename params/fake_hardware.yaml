@@ -6,6 +6,8 @@
     # Robot geometry: the one source of truth (every node reads these).
     wheel_radius: 0.033          # [m] nominal wheel radius
     wheel_separation: 0.16       # [m] distance between the wheels' contact points
+    left_wheel_radius_multiplier: 1.0   # each wheel's radius over wheel_radius (UMBmark,
+    right_wheel_radius_multiplier: 1.0  # navkf_setup umbmark; doc/calibration.md)
     left_wheel_joint: left_wheel_joint
     right_wheel_joint: right_wheel_joint
     odom_frame: odom

@@ -9,7 +9,8 @@ from navkf_ros.bench.tracking import ClosedLoop
 from navkf_ros.core.controller import PathTracker, Phase, TrackerConfig, TrackerStatus
 from navkf_ros.core.controller.config import board_speed_floors
 from navkf_ros.core.controller.velocity_profile import MotionLimits, VelocityProfile
-from navkf_ros.core.kinematics import angle_diff, inverse_kinematics, pid_frame_s, Pose2D
+from navkf_ros.core.kinematics import (
+    angle_diff, counts_per_pid_frame_to_wheel_speed, inverse_kinematics, pid_frame_s, Pose2D)
 from navkf_ros.sim.simulator import RobotSimulator
 import pytest
 
@@ -126,6 +127,17 @@ def test_default_floors_are_the_board_minimum():
     # the old floors were m 2 2 and m -1 1
     assert board_counts(0.01 / 0.033, 1320, 30.0, 0) == 2
     assert board_counts(0.05 * 0.08 / 0.033, 1320, 30.0, 0) == 1
+
+
+def test_floors_with_radius_multipliers_keep_the_larger_wheel_at_the_minimum():
+    """With unequal wheels the larger one turns slowest: the floors keep it at 3 counts."""
+    v0, w0 = board_speed_floors(0.033, 0.16, 1320, 30.0, 3)
+    v, w = board_speed_floors(0.033, 0.16, 1320, 30.0, 3, 0.9985, 1.0015)
+    assert (v, w) == pytest.approx((v0 * 1.0015, w0 * 1.0015))
+    for wheels in (inverse_kinematics(v, 0.0, 0.033, 0.16, 0.9985, 1.0015),
+                   inverse_kinematics(0.0, w, 0.033, 0.16, 0.9985, 1.0015)):
+        assert min(abs(x) for x in wheels) == pytest.approx(
+            counts_per_pid_frame_to_wheel_speed(3, 1320, 30.0))
 
 
 def test_board_wheels_do_not_start_at_two_counts():

@@ -268,3 +268,40 @@ def test_a_corrupted_count_is_dropped_and_a_real_jump_relatched(mode):
     lag = math.hypot(est.pose.x - truth.x, est.pose.y - truth.y)
     assert lag == pytest.approx(0.3 * 3 * DT, abs=1e-3)
     assert est.pose.yaw == pytest.approx(truth.yaw, abs=1e-3)
+
+
+def test_radius_multipliers_correct_the_encoder_odometry_of_unequal_wheels():
+    """
+    A robot whose right wheel is 0.3 % larger, driven straight by its wheel angles.
+
+    Equal wheel angles on it drive an arc; the encoder estimator with nominal radii says
+    straight, with the calibrated multipliers (UMBmark's 2/(E_d+1), 2 E_d/(E_d+1)) it
+    follows the arc exactly.
+    """
+    e_d = 1.003
+    left_k, right_k = 2.0 / (e_d + 1.0), 2.0 * e_d / (e_d + 1.0)
+    calibrated = EstimatorConfig(left_wheel_radius_multiplier=left_k,
+                                 right_wheel_radius_multiplier=right_k)
+    ends = {}
+    for name, config in (('nominal', CONFIG), ('calibrated', calibrated)):
+        est = make_estimator('encoder', config)
+        est.update_wheels(0.0, 0.0, 0.0)
+        truth = Pose2D(0.0, 0.0, 0.0)
+        wheel = 0.2 / R * DT
+        for k in range(1, 501):   # 2 m: equal angle steps on both wheels
+            est.update_wheels(k * DT, k * wheel, k * wheel)
+            ds, dyaw = wheel_travel_to_body(R * left_k * wheel, R * right_k * wheel, L)
+            truth = integrate_midpoint(truth, ds, dyaw)
+        ends[name] = est.pose
+    assert truth.y > 0.03   # the true robot curved left by centimetres
+    assert abs(ends['nominal'].y) < 1e-9 and abs(ends['nominal'].yaw) < 1e-9
+    assert ends['calibrated'].x == pytest.approx(truth.x, abs=1e-6)
+    assert ends['calibrated'].y == pytest.approx(truth.y, abs=1e-6)
+    assert ends['calibrated'].yaw == pytest.approx(truth.yaw, abs=1e-9)
+
+
+@pytest.mark.parametrize('field', ['left_wheel_radius_multiplier',
+                                   'right_wheel_radius_multiplier'])
+def test_a_radius_multiplier_must_be_positive(field):
+    with pytest.raises(ValueError, match=f'{field} must be > 0'):
+        EstimatorConfig(**{field: 0.0})

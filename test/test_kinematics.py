@@ -7,7 +7,8 @@ from hypothesis import strategies as st
 from navkf_ros.core.kinematics import (
     angle_diff, angle_to_ticks, AngleUnwrapper, forward_kinematics, integrate_arc,
     integrate_midpoint, inverse_kinematics, Pose2D, ticks_per_frame_to_wheel_speed,
-    ticks_to_angle, wheel_speed_to_ticks_per_frame, wheel_travel_to_body, wrap_angle)
+    ticks_to_angle, wheel_radii, wheel_speed_to_ticks_per_frame, wheel_travel,
+    wheel_travel_to_body, wrap_angle)
 import pytest
 
 R = 0.033
@@ -87,6 +88,33 @@ def test_bad_geometry_raises(radius, separation):
         forward_kinematics(1.0, 1.0, radius, separation)
     with pytest.raises(ValueError):
         inverse_kinematics(1.0, 1.0, radius, separation)
+
+
+def test_radius_multipliers_scale_each_wheel_and_round_trip():
+    """Per-wheel radii: forward and inverse kinematics use each wheel's own radius."""
+    radii_ = wheel_radii(R, 0.9985, 1.0015)
+    assert radii_ == pytest.approx((R * 0.9985, R * 1.0015))
+    assert wheel_travel(2.0, 3.0, radii_) == pytest.approx((2.0 * R * 0.9985, 3.0 * R * 1.0015))
+    # equal wheel speeds on unequal wheels: the robot curves towards the smaller one
+    v, w = forward_kinematics(10.0, 10.0, R, L, 0.9985, 1.0015)
+    assert v == pytest.approx(10.0 * R)
+    assert w == pytest.approx(10.0 * R * 0.003 / L)
+    left, right = inverse_kinematics(0.2, 0.5, R, L, 0.9985, 1.0015)
+    assert forward_kinematics(left, right, R, L, 0.9985, 1.0015) == pytest.approx((0.2, 0.5))
+    # a straight line needs the larger wheel to turn slower
+    left, right = inverse_kinematics(0.2, 0.0, R, L, 0.9985, 1.0015)
+    assert right / left == pytest.approx(0.9985 / 1.0015)
+    assert inverse_kinematics(0.2, 0.5, R, L) == inverse_kinematics(0.2, 0.5, R, L, 1.0, 1.0)
+
+
+@pytest.mark.parametrize('left, right', [(0.0, 1.0), (1.0, -0.5), (math.nan, 1.0),
+                                         (1.0, math.inf), (True, 1.0)])
+def test_bad_radius_multiplier_raises_naming_it(left, right):
+    name = 'left' if left != 1.0 or left is True else 'right'
+    with pytest.raises(ValueError, match=f'{name}_wheel_radius_multiplier'):
+        wheel_radii(R, left, right)
+    with pytest.raises(ValueError, match='radius_multiplier'):
+        inverse_kinematics(0.1, 0.0, R, L, left, right)
 
 
 def test_bad_separation_in_wheel_travel_raises():

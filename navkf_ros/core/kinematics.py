@@ -33,11 +33,51 @@ def _check_geometry(wheel_radius_m: float, wheel_separation_m: float) -> None:
             f'wheel_separation must be a positive finite number, got {wheel_separation_m!r}')
 
 
+def _check_multiplier(name: str, value: float) -> None:
+    if isinstance(value, bool) or not (isinstance(value, (int, float))
+                                       and math.isfinite(value) and value > 0.0):
+        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
+
+
+class WheelRadii(NamedTuple):
+    """Each wheel's effective rolling radius [m]."""
+
+    left_m: float
+    right_m: float
+
+
+def wheel_radii(wheel_radius_m: float, left_multiplier: float = 1.0,
+                right_multiplier: float = 1.0) -> WheelRadii:
+    """
+    Return the per-wheel radii: the nominal radius times each wheel's multiplier.
+
+    The multipliers are diff_drive_controller's ``left_wheel_radius_multiplier`` and
+    ``right_wheel_radius_multiplier`` (UMBmark: ``2 / (E_d + 1)`` and
+    ``2 E_d / (E_d + 1)``, which keep the mean radius). Every conversion between wheel
+    angles and ground travel in this package goes through here.
+
+    Raises
+    ------
+    ValueError
+        The radius or a multiplier is not a positive finite number.
+
+    """
+    if not (math.isfinite(wheel_radius_m) and wheel_radius_m > 0.0):
+        raise ValueError(f'wheel_radius must be a positive finite number, got {wheel_radius_m!r}')
+    _check_multiplier('left_wheel_radius_multiplier', left_multiplier)
+    _check_multiplier('right_wheel_radius_multiplier', right_multiplier)
+    return WheelRadii(wheel_radius_m * left_multiplier, wheel_radius_m * right_multiplier)
+
+
 def forward_kinematics(
         left_rad_s: float, right_rad_s: float,
-        wheel_radius_m: float, wheel_separation_m: float) -> Tuple[float, float]:
+        wheel_radius_m: float, wheel_separation_m: float,
+        left_multiplier: float = 1.0, right_multiplier: float = 1.0) -> Tuple[float, float]:
     """
-    Convert wheel speeds to the body twist (paper eq. 1).
+    Convert wheel speeds to the body twist (paper eq. 1, each wheel with its own radius).
+
+    ``left_multiplier``/``right_multiplier`` scale ``wheel_radius_m`` per wheel
+    (:func:`wheel_radii`).
 
     Returns
     -------
@@ -46,14 +86,16 @@ def forward_kinematics(
 
     """
     _check_geometry(wheel_radius_m, wheel_separation_m)
-    v = 0.5 * wheel_radius_m * (right_rad_s + left_rad_s)
-    w = wheel_radius_m * (right_rad_s - left_rad_s) / wheel_separation_m
+    r_left, r_right = wheel_radii(wheel_radius_m, left_multiplier, right_multiplier)
+    v = 0.5 * (r_right * right_rad_s + r_left * left_rad_s)
+    w = (r_right * right_rad_s - r_left * left_rad_s) / wheel_separation_m
     return v, w
 
 
 def inverse_kinematics(
         v_m_s: float, w_rad_s: float,
-        wheel_radius_m: float, wheel_separation_m: float) -> Tuple[float, float]:
+        wheel_radius_m: float, wheel_separation_m: float,
+        left_multiplier: float = 1.0, right_multiplier: float = 1.0) -> Tuple[float, float]:
     """
     Convert a body twist to wheel speeds, the inverse of :func:`forward_kinematics`.
 
@@ -63,8 +105,14 @@ def inverse_kinematics(
 
     """
     _check_geometry(wheel_radius_m, wheel_separation_m)
+    r_left, r_right = wheel_radii(wheel_radius_m, left_multiplier, right_multiplier)
     half = 0.5 * w_rad_s * wheel_separation_m
-    return (v_m_s - half) / wheel_radius_m, (v_m_s + half) / wheel_radius_m
+    return (v_m_s - half) / r_left, (v_m_s + half) / r_right
+
+
+def wheel_travel(left_rad: float, right_rad: float, radii: WheelRadii) -> Tuple[float, float]:
+    """Convert wheel angle changes [rad] to each wheel's ground travel [m]."""
+    return radii.left_m * left_rad, radii.right_m * right_rad
 
 
 def wheel_travel_to_body(

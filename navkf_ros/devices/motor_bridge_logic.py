@@ -71,6 +71,8 @@ class BridgeSettings:
     pid_gains: Tuple[int, ...] = FIRMWARE_PID_GAINS
     board_min_counts: int = 3
     stall_window: float = 1.0
+    left_wheel_radius_multiplier: float = 1.0
+    right_wheel_radius_multiplier: float = 1.0
 
     @classmethod
     def from_params(cls, params: Dict[str, Any]) -> 'BridgeSettings':
@@ -170,8 +172,10 @@ class MotorBridgeLogic:
         """Take a body twist received at ``t_s`` as wheel speeds; stop on bad input."""
         if not (math.isfinite(v_m_s) and math.isfinite(w_rad_s)):
             return self._reject(f'non-finite cmd_vel linear.x={v_m_s} angular.z={w_rad_s}')
+        s = self.settings
         self._accept(*inverse_kinematics(
-            v_m_s, w_rad_s, self.settings.wheel_radius, self.settings.wheel_separation), t_s)
+            v_m_s, w_rad_s, s.wheel_radius, s.wheel_separation,
+            s.left_wheel_radius_multiplier, s.right_wheel_radius_multiplier), t_s)
         return None
 
     def stop_now(self) -> None:

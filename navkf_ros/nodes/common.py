@@ -235,6 +235,23 @@ def geometry_specs() -> List[ParamSpec]:
     ]
 
 
+def wheel_radius_multiplier_specs() -> List[ParamSpec]:
+    """
+    Each wheel's radius multiplier (diff_drive_controller's names), under ``/**``.
+
+    Read by every node that turns wheel angles into distance or speeds into wheel
+    speeds (ekf_node, motor_bridge, quadratic_controller), through
+    :func:`navkf_ros.core.kinematics.wheel_radii`. ``navkf_setup umbmark`` writes them.
+    """
+    return [
+        ParamSpec(f'{side}_wheel_radius_multiplier', 1.0,
+                  f"The {side} wheel's rolling radius over wheel_radius (UMBmark: "
+                  f"{'2 / (E_d + 1)' if side == 'left' else '2 E_d / (E_d + 1)'})",
+                  min_value=0.0, max_value=2.0, exclusive_min=True)
+        for side in ('left', 'right')
+    ]
+
+
 def encoder_specs() -> List[ParamSpec]:
     """Return the encoder parameters that motor_bridge, ekf_node and fake_hardware read."""
     return [

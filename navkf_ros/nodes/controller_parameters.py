@@ -15,7 +15,7 @@ from navkf_ros.core.controller import MotionLimits, TrackerConfig
 from navkf_ros.core.controller.config import board_speed_floors, LAWS
 from navkf_ros.nodes.common import (
     board_min_counts_spec, cmd_vel_stamped_spec, encoder_specs, frame_specs, geometry_specs,
-    ParameterError, ParamSpec, pid_rate_spec)
+    ParameterError, ParamSpec, pid_rate_spec, wheel_radius_multiplier_specs)
 
 #: the one source of the controller's defaults (the bench's closed loop uses them too)
 _DEFAULTS = TrackerConfig()
@@ -65,7 +65,9 @@ def speed_floors(params: Dict[str, Any]) -> Tuple[float, float]:
     """
     board = board_speed_floors(params['wheel_radius'], params['wheel_separation'],
                                params['ticks_per_rev'], params['pid_rate'],
-                               params['board_min_counts'])
+                               params['board_min_counts'],
+                               params['left_wheel_radius_multiplier'],
+                               params['right_wheel_radius_multiplier'])
     floors = []
     for (name, _), least, unit in zip(FLOOR_FIELDS.items(), board, ('m/s', 'rad/s')):
         value = params[name]
@@ -95,7 +97,8 @@ def tracker_config(params: Dict[str, Any]) -> TrackerConfig:
         **{field: params[name] for name, field in CONFIG_FIELDS.items()})
 
 
-SPECS = geometry_specs() + [s for s in frame_specs() if s.name in ('odom_frame', 'base_frame')]
+SPECS = geometry_specs() + wheel_radius_multiplier_specs() + [
+    s for s in frame_specs() if s.name in ('odom_frame', 'base_frame')]
 SPECS += [s for s in encoder_specs() if s.name == 'ticks_per_rev'] + [pid_rate_spec()]
 SPECS += [
     ParamSpec('max_linear_speed', _default('max_linear_speed'), 'Speed limit', 'm/s',

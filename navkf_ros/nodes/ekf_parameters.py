@@ -16,12 +16,15 @@ import re
 from typing import Any, Dict, List, Mapping, NamedTuple
 
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS
-from navkf_ros.nodes.common import encoder_specs, frame_specs, geometry_specs, ParamSpec
+from navkf_ros.nodes.common import (
+    encoder_specs, frame_specs, geometry_specs, ParamSpec, wheel_radius_multiplier_specs)
 
 CONFIG_TABLE = """
 parameter                 EstimatorConfig field            unit           range
 wheel_radius              wheel_radius_m                   (shared)
 wheel_separation          wheel_separation_m               (shared)
+left_wheel_radius_multiplier  left_wheel_radius_multiplier (shared)
+right_wheel_radius_multiplier right_wheel_radius_multiplier (shared)
 ticks_per_rev             ticks_per_rev                    (shared)
 wheel_speed_limit         wheel_speed_limit_rad_s          (shared)
 gyro_input                gyro_input                       -              {angle, rate}
@@ -95,7 +98,8 @@ def parse_config_table(text: str) -> List[ConfigParameter]:
 
     """
     defaults = EstimatorConfig()
-    shared = {spec.name: spec for spec in geometry_specs() + encoder_specs()}
+    shared = {spec.name: spec for spec in
+              geometry_specs() + wheel_radius_multiplier_specs() + encoder_specs()}
     rows: List[Dict[str, Any]] = []
     for line in text.strip().splitlines()[1:]:
         if line.startswith(' '):

@@ -34,7 +34,8 @@ from navkf_ros.devices.wheel_encoders import WheelState
 from navkf_ros.nodes.common import (
     board_min_counts_spec, cmd_vel_stamped_spec, declare_parameters, default_qos,
     DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs, non_empty, OK,
-    OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN)
+    OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN,
+    wheel_radius_multiplier_specs)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -54,7 +55,7 @@ BAUDS = (9600, 19200, 38400, 57600, 74880, 115200, 230400, 250000, 460800, 50000
 def parameter_specs():
     """Return the parameters of the motor bridge, with units and ranges."""
     joints = [s for s in frame_specs() if s.name in ('left_wheel_joint', 'right_wheel_joint')]
-    return geometry_specs() + joints + encoder_specs() + [
+    return geometry_specs() + wheel_radius_multiplier_specs() + joints + encoder_specs() + [
         ParamSpec('port', '/dev/ttyACM0', 'Serial device of the motor board',
                   check=non_empty),
         ParamSpec('baud', 57600, "Serial baud rate (the firmware's BAUDRATE)", 'baud',

@@ -338,8 +338,10 @@ class QuadraticController(Node):
     # --- outputs -----------------------------------------------------------------------
 
     def _send(self, v: float, w: float) -> None:
-        left, right = inverse_kinematics(v, w, self._params['wheel_radius'],
-                                         self._params['wheel_separation'])
+        p = self._params
+        left, right = inverse_kinematics(v, w, p['wheel_radius'], p['wheel_separation'],
+                                         p['left_wheel_radius_multiplier'],
+                                         p['right_wheel_radius_multiplier'])
         self._wheel_pub.publish(Float64MultiArray(data=[left, right]))
         if self._cmd_vel_pub is not None:
             msg = self._cmd_vel_type()

@@ -15,7 +15,7 @@ from typing import Callable, Dict, Tuple
 from navkf_ros.core.controller.pure_pursuit import pure_pursuit_curvature
 from navkf_ros.core.controller.quadratic_curve import quadratic_curve_curvature
 from navkf_ros.core.controller.velocity_profile import MotionLimits
-from navkf_ros.core.kinematics import counts_per_pid_frame_to_wheel_speed
+from navkf_ros.core.kinematics import counts_per_pid_frame_to_wheel_speed, wheel_radii
 
 
 class TrackerStatus(enum.Enum):
@@ -41,18 +41,22 @@ class Phase(enum.Enum):
 
 
 def board_speed_floors(wheel_radius_m: float, wheel_separation_m: float, ticks_per_rev: int,
-                       pid_rate_hz: float, board_min_counts: int) -> Tuple[float, float]:
+                       pid_rate_hz: float, board_min_counts: int,
+                       left_multiplier: float = 1.0,
+                       right_multiplier: float = 1.0) -> Tuple[float, float]:
     """
     Return the slowest motions a board executes: ``board_min_counts`` per frame.
 
-    Returns ``(v [m/s], w [rad/s])``: driving straight with both wheels at the minimum,
-    and turning in place with the wheels at plus and minus the minimum. The frame is the
-    firmware's (:func:`navkf_ros.core.kinematics.pid_frame_s`), so the counts the bridge
-    sends are at least the minimum.
+    Returns ``(v [m/s], w [rad/s])``: driving straight with both wheels at least at the
+    minimum, and turning in place with the wheels at plus and minus at least the
+    minimum. The frame is the firmware's (:func:`navkf_ros.core.kinematics.pid_frame_s`),
+    so the counts the bridge sends are at least the minimum. With per-wheel radius
+    multipliers the larger wheel turns slowest for a given ground speed: it sets the
+    floors (:func:`navkf_ros.core.kinematics.wheel_radii`).
     """
     wheel_rad_s = counts_per_pid_frame_to_wheel_speed(board_min_counts, ticks_per_rev,
                                                       pid_rate_hz)
-    v = wheel_rad_s * wheel_radius_m
+    v = wheel_rad_s * max(wheel_radii(wheel_radius_m, left_multiplier, right_multiplier))
     return v, 2.0 * v / wheel_separation_m
 
 

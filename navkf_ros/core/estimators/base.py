@@ -31,7 +31,8 @@ from typing import Any, Dict, NamedTuple, Optional, Sequence, Tuple
 from navkf_ros.core.estimators.config import EstimatorConfig
 from navkf_ros.core.estimators.errors import EstimatorInputError, OutOfOrderError
 from navkf_ros.core.estimators.gyro_track import GyroTrack
-from navkf_ros.core.kinematics import integrate_arc, Pose2D, wheel_travel_to_body
+from navkf_ros.core.kinematics import (
+    integrate_arc, Pose2D, wheel_radii, wheel_travel, wheel_travel_to_body)
 import numpy as np
 
 #: A small matrix as nested tuples (row-major), what the estimators' outputs are.
@@ -66,8 +67,9 @@ class WheelStep(NamedTuple):
     """
     What happened over one wheel interval, as the estimators consume it.
 
-    ``left_m``/``right_m`` are the wheels' travel from the encoders with the nominal
-    radius; ``ds_m``/``dyaw_enc_rad`` the odometry's distance and heading change;
+    ``left_m``/``right_m`` are the wheels' travel from the encoders with each wheel's
+    radius (the nominal one times its multiplier); ``ds_m``/``dyaw_enc_rad`` the
+    odometry's distance and heading change;
     ``dyaw_gyro_rad`` the gyro track's heading change over the same interval, or None
     when the gyro did not cover it; ``still`` is True when neither wheel turned, and
     ``still_s`` how long the wheels have been still (0 while moving).
@@ -107,6 +109,8 @@ class Estimator(abc.ABC):
             raise TypeError(f'config must be an EstimatorConfig, got {config!r}')
         self.config = config
         self._r = config.wheel_radius_m
+        self._radii = wheel_radii(config.wheel_radius_m, config.left_wheel_radius_multiplier,
+                                  config.right_wheel_radius_multiplier)
         self._inv_sep = 1.0 / config.wheel_separation_m
         self._still_eps_rad = 0.5 * config.tick_rad
         self._track = GyroTrack(config.gyro_input, config.gyro_timeout_s)
@@ -233,8 +237,7 @@ class Estimator(abc.ABC):
         self._gyro_ref_segment = track.segment
         self._last_wheels = (t_s, left_angle_rad, right_angle_rad)
         self._t_s = t_s
-        left_m = self._r * d_left
-        right_m = self._r * d_right
+        left_m, right_m = wheel_travel(d_left, d_right, self._radii)
         ds, dyaw_enc = wheel_travel_to_body(left_m, right_m, self.config.wheel_separation_m)
         self._counts['wheel_updates'] += 1
         if self.uses_gyro:

@@ -32,6 +32,10 @@ class EstimatorConfig:
     ----------
     wheel_radius_m, wheel_separation_m
         Nominal geometry (what the robot's software believes).
+    left_wheel_radius_multiplier, right_wheel_radius_multiplier
+        Each wheel's radius over ``wheel_radius_m`` (diff_drive_controller's names; a
+        UMBmark calibration writes them): the wheels' travel is computed with
+        :func:`navkf_ros.core.kinematics.wheel_radii`. 1.0 each: both wheels nominal.
     ticks_per_rev
         Encoder counts per wheel revolution: sets the encoder quantisation noise and
         the "wheel did not move" threshold (half a count).
@@ -110,6 +114,8 @@ class EstimatorConfig:
 
     wheel_radius_m: float = 0.033
     wheel_separation_m: float = 0.16
+    left_wheel_radius_multiplier: float = 1.0
+    right_wheel_radius_multiplier: float = 1.0
     ticks_per_rev: int = 1320
     gyro_input: str = 'angle'
     gyro_timeout_s: float = 0.2
@@ -149,6 +155,8 @@ class EstimatorConfig:
             if not math.isfinite(value):
                 raise ValueError(f'{f.name} must be finite, got {value!r}')
             positive = f.name in ('wheel_radius_m', 'wheel_separation_m', 'ticks_per_rev',
+                                  'left_wheel_radius_multiplier',
+                                  'right_wheel_radius_multiplier',
                                   'gyro_timeout_s', 'gate_chi2', 'kf_heading_noise_rad',
                                   'ekf_window_s', 'ekf_max_window_s',
                                   'wheel_speed_limit_rad_s', 'ekf_max_jump_m')
