@@ -483,3 +483,45 @@ def test_messages_out_of_stamp_order_are_fused_in_stamp_order(ros):
         assert int(values['duplicates']) == 0
     finally:
         node.stop()
+
+
+@pytest.mark.timeout(90)
+def test_the_calibration_overlay_sets_the_wheel_radii_and_the_wheelbase_prior(ros, scratch):
+    """
+    The overlay as a second params file: its radius multipliers move the odometry.
+
+    Equal wheel angles (0.5 m at the nominal radius) with the right wheel 2 % larger by
+    the overlay: the encoder odometry goes 0.505 m and turns (0.51 - 0.5) / 0.3 rad; the
+    overlay's ekf_node block outranks the first file's (wheelbase_scale_std).
+    """
+    from rcl_interfaces.srv import GetParameters
+    base = os.path.join(scratch, 'robot.yaml')
+    overlay = os.path.join(scratch, 'calibration.yaml')
+    with open(base, 'w') as f:
+        yaml.safe_dump({'/**': {'ros__parameters': {'wheel_radius': RADIUS,
+                                                    'wheel_separation': SEPARATION}},
+                        'ekf_node': {'ros__parameters': dict(
+                            BASE, mode='encoder', wheelbase_scale_std=0.02)}}, f)
+    with open(overlay, 'w') as f:
+        yaml.safe_dump({'/**': {'ros__parameters': {'left_wheel_radius_multiplier': 1.0,
+                                                    'right_wheel_radius_multiplier': 1.02}},
+                        'ekf_node': {'ros__parameters': {'wheelbase_scale_std': 0.0005}}}, f)
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    node = NodeProcess('ekf_node', ['--ros-args', '--params-file', base, '--params-file',
+                                    overlay], ros.domain_id)
+    try:
+        robot = Robot(ros)
+        robot.wait_connected()
+        robot.drive(0.0, 0.0, 0.4)
+        robot.drive(0.25, 0.0, 2.0)            # both wheels 10 rad
+        robot.drive(0.0, 0.0, 0.4)
+        last = odom_at(odom, robot.t)
+        assert last is not None, node.output()
+        assert last.pose.pose.position.x == pytest.approx(0.505, abs=1e-3)
+        assert yaw_of(last) == pytest.approx(0.01 / SEPARATION, rel=1e-3)
+        request = GetParameters.Request(names=['wheelbase_scale_std',
+                                               'right_wheel_radius_multiplier'])
+        values = ros.call(GetParameters, '/ekf_node/get_parameters', request, 10.0).values
+        assert [v.double_value for v in values] == [0.0005, 1.02]
+    finally:
+        node.stop()

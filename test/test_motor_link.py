@@ -594,6 +594,20 @@ def test_bridge_stops_on_bad_input_and_on_command_timeout():
     assert bench.board.target_counts_per_frame == (0, 0)
 
 
+def test_cmd_vel_takes_each_wheels_radius_multiplier():
+    """cmd_vel to wheel speeds with per-wheel radii: the smaller wheel turns faster."""
+    bench = Bench()
+    bridge = Bridge(bench, left_wheel_radius_multiplier=0.9, right_wheel_radius_multiplier=1.1)
+    bench.run(0.15)
+    logic = bridge.logic
+    assert logic.twist_command(0.2, 0.0, bench.t) is None
+    logic.control_step(bench.t)
+    bench.run(0.05)
+    counts = [round(0.2 / (0.033 * k) / (2 * math.pi) * TPR * 0.033) for k in (0.9, 1.1)]
+    assert counts == [47, 38]
+    assert bench.board.target_counts_per_frame == tuple(counts)
+
+
 def test_bridge_drops_a_silent_board_and_says_so():
     """Silent: diagnostics ERROR on the open port; then lost: drop the port with a stop."""
     bench = Bench(silent_timeout_s=0.3)
