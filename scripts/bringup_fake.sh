@@ -3,9 +3,15 @@
 # pseudo-terminals, both drivers, the estimator and the controller, as separate
 # processes talking over DDS. No launch files, no ros2 CLI needed.
 #
-#   bash scripts/bringup_fake.sh [--params FILE] [--log-dir DIR] [--timeout S] [--no-controller]
+#   bash scripts/bringup_fake.sh [--params FILE] [--calibration FILE | --no-calibration]
+#                                [--log-dir DIR] [--timeout S] [--no-controller]
 #
 #   --params FILE    params file for every node (default: params/fake_hardware.yaml)
+#   --calibration FILE  navkf_setup's overlay, given to the robot's nodes (not to
+#                    fake_hardware: that is the world, whose truth the overlay must not
+#                    move) after the params file (default: calibration.yaml in the
+#                    current folder, if it exists; a FILE given that does not exist: exit 2)
+#   --no-calibration no overlay, even if ./calibration.yaml exists
 #   --log-dir DIR    where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
 #   --timeout S      how long each node may take to come up (default 30)
 #   --no-controller  do not start quadratic_controller
@@ -21,10 +27,14 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 params="$here/../params/fake_hardware.yaml"
 timeout=30
 controller=1
+calibration=calibration.yaml
+calibration_given=0
 while [ "$#" -gt 0 ]; do
     case "$1" in
         -h|--help) navkf_usage "$0"; exit 0 ;;
         --params) params="${2:?--params needs a file}"; shift 2 ;;
+        --calibration) calibration="${2:?--calibration needs a file}"; calibration_given=1; shift 2 ;;
+        --no-calibration) calibration=''; calibration_given=0; shift ;;
         --log-dir) NAVKF_LOG_DIR="${2:?--log-dir needs a folder}"; shift 2 ;;
         --timeout) timeout="${2:?--timeout needs seconds}"; shift 2 ;;
         --no-controller) controller=0; shift ;;
@@ -33,6 +43,7 @@ while [ "$#" -gt 0 ]; do
 done
 [ -f "$params" ] || { echo "bringup_fake.sh: params file '$params' not found" >&2; exit 2; }
 params="$(cd "$(dirname "$params")" && pwd)/$(basename "$params")"
+navkf_calibration bringup_fake.sh "$calibration" "$calibration_given"
 
 navkf_setup
 navkf_log "params: $params"

@@ -208,18 +208,51 @@ navkf_wait_up() {
     navkf_log "$name is up ($*)"
 }
 
+# navkf_calibration SCRIPT FILE EXPLICIT: set NAVKF_CALIBRATION to the calibration overlay
+# the robot nodes get after the params file (navkf_setup's calibration.yaml), as an
+# absolute path, or to '' for none. FILE '' is --no-calibration. A missing file is fine
+# when it is the default (EXPLICIT 0: a robot not calibrated yet), an error (exit 2)
+# when it was given; so is a file that is not a ROS 2 params file.
+navkf_calibration() {
+    local script="$1" file="$2" explicit="$3"
+    NAVKF_CALIBRATION=''
+    [ -n "$file" ] || return 0
+    if [ ! -e "$file" ]; then
+        if [ "$explicit" -eq 1 ]; then
+            echo "$script: calibration overlay '$file' not found" >&2
+            exit 2
+        fi
+        return 0
+    fi
+    python3 -c 'import sys
+from navkf_ros.core.calibration.overlay import load_params_file, OverlayError
+try:
+    load_params_file(sys.argv[1])
+except OverlayError as exc:
+    sys.exit(f"{sys.argv[2]}: bad calibration overlay: {exc}")' "$file" "$script" || exit 2
+    NAVKF_CALIBRATION="$(cd "$(dirname "$file")" && pwd)/$(basename "$file")"
+}
+
 # navkf_start_robot_nodes PARAMS TIMEOUT WITH_CONTROLLER: the drivers, the estimator and
-# (when WITH_CONTROLLER is 1) the controller, each waited for before the next.
+# (when WITH_CONTROLLER is 1) the controller, each waited for before the next; each
+# gets the calibration overlay (NAVKF_CALIBRATION) after PARAMS when there is one.
 navkf_start_robot_nodes() {
     local params="$1" timeout="$2" controller="$3"
-    navkf_start gyro_driver gyro_driver "$params"
+    local -a overlay=()
+    if [ -n "${NAVKF_CALIBRATION:-}" ]; then
+        overlay=(--params-file "$NAVKF_CALIBRATION")
+        navkf_log "calibration overlay: $NAVKF_CALIBRATION (after $params)"
+    else
+        navkf_log "no calibration overlay"
+    fi
+    navkf_start gyro_driver gyro_driver "$params" "${overlay[@]}"
     navkf_wait_up gyro_driver "$timeout" imu/data
-    navkf_start motor_bridge motor_bridge "$params"
+    navkf_start motor_bridge motor_bridge "$params" "${overlay[@]}"
     navkf_wait_up motor_bridge "$timeout" joint_states
-    navkf_start ekf_node ekf_node "$params"
+    navkf_start ekf_node ekf_node "$params" "${overlay[@]}"
     navkf_wait_up ekf_node "$timeout" odom
     if [ "$controller" -eq 1 ]; then
-        navkf_start quadratic_controller quadratic_controller "$params"
+        navkf_start quadratic_controller quadratic_controller "$params" "${overlay[@]}"
         navkf_wait_up quadratic_controller "$timeout" wheel_commands
     fi
 }

@@ -3,10 +3,15 @@
 # estimator and the controller, as separate processes. No launch files needed; uses
 # `ros2 run` where the ros2 CLI exists, else the installed executables.
 #
-#   bash scripts/bringup_robot.sh [--params FILE] [--gyro-port DEV] [--motor-port DEV]
+#   bash scripts/bringup_robot.sh [--params FILE] [--calibration FILE | --no-calibration]
+#                                 [--gyro-port DEV] [--motor-port DEV]
 #                                 [--log-dir DIR] [--timeout S] [--no-controller]
 #
 #   --params FILE      params file for every node (default: params/robot.yaml)
+#   --calibration FILE navkf_setup's overlay, given to every node after the params file
+#                      (default: calibration.yaml in the current folder, where navkf_setup
+#                      writes it, if it exists; a FILE given that does not exist: exit 2)
+#   --no-calibration   no overlay, even if ./calibration.yaml exists
 #   --gyro-port DEV    overrides gyro_driver's `port` from the params file
 #   --motor-port DEV   overrides motor_bridge's `port` from the params file
 #   --log-dir DIR      where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
@@ -23,12 +28,16 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 params="$here/../params/robot.yaml"
 timeout=30
 controller=1
+calibration=calibration.yaml
+calibration_given=0
 gyro_port=''
 motor_port=''
 while [ "$#" -gt 0 ]; do
     case "$1" in
         -h|--help) navkf_usage "$0"; exit 0 ;;
         --params) params="${2:?--params needs a file}"; shift 2 ;;
+        --calibration) calibration="${2:?--calibration needs a file}"; calibration_given=1; shift 2 ;;
+        --no-calibration) calibration=''; calibration_given=0; shift ;;
         --gyro-port) gyro_port="${2:?--gyro-port needs a device}"; shift 2 ;;
         --motor-port) motor_port="${2:?--motor-port needs a device}"; shift 2 ;;
         --log-dir) NAVKF_LOG_DIR="${2:?--log-dir needs a folder}"; shift 2 ;;
@@ -39,6 +48,7 @@ while [ "$#" -gt 0 ]; do
 done
 [ -f "$params" ] || { echo "bringup_robot.sh: params file '$params' not found" >&2; exit 2; }
 params="$(cd "$(dirname "$params")" && pwd)/$(basename "$params")"
+navkf_calibration bringup_robot.sh "$calibration" "$calibration_given"
 
 navkf_setup
 if [ -n "$gyro_port" ] || [ -n "$motor_port" ]; then

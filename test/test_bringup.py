@@ -17,6 +17,7 @@ import threading
 from harness import ros_env, wait_until
 from navkf_ros.tools.launcher import default_params_file, write_params
 import pytest
+import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FAKE = os.path.join(REPO, 'scripts', 'bringup_fake.sh')
@@ -28,9 +29,10 @@ class BringUp:
     """A bring-up script run in a session of its own, its output collected by a thread."""
 
     def __init__(self, script, args, env):
+        # In the scratch folder (TMPDIR): the default overlay is ./calibration.yaml.
         self.proc = subprocess.Popen(['bash', script] + list(args), stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True, env=env,
-                                     start_new_session=True)
+                                     start_new_session=True, cwd=env['TMPDIR'])
         self._lines = []
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -106,20 +108,30 @@ def _fake_args(scratch, name):
             '--log-dir', os.path.join(scratch, name)]
 
 
+def _parameters(ros, node, names):
+    from rcl_interfaces.srv import GetParameters
+    values = ros.call(GetParameters, f'/{node}/get_parameters',
+                      GetParameters.Request(names=names), 10.0).values
+    return [v.double_value for v in values]
+
+
 @pytest.mark.timeout(240)
-def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, scratch):
+def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, scratch, ros):
     """
     SIGKILL the bring-up script mid-run: its nodes stop by themselves; a second starts.
 
     The nodes get SIGTERM from the kernel when their parent dies and shut down as on
     Ctrl-C (what motor_bridge logs then depends on which node goes first: the fake
     board's pty may already be gone), so the second bring-up finds the ports free; it
-    takes over the dead one's lock with a message, comes up, and stops cleanly.
+    takes over the dead one's lock with a message, comes up, and stops cleanly. The
+    first has no calibration overlay; the second finds ./calibration.yaml (the default)
+    and gives it to the robot's nodes after the params file, not to fake_hardware.
     """
     first = BringUp(FAKE, _fake_args(scratch, 'logs1'), env)
     second = None
     try:
         assert first.wait_for_text('all nodes up', 120), first.text()
+        assert 'no calibration overlay' in first.text()
         pids = first.node_pids()
         assert set(pids) == {'fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node'}
         assert all(os.getpgid(pid) == pid for pid in pids.values())  # own groups
@@ -128,10 +140,21 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
         assert wait_until(lambda: not any(_alive(p) for p in pids.values()), 30.0), \
             {name: _alive(pid) for name, pid in pids.items()}
 
+        overlay = os.path.join(scratch, 'calibration.yaml')
+        with open(overlay, 'w', encoding='utf-8') as f:
+            yaml.safe_dump({'/**': {'ros__parameters': {
+                'wheel_separation': 0.162, 'right_wheel_radius_multiplier': 1.0015}},
+                'ekf_node': {'ros__parameters': {'wheelbase_scale_std': 0.0005}}}, f)
         second = BringUp(FAKE, _fake_args(scratch, 'logs2'), env)
         assert second.wait_for_text('all nodes up', 120), second.text()
         assert 'taking over the stale lock' in second.text()
         assert f'bring-up pid {first.proc.pid} (not running' in second.text()
+        assert f'calibration overlay: {overlay}' in second.text()
+        names = ['wheel_separation', 'right_wheel_radius_multiplier']
+        for node in ('ekf_node', 'motor_bridge'):
+            assert _parameters(ros, node, names) == [0.162, 1.0015], node
+        assert _parameters(ros, 'ekf_node', ['wheelbase_scale_std']) == [0.0005]
+        assert _parameters(ros, 'fake_hardware', ['wheel_separation']) == [0.16]
         pids2 = second.node_pids()
         second.proc.send_signal(signal.SIGINT)
         assert second.wait_exit(60) == 0, second.text()
@@ -142,6 +165,27 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
         first.kill_everything()
         if second is not None:
             second.kill_everything()
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize('script', [FAKE, ROBOT])
+def test_a_calibration_overlay_given_but_missing_or_bad_is_exit_2(env, scratch, script):
+    """--calibration FILE that does not exist, or is no params file: exit 2, nothing runs."""
+    missing = os.path.join(scratch, 'nowhere.yaml')
+    bad = os.path.join(scratch, 'bad.yaml')
+    with open(bad, 'w', encoding='utf-8') as f:
+        f.write('- just a list\n')
+    name = os.path.basename(script)
+    for path, fragment in ((missing, f"{name}: calibration overlay '{missing}' not found"),
+                           (bad, f'{name}: bad calibration overlay: {bad}: not a ROS 2')):
+        bringup = BringUp(script, ['--calibration', path,
+                                   '--log-dir', os.path.join(scratch, 'logs')], env)
+        try:
+            assert bringup.wait_exit(30) == 2, bringup.text()
+            assert fragment in bringup.text()
+            assert 'started' not in bringup.text()
+        finally:
+            bringup.kill_everything()
 
 
 @pytest.mark.timeout(240)
