@@ -17,7 +17,7 @@ import subprocess
 import tempfile
 import threading
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, IO, List, Optional, Sequence, Tuple
 
 from navkf_ros.tools.launcher import executable_command
 from navkf_ros.tools.probe import BackgroundNode
@@ -39,6 +39,20 @@ def unique_domain_id() -> int:
     (several developers, CI jobs) never share a domain. The lock is held until
     :func:`release_domain_ids` (after each test, see conftest.py) or the process ends.
     """
+    domain, lock = claim_domain_id()
+    if lock is not None:
+        _claimed_domains[domain] = lock
+    return domain
+
+
+def claim_domain_id() -> Tuple[int, Optional[IO]]:
+    """
+    Lock a free ROS domain id (see :func:`unique_domain_id`); return it and its lock.
+
+    The caller holds the lock (closing the file frees the id): for a fixture that
+    outlives one test (module scope), whose id must not be freed after each test.
+    The lock is None when every id is taken (the id is then shared).
+    """
     start = os.getpid() * 7 + next(_domain_counter)
     for k in range(99):
         domain = 1 + (start + k) % 99
@@ -51,9 +65,8 @@ def unique_domain_id() -> int:
         except OSError:
             lock.close()
             continue
-        _claimed_domains[domain] = lock
-        return domain
-    return 1 + start % 99   # all taken: share one, as before the locks
+        return domain, lock
+    return 1 + start % 99, None   # all taken: share one, as before the locks
 
 
 def release_domain_ids() -> None:

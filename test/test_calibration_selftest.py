@@ -99,3 +99,31 @@ def test_the_gyro_invert_fix_is_the_opposite_of_the_current_setting():
     fix = [f.params for f in findings if f.check == 'gyro sign'][0]
     assert fix == {'gyro_driver': {'invert': False}}
     assert math.isfinite(len(findings))
+
+
+@pytest.mark.parametrize('faults', [
+    WiringFaults(swap_encoders=True), WiringFaults(reverse_encoder='left'),
+    WiringFaults(true_ticks_per_rev=2 * TPR), WiringFaults(invert_gyro=True),
+    WiringFaults(swap_motors=True, reverse_motor='right')])
+def test_rewiring_at_run_time_carries_the_counts_and_heading_on(faults):
+    """rewire(): no jump in the counts or the gyro's heading; from then on, wired anew."""
+    sim = make_sim()
+    plant = WiredPlant(sim, WiringFaults(), TPR)
+    plant.set_wheel_targets(3.0, 5.0)
+    sim.advance(2.0)
+    counts, heading = plant.encoder_counts, plant.gyro_yaw(sim.gyro_truth.yaw_rad)
+    plant.rewire(faults)
+    assert plant.encoder_counts == counts
+    assert plant.gyro_yaw(sim.gyro_truth.yaw_rad) == pytest.approx(heading, abs=1e-12)
+    # Now wired as a fresh WiredPlant with these faults: the same changes from here.
+    fresh = WiredPlant(sim, faults, TPR)
+    before_fresh, before = fresh.encoder_counts, plant.encoder_counts
+    yaw_fresh = fresh.gyro_yaw(sim.gyro_truth.yaw_rad)
+    plant.set_wheel_targets(3.0, 5.0)
+    sim.advance(1.0)
+    assert [a - b for a, b in zip(plant.encoder_counts, before)] == \
+        [a - b for a, b in zip(fresh.encoder_counts, before_fresh)]
+    assert plant.gyro_yaw(sim.gyro_truth.yaw_rad) - heading == pytest.approx(
+        fresh.gyro_yaw(sim.gyro_truth.yaw_rad) - yaw_fresh, abs=1e-12)
+    plant.rewire(WiringFaults())
+    assert plant.faults == WiringFaults() and plant.ticks_per_rev == TPR

@@ -1,24 +1,35 @@
-"""navkf_setup on fake_hardware: real processes, real ptys, real DDS (issue 14)."""
+"""
+navkf_setup on fake_hardware: real processes, real ptys, real DDS (issue 14).
+
+One simulated robot (fake_hardware, motor_bridge, gyro_driver) serves the whole module
+on a ROS domain of its own: each test rewires it at run time (fake_hardware's
+``wiring_*`` parameters, set by a parameter service call: the counts and the heading
+carry on, see ``navkf_ros.sim.wiring.WiredPlant.rewire``) and wires it back after.
+"""
 
 import os
 import signal
 
-from harness import NodeProcess, ros_args, wait_until
+from harness import claim_domain_id, NodeProcess, ros_args, RosTestContext, wait_until
 from navkf_ros.core.calibration.overlay import load_params_file
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 import pytest
 import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(REPO, 'params', 'fake_hardware.yaml')
+CORRECT = {'wiring_swap_motors': False, 'wiring_swap_encoders': False,
+           'wiring_reverse_motor': '', 'wiring_reverse_encoder': '',
+           'wiring_invert_gyro': False, 'wiring_ticks_per_rev': 0}
 
 
-def params_file(scratch, **wiring):
-    """Write params/fake_hardware.yaml with the links in ``scratch`` and ``wiring``."""
+def params_file(scratch):
+    """Write params/fake_hardware.yaml with the links in ``scratch``."""
     with open(PARAMS) as f:
         data = yaml.safe_load(f)
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    data['fake_hardware']['ros__parameters'].update(gyro_port=gyro, motor_port=motor,
-                                                    **wiring)
+    data['fake_hardware']['ros__parameters'].update(gyro_port=gyro, motor_port=motor)
     data['motor_bridge']['ros__parameters']['port'] = motor
     data['gyro_driver']['ros__parameters']['port'] = gyro
     path = os.path.join(scratch, 'params.yaml')
@@ -27,27 +38,79 @@ def params_file(scratch, **wiring):
     return path, gyro, motor
 
 
-def start_robot(domain_id, scratch, **wiring):
-    """Start fake_hardware (wired as given), motor_bridge and gyro_driver; return them."""
-    path, gyro, motor = params_file(scratch, **wiring)
-    procs = [NodeProcess('fake_hardware', ros_args(params_file=path), domain_id=domain_id)]
+def _value(value):
+    if isinstance(value, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    if isinstance(value, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+
+
+class Robot:
+    """The module's simulated robot: its processes, domain, probe context and wiring."""
+
+    def __init__(self, scratch):
+        self.domain_id, self._lock = claim_domain_id()
+        self.procs = []
+        self.ros = None
+        try:
+            path, gyro, motor = params_file(scratch)
+            self.ros = RosTestContext(self.domain_id)
+            self.procs.append(NodeProcess('fake_hardware', ros_args(params_file=path),
+                                          domain_id=self.domain_id))
+            assert wait_until(lambda: os.path.exists(gyro) and os.path.exists(motor),
+                              30.0), self.procs[0].output()
+            for name in ('motor_bridge', 'gyro_driver'):
+                self.procs.append(NodeProcess(name, ros_args(params_file=path),
+                                              domain_id=self.domain_id))
+        except BaseException:
+            self.close()
+            raise
+
+    def rewire(self, wiring):
+        """Set fake_hardware's wiring parameters (one call: all at once)."""
+        request = SetParameters.Request(parameters=[
+            Parameter(name=k, value=_value(v)) for k, v in wiring.items()])
+        response = self.ros.call(SetParameters, '/fake_hardware/set_parameters', request, 10.0)
+        assert all(r.successful for r in response.results), response.results
+
+    def alive(self):
+        """Tell whether every process still runs (a test must not kill the robot)."""
+        return all(proc.poll() is None for proc in self.procs)
+
+    def output(self):
+        """Return the processes' output (for a failure message)."""
+        return '\n'.join(proc.output()[-3000:] for proc in self.procs)
+
+    def close(self):
+        """Stop every process (the last started first), the context, free the domain."""
+        for proc in reversed(self.procs):
+            proc.stop()
+        if self.ros is not None:
+            self.ros.close()
+        if self._lock is not None:
+            self._lock.close()
+
+
+@pytest.fixture(scope='module')
+def robot(tmp_path_factory):
+    """Give the module's robot, wired correctly at the start of every test."""
+    shared = Robot(str(tmp_path_factory.mktemp('robot')))
     try:
-        assert wait_until(lambda: os.path.exists(gyro) and os.path.exists(motor), 30.0), \
-            procs[0].output()
-        procs.append(NodeProcess('motor_bridge', ros_args(params_file=path),
-                                 domain_id=domain_id))
-        procs.append(NodeProcess('gyro_driver', ros_args(params_file=path),
-                                 domain_id=domain_id))
-    except BaseException:
-        stop_all(procs)
-        raise
-    return procs
+        yield shared
+    finally:
+        shared.close()
 
 
-def stop_all(procs):
-    """Stop every process, the last started first."""
-    for proc in reversed(procs):
-        proc.stop()
+@pytest.fixture
+def wired(robot):
+    """Give the robot; wire it back correctly after the test."""
+    assert robot.alive(), robot.output()
+    try:
+        yield robot
+    finally:
+        if robot.alive():
+            robot.rewire(CORRECT)
 
 
 def run_setup(domain_id, args, timeout):
@@ -62,21 +125,17 @@ def run_setup(domain_id, args, timeout):
 
 @pytest.mark.timeout(240)
 def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelbase(
-        domain_id, scratch):
+        wired, scratch):
     """Selftest exit 0 with its table; spin by the oracle: the wheelbase over the radius."""
     overlay = os.path.join(scratch, 'calibration.yaml')
-    procs = start_robot(domain_id, scratch)
-    try:
-        code, out = run_setup(domain_id, ['selftest', '--yes', '--overlay', overlay,
-                                          '--params', PARAMS], 150)
-        assert code == 0, out
-        assert 'selftest: nothing wrong' in out and 'gyro sign' in out, out
-        code, out = run_setup(domain_id, ['spin', '--yes', '--oracle', '--turns', '3',
-                                          '--still', '2', '--overlay', overlay,
-                                          '--params', PARAMS], 150)
-        assert code == 0, out
-    finally:
-        stop_all(procs)
+    code, out = run_setup(wired.domain_id, ['selftest', '--yes', '--overlay', overlay,
+                                            '--params', PARAMS], 150)
+    assert code == 0, out
+    assert 'selftest: nothing wrong' in out and 'gyro sign' in out, out
+    code, out = run_setup(wired.domain_id, ['spin', '--yes', '--oracle', '--turns', '3',
+                                            '--still', '2', '--overlay', overlay,
+                                            '--params', PARAMS], 150)
+    assert code == 0, out
     values = load_params_file(overlay)
     # fake_hardware's e_b 1.01 over its radius_scale 0.998 (params/fake_hardware.yaml).
     assert values['/**']['wheel_separation'] == pytest.approx(0.16 * 1.01 / 0.998, rel=2e-3)
@@ -93,30 +152,24 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
     ({'wiring_invert_gyro': True}, 'gyro is inverted'),
     ({'wiring_ticks_per_rev': 2640}, 'ticks_per_rev 2640'),
 ])
-def test_each_wiring_fault_fails_the_selftest_and_is_named(domain_id, scratch, wiring,
-                                                           fragment):
-    """fake_hardware wired wrong: exit 1, and the findings name the fault."""
-    procs = start_robot(domain_id, scratch, **wiring)
-    try:
-        code, out = run_setup(domain_id, ['selftest', '--yes', '--no-write', '--rest', '2',
-                                          '--ladder-max', '2'], 150)
-    finally:
-        stop_all(procs)
+def test_each_wiring_fault_fails_the_selftest_and_is_named(wired, wiring, fragment):
+    """fake_hardware rewired wrong at run time: exit 1, and the findings name the fault."""
+    wired.rewire(wiring)
+    code, out = run_setup(wired.domain_id, ['selftest', '--yes', '--no-write', '--rest', '2',
+                                            '--ladder-max', '2'], 150)
     assert code == 1, out
     assert fragment in out, out
 
 
 @pytest.mark.timeout(150)
-def test_ctrl_c_stops_the_wheels_and_exits_130(ros, domain_id, scratch):
+def test_ctrl_c_stops_the_wheels_and_exits_130(wired):
     """SIGINT in the middle of a spin test: the wheels are stopped, the exit code is 130."""
     from nav_msgs.msg import Odometry
     from navkf_ros.nodes.common import sensor_qos
-    truth = ros.subscribe(Odometry, 'ground_truth/odom', sensor_qos())
-    procs = start_robot(domain_id, scratch)
-    tool = None
+    truth = wired.ros.subscribe(Odometry, 'ground_truth/odom', sensor_qos())
+    tool = NodeProcess('navkf_setup', ['spin', '--yes', '--oracle', '--still', '1',
+                                       '--no-write'], domain_id=wired.domain_id)
     try:
-        tool = NodeProcess('navkf_setup', ['spin', '--yes', '--oracle', '--still', '1',
-                                           '--no-write'], domain_id=domain_id)
         # Turning: the truth's yaw rate is well above zero.
         assert truth.wait_for(lambda m: abs(m.twist.twist.angular.z) > 0.3, 60.0), \
             tool.output()
@@ -126,9 +179,7 @@ def test_ctrl_c_stops_the_wheels_and_exits_130(ros, domain_id, scratch):
         truth.clear()
         assert truth.wait_for(lambda m: abs(m.twist.twist.angular.z) < 1e-3, 10.0)
     finally:
-        if tool is not None:
-            tool.stop()
-        stop_all(procs)
+        tool.stop()
 
 
 @pytest.mark.timeout(90)

@@ -42,12 +42,15 @@ class FakeSystem:
         Which nodes to start, in order.
     keep_logs
         Keep the temporary folder with the logs (its path is printed by the caller).
+    extra_args
+        More ``--ros-args`` per node, after the params file (e.g. a second params file).
 
     """
 
     def __init__(self, overrides: Optional[Mapping[str, Mapping[str, Any]]] = None,
                  domain_id: Optional[int] = None, nodes: Sequence[str] = SYSTEM_NODES,
-                 keep_logs: bool = False) -> None:
+                 keep_logs: bool = False,
+                 extra_args: Optional[Mapping[str, Sequence[str]]] = None) -> None:
         self.domain_id = random.randint(150, 229) if domain_id is None else domain_id
         self.dir = tempfile.mkdtemp(prefix='navkf_bench_')
         self.keep_logs = keep_logs
@@ -66,6 +69,7 @@ class FakeSystem:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.launcher = SystemLauncher(self.params_file, os.path.join(self.dir, 'logs'), env)
         self.nodes = tuple(nodes)
+        self.extra_args = dict(extra_args or {})
         self.node: Optional[Node] = None
         self._probe: Optional[BackgroundNode] = None
 
@@ -75,7 +79,8 @@ class FakeSystem:
         self.node = self._probe.node
         try:
             self.launcher.start_all(lambda t: self.node.count_publishers(t) > 0,
-                                    nodes=self.nodes, timeout_s=40.0)
+                                    nodes=self.nodes, timeout_s=40.0,
+                                    extra_args=self.extra_args)
         except Exception:
             self.__exit__()
             raise

@@ -20,13 +20,14 @@ the power-up gains ``motor_pid_gains`` on a motor model (``motor_full_pwm_speed`
 ``motor_max_accel``), and it resets whenever ``motor_bridge`` opens its port, as an
 Arduino does: deaf for ``motor_boot_time``, counts zero, gains back to the power-up ones.
 
-The ``wiring_*`` parameters wire the robot wrong on purpose (``navkf_ros.sim.wiring``),
-and the services ``~/floor_mark`` and ``~/floor_measure`` answer ``navkf_setup``'s floor
+The ``wiring_*`` parameters wire the robot wrong on purpose (``navkf_ros.sim.wiring``;
+also at run time, by a parameter set), and the services ``~/floor_mark`` and ``~/floor_measure`` answer ``navkf_setup``'s floor
 measurements from the ground truth (``--oracle``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import select
@@ -143,18 +144,26 @@ SPECS = geometry_specs() + frame_specs() + [
 ] + RUNTIME_SPECS
 
 # Wiring mistakes on purpose (navkf_ros.sim.wiring) and the floor oracle: issue 14.
+#: the wiring parameters and the WiringFaults field each sets; they may change at run
+#: time too (a robot rewired between tests; the counts and heading carry on, no jump)
+WIRING_FIELDS = {
+    'wiring_swap_motors': 'swap_motors', 'wiring_swap_encoders': 'swap_encoders',
+    'wiring_reverse_motor': 'reverse_motor', 'wiring_reverse_encoder': 'reverse_encoder',
+    'wiring_invert_gyro': 'invert_gyro', 'wiring_ticks_per_rev': 'true_ticks_per_rev',
+}
 WIRING_SPECS = [
-    ParamSpec('wiring_swap_motors', False, "The two motors on each other's board channel"),
+    ParamSpec('wiring_swap_motors', False, "The two motors on each other's board channel",
+              read_only=False),
     ParamSpec('wiring_swap_encoders', False,
-              "The two encoders on each other's board channel"),
+              "The two encoders on each other's board channel", read_only=False),
     ParamSpec('wiring_reverse_motor', '', "This wheel's motor leads swapped ('' none)",
-              choices=['', 'left', 'right']),
+              choices=['', 'left', 'right'], read_only=False),
     ParamSpec('wiring_reverse_encoder', '', "This wheel's encoder A/B swapped ('' none)",
-              choices=['', 'left', 'right']),
-    ParamSpec('wiring_invert_gyro', False, 'The gyro mounted upside down'),
+              choices=['', 'left', 'right'], read_only=False),
+    ParamSpec('wiring_invert_gyro', False, 'The gyro mounted upside down', read_only=False),
     ParamSpec('wiring_ticks_per_rev', 0,
               "The encoders' real counts per wheel turn (0: ticks_per_rev)", 'counts/rev',
-              min_value=0),
+              min_value=0, read_only=False),
     ParamSpec('floor_position_std', 0.0,
               'Reading error of a position measured on the floor (~/floor_measure)', 'm',
               min_value=0.0, max_value=1.0),
@@ -214,10 +223,8 @@ class FakeHardware(Node):
                                       step_s=p['sim_step'])
             self.gyro = CruizCoreEmulator(gyro_errors, rate_hz=p['gyro_rate_hz'],
                                           seed=p['seed'], wrap_mode=p['gyro_wrap_mode'])
-            self.wired = WiredPlant(self.sim, WiringFaults(
-                p['wiring_swap_motors'], p['wiring_swap_encoders'],
-                p['wiring_reverse_motor'], p['wiring_reverse_encoder'],
-                p['wiring_invert_gyro'], p['wiring_ticks_per_rev']), p['ticks_per_rev'])
+            self.wired = WiredPlant(self.sim, WiringFaults(**{
+                field: p[name] for name, field in WIRING_FIELDS.items()}), p['ticks_per_rev'])
             self.oracle = FloorOracle(p['floor_position_std'], p['floor_angle_std'],
                                       p['seed'] + 303)
             self.board = MotorBoardEmulator(
@@ -279,7 +286,7 @@ class FakeHardware(Node):
                 self.motor_port.set_connected(values['motor_connected'])
 
     def _on_set_parameters(self, params: List[Any]) -> SetParametersResult:
-        runtime = {s.name: s for s in RUNTIME_SPECS}
+        runtime = {s.name: s for s in RUNTIME_SPECS + WIRING_SPECS if not s.read_only}
         values = {}
         for param in params:
             spec = runtime.get(param.name)
@@ -290,6 +297,14 @@ class FakeHardware(Node):
                 values[param.name] = validate_value(spec, param.value)
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+        wiring = {WIRING_FIELDS[k]: v for k, v in values.items() if k in WIRING_FIELDS}
+        if wiring:
+            try:
+                faults = dataclasses.replace(self.wired.faults, **wiring)
+            except ValueError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            with self._lock:
+                self.wired.rewire(faults)
         self._apply_runtime(values)
         for name, value in values.items():
             self.get_logger().warning(f'fault injection: {name} = {value}')

@@ -75,15 +75,35 @@ class WiredPlant:
     """
     The simulator as the board sees it through the wiring (``set_wheel_targets``, counts).
 
-    Every other attribute is the simulator's.
+    Every other attribute is the simulator's. :meth:`rewire` changes the faults while it
+    runs (a robot rewired on the bench): the counts and the gyro's heading carry on from
+    where they were, so the board and the gyro see no jump.
     """
 
     def __init__(self, plant: Any, faults: WiringFaults, ticks_per_rev: int) -> None:
         if not isinstance(faults, WiringFaults):
             raise TypeError(f'faults must be WiringFaults, got {faults!r}')
         self.plant = plant
+        self._configured_ticks = int(ticks_per_rev)
+        self._count_offset = (0, 0)
+        self._yaw_offset = 0.0
         self.faults = faults
-        self.ticks_per_rev = faults.true_ticks_per_rev or int(ticks_per_rev)
+        self.ticks_per_rev = faults.true_ticks_per_rev or self._configured_ticks
+
+    def rewire(self, faults: WiringFaults) -> None:
+        """Wire the robot as ``faults`` from now on, the counts and heading continuous."""
+        if not isinstance(faults, WiringFaults):
+            raise TypeError(f'faults must be WiringFaults, got {faults!r}')
+        counts = self.encoder_counts
+        yaw = self.plant.gyro_truth.yaw_rad
+        heading = self.gyro_yaw(yaw)
+        self.faults = faults
+        self.ticks_per_rev = faults.true_ticks_per_rev or self._configured_ticks
+        self._count_offset = (0, 0)
+        self._yaw_offset = 0.0
+        raw = self.encoder_counts
+        self._count_offset = (counts[0] - raw[0], counts[1] - raw[1])
+        self._yaw_offset = heading - self.gyro_yaw(yaw)
 
     def set_wheel_targets(self, left_rad_s: float, right_rad_s: float) -> None:
         """Drive the motors with the board's two outputs, through the motor wiring."""
@@ -111,7 +131,7 @@ class WiredPlant:
             right = -right
         if f.swap_encoders:
             left, right = right, left
-        return left, right
+        return left + self._count_offset[0], right + self._count_offset[1]
 
     def gyro_rate(self, yaw_rate_rad_s: float) -> float:
         """Return the yaw rate the gyro feels (negated when it is mounted inverted)."""
@@ -119,7 +139,7 @@ class WiredPlant:
 
     def gyro_yaw(self, yaw_rad: float) -> float:
         """Return the heading the gyro feels (negated when it is mounted inverted)."""
-        return -yaw_rad if self.faults.invert_gyro else yaw_rad
+        return (-yaw_rad if self.faults.invert_gyro else yaw_rad) + self._yaw_offset
 
     def __getattr__(self, name: str) -> Any:
         """Give the simulator's other attributes (pose, advance, ...)."""

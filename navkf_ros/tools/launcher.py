@@ -41,6 +41,8 @@ _MODULES = {
     'fake_hardware': 'navkf_ros.nodes.fake_hardware',
     'send_goal': 'navkf_ros.tools.send_goal',
     'navkf_bench': 'navkf_ros.bench.cli',
+    'navkf_setup': 'navkf_ros.tools.setup.cli',
+    'navkf_demo': 'navkf_ros.tools.demo',
 }
 
 
@@ -159,10 +161,11 @@ class SystemLauncher:
         raise LaunchError(f'{name} did not come up in {timeout_s:.0f} s:\n' + self.tail(name))
 
     def start_all(self, has_publisher: Callable[[str], bool],
-                  nodes: Sequence[str] = SYSTEM_NODES, timeout_s: float = 30.0) -> None:
-        """Start the nodes in order, each after the previous one is up."""
+                  nodes: Sequence[str] = SYSTEM_NODES, timeout_s: float = 30.0,
+                  extra_args: Optional[Mapping[str, Sequence[str]]] = None) -> None:
+        """Start the nodes in order, each after the previous one is up (see :meth:`start`)."""
         for name in nodes:
-            self.start(name)
+            self.start(name, (extra_args or {}).get(name, ()))
             self.wait_up(name, has_publisher, timeout_s)
 
     def pid(self, name: str) -> int:
