@@ -62,3 +62,26 @@ def test_packets_read_together_are_matched_to_their_own_writes():
     assert packet_writes(packets, imus)[c - 10 * ms] == 10 * ms
     odoms = [(c - 10 * ms, 28 * ms), (c, 28 * ms)]
     assert match_latencies(packets, imus, odoms, 10 * ms).exact == [3.0, 2.999]
+
+
+@pytest.mark.timeout(240)
+def test_calibration_command_runs_and_prints_the_figures(domain_id):
+    """
+    A tiny calibration bench: umbmark on a 0.2 m square, two short demo runs (encoder).
+
+    The figures are printed, not asserted (doc/calibration.md#figures has the real run);
+    the overlay made is the one the demo runs get.
+    """
+    result = run_to_exit('navkf_bench', ['calibration', '--goal', '0.4', '0.2', '0',
+                                         '--modes', 'encoder', '--turns', '0', '--side',
+                                         '0.2', '--umbmark-speed', '0.2', '--timeout', '60',
+                                         '--stand', '1',
+                                         '--domain-id', str(domain_id)],
+                         domain_id=domain_id, timeout=230)
+    text = result.stdout + result.stderr
+    assert result.returncode == 0, text
+    assert 'navkf_setup umbmark --side 0.2 --runs 1 --speed 0.2 --yes --oracle: exit 0' \
+        in text, text
+    assert 'right_wheel_radius_multiplier:' in text, text
+    assert re.search(r'\| encoder \| [0-9.]+ \([0-9.]+\) \| [0-9.]+ \([0-9.]+\) \| '
+                     r'([0-9.]+x|inf) \|', text), text

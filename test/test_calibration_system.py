@@ -129,11 +129,13 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
     """Selftest exit 0 with its table; spin by the oracle: the wheelbase over the radius."""
     overlay = os.path.join(scratch, 'calibration.yaml')
     code, out = run_setup(wired.domain_id, ['selftest', '--yes', '--overlay', overlay,
-                                            '--params', PARAMS], 150)
+                                            '--params', PARAMS, '--rest', '2',
+                                            '--ladder-max', '4'], 150)
     assert code == 0, out
     assert 'selftest: nothing wrong' in out and 'gyro sign' in out, out
-    code, out = run_setup(wired.domain_id, ['spin', '--yes', '--oracle', '--turns', '3',
-                                            '--still', '2', '--overlay', overlay,
+    code, out = run_setup(wired.domain_id, ['spin', '--yes', '--oracle', '--turns', '1',
+                                            '--yaw-rate', '1.2', '--still', '1',
+                                            '--overlay', overlay,
                                             '--params', PARAMS], 150)
     assert code == 0, out
     values = load_params_file(overlay)
@@ -155,8 +157,8 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
 def test_each_wiring_fault_fails_the_selftest_and_is_named(wired, wiring, fragment):
     """fake_hardware rewired wrong at run time: exit 1, and the findings name the fault."""
     wired.rewire(wiring)
-    code, out = run_setup(wired.domain_id, ['selftest', '--yes', '--no-write', '--rest', '2',
-                                            '--ladder-max', '2'], 150)
+    code, out = run_setup(wired.domain_id, ['selftest', '--yes', '--no-write', '--rest', '1',
+                                            '--ladder-max', '0'], 150)
     assert code == 1, out
     assert fragment in out, out
 

@@ -58,6 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='UMBmark speed [m/s] (default 0.1)')
     parser.add_argument('--turns', type=float, default=3.0,
                         help='spin test turns (default 3; 0: no spin test)')
+    parser.add_argument('--stand', type=float, default=5.0,
+                        help='seconds the robot stands before each demo goal (default 5)')
     parser.add_argument('--timeout', type=float, default=300.0,
                         help='seconds a demo run may take (default 300)')
     parser.add_argument('--keep-logs', action='store_true',
@@ -124,7 +126,8 @@ def demo_run(args: argparse.Namespace, mode: str, overlay: str
         if args.keep_logs:
             print(f'calibration: logs in {system.dir}', flush=True)
         cmd = executable_command('navkf_demo') + [
-            '--goal'] + [f'{v:g}' for v in args.goal] + ['--timeout', f'{args.timeout:g}']
+            '--goal'] + [f'{v:g}' for v in args.goal] + ['--timeout', f'{args.timeout:g}',
+                                                          '--stand', f'{args.stand:g}']
         code, out = _run(cmd, system.domain_id, args.timeout + 60.0)
     found, odom = _CONTROLLER.search(out), _ODOM.search(out)
     if not found or not odom:

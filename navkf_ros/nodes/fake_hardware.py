@@ -386,6 +386,8 @@ class FakeHardware(Node):
             values = {
                 'sim_time_s': self.sim.time_s,
                 'gyro_packets_sent': self.gyro.packets_sent,
+                # the truth, for evaluating navkf_setup gyro (REP 103 sense)
+                'gyro_true_bias_deg_h': math.degrees(self.gyro.sensor.bias_rad_s) * 3600.0,
                 'gyro_bytes_corrupted': self.gyro_port.corrupter.corrupted,
                 'gyro_connected': self.gyro_port.device.is_open,
                 'motor_commands_received': self.board.commands_received,
