@@ -12,9 +12,9 @@ import signal
 
 from harness import claim_domain_id, NodeProcess, ros_args, RosTestContext, wait_until
 from navkf_ros.core.calibration.overlay import load_params_file
+import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-import pytest
 import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -79,7 +79,7 @@ class Robot:
         return all(proc.poll() is None for proc in self.procs)
 
     def output(self):
-        """Return the processes' output (for a failure message)."""
+        """Return what the processes printed, for a failure message."""
         return '\n'.join(proc.output()[-3000:] for proc in self.procs)
 
     def close(self):

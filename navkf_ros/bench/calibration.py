@@ -125,9 +125,8 @@ def demo_run(args: argparse.Namespace, mode: str, overlay: str
                     extra_args=extra) as system:
         if args.keep_logs:
             print(f'calibration: logs in {system.dir}', flush=True)
-        cmd = executable_command('navkf_demo') + [
-            '--goal'] + [f'{v:g}' for v in args.goal] + ['--timeout', f'{args.timeout:g}',
-                                                          '--stand', f'{args.stand:g}']
+        cmd = executable_command('navkf_demo') + ['--goal'] + [f'{v:g}' for v in args.goal]
+        cmd += ['--timeout', f'{args.timeout:g}', '--stand', f'{args.stand:g}']
         code, out = _run(cmd, system.domain_id, args.timeout + 60.0)
     found, odom = _CONTROLLER.search(out), _ODOM.search(out)
     if not found or not odom:
@@ -188,4 +187,3 @@ def run(args: argparse.Namespace) -> int:
         return 0
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-

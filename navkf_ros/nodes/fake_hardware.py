@@ -21,8 +21,9 @@ the power-up gains ``motor_pid_gains`` on a motor model (``motor_full_pwm_speed`
 Arduino does: deaf for ``motor_boot_time``, counts zero, gains back to the power-up ones.
 
 The ``wiring_*`` parameters wire the robot wrong on purpose (``navkf_ros.sim.wiring``;
-also at run time, by a parameter set), and the services ``~/floor_mark`` and ``~/floor_measure`` answer ``navkf_setup``'s floor
-measurements from the ground truth (``--oracle``).
+also at run time, by a parameter set), and the services ``~/floor_mark`` and
+``~/floor_measure`` answer ``navkf_setup``'s floor measurements from the ground truth
+(``--oracle``).
 """
 
 from __future__ import annotations
