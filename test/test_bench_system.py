@@ -9,15 +9,31 @@ import pytest
 
 @pytest.mark.timeout(150)
 def test_soak_command_runs_and_reports(domain_id):
-    """A short soak drives at least one goal through the system and prints the table."""
+    """
+    A short soak drives a goal with a fault injected and reports its outcome and the table.
+
+    Whether the goal is reached under 1 % corrupted bytes on a loaded machine is the
+    soak's figure (the 10-minute target in doc/benchmarks.md), not this test's: it asserts
+    that every goal gets an outcome, a missed goal its reason (from the controller's log),
+    and that the exit status says whether all were reached.
+    """
     result = run_to_exit('navkf_bench', ['soak', '--minutes', '0.1', '--goal-timeout', '60',
                                          '--domain-id', str(domain_id)],
                          domain_id=domain_id, timeout=140)
     text = result.stdout + result.stderr
-    assert 'goals reached' in text, text
+    summary = re.search(r'Soak of 0.1 min: (\d+) of (\d+) goals reached; faults injected: '
+                        r'corrupt 1', text)
+    assert summary, text
+    reached, sent = int(summary.group(1)), int(summary.group(2))
+    goals = re.findall(r'soak: goal \d+: \(.*\), fault \w+: (reached|MISSED \((\w+): (.*)\)) '
+                       r'in [0-9.]+ s', text)
+    assert sent >= 1 and len(goals) == sent, text
+    for outcome, kind, why in goals:
+        assert outcome == 'reached' or (kind in ('aborted', 'canceled', 'timeout') and why), text
+    assert sum(outcome == 'reached' for outcome, _, _ in goals) == reached, text
     assert '| fake_hardware |' in text and '| ekf_node |' in text, text
     assert 'Nodes that died (nothing restarts them): none' in text, text
-    assert result.returncode == 0, text
+    assert result.returncode == (0 if reached == sent else 1), text
 
 
 @pytest.mark.timeout(120)
