@@ -34,6 +34,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import EstimatorConfig
 from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS
+from navkf_ros.nodes.dds import apply_transport_environment, describe as describe_dds
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -381,9 +382,13 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
     an error) before the node is destroyed and before the context shuts down, which is
     where drivers stop motors and close ports and the controller publishes its stop.
     A :class:`ParameterError` from the constructor ends the process with exit code 2
-    and the message on stderr and in the log.
+    and the message on stderr and in the log. Before ``rclpy.init`` the environment gets
+    the DDS transports of :mod:`navkf_ros.nodes.dds` (no shared memory).
     """
+    dds_changes = apply_transport_environment()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if dds_changes:
+        rclpy.logging.get_logger('navkf_ros').info(describe_dds(dds_changes))
     stop = {'signal': None}
 
     def _on_signal(signum: int, frame: Any) -> None:
