@@ -29,6 +29,9 @@ def test_latency_command_runs_and_reports(domain_id):
     text = result.stdout + result.stderr
     assert result.returncode == 0, text
     assert '| p50 [ms] | p99 [ms] | max [ms] |' in text, text
+    assert '| callback entered -> odom published (fusion, message) |' in text, text
+    assert re.search(r'Slowest packets \(time into the recording\): [\d.]+ ms at [\d.]+ s',
+                     text), text
     # How many match depends on the machine's load (see test_bunched_gyro_messages_...).
     found = re.search(r'\((\d+) packets matched of (\d+) written', text)
     assert found, text

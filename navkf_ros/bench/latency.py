@@ -195,6 +195,10 @@ def print_breakdown(times: List[Tuple[int, ...]]) -> None:
         slow = sum((times[k][b] - times[k][a]) / 1e6 for k in worst) / len(worst)
         print(f'| {label} | {percentile(values, 0.5):.2f} | {percentile(values, 0.99):.2f} '
               f'| {values[-1]:.2f} | {slow:.2f} |')
+    start = min(t[0] for t in times)
+    slowest = ', '.join(f'{(times[k][6] - times[k][0]) / 1e6:.1f} ms at '
+                        f'{(times[k][0] - start) / 1e9:.1f} s' for k in reversed(by_total[-3:]))
+    print(f'\nSlowest packets (time into the recording): {slowest}')
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
