@@ -54,11 +54,11 @@ def scratch(tmp_path):
 #: workers instead of leaving one of them for the end. A file not named here keeps its
 #: place after these; a stale list only costs time, never a result.
 SLOW_FILES_FIRST = (
+    'test_bench_system.py',
     'test_calibration_system.py',
     'test_system.py',
     'test_motor_bridge_node.py',
     'test_record_replay_system.py',
-    'test_bench_system.py',
     'test_table2_paper.py',
     'test_gyro_driver_node.py',
     'test_bringup.py',

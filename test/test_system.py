@@ -161,7 +161,13 @@ def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, sys
     truth = ros.subscribe(Odometry, 'ground_truth/odom')
     odom = ros.subscribe(Odometry, 'odom', sensor_qos(1000))
     diagnostics = ros.subscribe(DiagnosticArray, '/diagnostics')
-    launcher = system()
+    # An exact odometry world (no E_d, E_b or radius error): what this test checks is the
+    # fall-back (the WARN, no jump, the goal reached on encoders alone), not how much of
+    # the wheels' calibration the ekf learned from the gyro in the first 0.3 m. With the
+    # fake robot's E_d 1.003 and E_b 1.01 that part turned the encoders' heading by
+    # 2-3 deg over the remaining 1.8 m, 4-7 cm at the goal, depending on how far the
+    # robot had got when the ekf saw the kill: a figure of the load, not of the fall-back.
+    launcher = system(e_d=1.0, e_b=1.0, radius_scale=1.0)
     goal = (2.0, -0.5, -20.0)
     sender = NodeProcess('send_goal', [str(v) for v in goal] + ['--wait', '--timeout', '90'],
                          domain_id=domain_id)
@@ -177,14 +183,14 @@ def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, sys
         sender.stop()
     time.sleep(0.5)
     pos_err, yaw_err = final_error(truth.last(), goal)
-    # On encoders alone from 0.3 m on: the fake robot's wheels differ by E_d = 1.003, which
-    # 0.3 m beside the gyro barely teaches the ekf, and that alone turns the encoders'
-    # heading by 0.003 / 0.16 m = 1.07 deg per metre over the remaining ~1.8 m, plus 1 % of
-    # the turning (wheelbase): about 2-2.5 deg is what the physics allows, not 2.0.
-    # On failure, say where the heading error came from: (true, estimated) x, y, yaw at
-    # the kill and at the end.
-    assert pos_err < 0.05 and yaw_err < 3.0, (
-        pos_err, yaw_err, at_kill, sample_of(truth.last()), sample_of(odom.last()))
+    # Left on encoders alone: their counts' quantisation, the gyro's errors while it was
+    # fused (0.5 % scale, 5 deg/h) and the controller's tolerances (5 mm, 0.29 deg): under
+    # 1 cm and 0.5 deg. A jump or a wrong heading at the fall-back shows as more.
+    # On failure, say where the error came from: (true, estimated) x, y, yaw at the kill
+    # and at the end.
+    assert pos_err < 0.03 and yaw_err < 1.5, (
+        f'error {pos_err:.4f} m, {yaw_err:.2f} deg; at the kill (truth, odom) {at_kill}; '
+        f'at the end truth {sample_of(truth.last())}, odom {sample_of(odom.last())}')
     codes = launcher.exit_codes()
     assert codes.pop('gyro_driver') is not None
     assert all(code is None for code in codes.values()), codes
