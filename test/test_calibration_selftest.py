@@ -7,6 +7,7 @@ from navkf_ros.core.calibration.selftest import analyse, SelfTest
 from navkf_ros.core.calibration.step_response import counts_per_frame
 from navkf_ros.core.calibration.wiring import FAULT, summary
 from navkf_ros.core.kinematics import AngleUnwrapper, ticks_to_angle
+from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS, ROSArduinoBridgeProtocol
 from navkf_ros.sim.firmware_pid import PidWheelDrive
 from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel
 from navkf_ros.sim.wiring import WiredPlant, WiringFaults
@@ -16,8 +17,14 @@ PID_RATE = 30.0
 TPR = GEOMETRY.ticks_per_rev
 
 
-def run_selftest(faults):
-    """Run the whole self-test on the firmware's PID through ``faults``; return it."""
+def run_selftest(faults, sent=None):
+    """
+    Run the whole self-test on the firmware's PID through ``faults``; return it.
+
+    ``sent`` maps a wheel command [rad/s] to the counts the bridge sends (default: plain
+    rounding).
+    """
+    sent = sent or (lambda c: counts_per_frame(c, TPR, PID_RATE))
     sim = make_sim(e_d=1.002, e_b=1.01)
     plant = WiredPlant(sim, faults, TPR)
     drive = PidWheelDrive(plant)
@@ -31,7 +38,7 @@ def run_selftest(faults):
         command = test.step(t, ticks_to_angle(left, TPR), ticks_to_angle(right, TPR))
         if command is None:
             break
-        drive.set_targets(*(counts_per_frame(c, TPR, PID_RATE) for c in command))
+        drive.set_targets(*(sent(c) for c in command))
         drive.frame()
         yaw0 = sim.pose.yaw
         sim.advance(period)
@@ -62,6 +69,26 @@ def test_a_correctly_wired_robot_passes_and_the_board_minimum_is_found():
     assert [f.params['/**']['board_min_counts'] for f in minimum] == [3, 3]
     assert {f.check for f in findings} >= {'gyro', 'encoders at rest', 'gyro sign',
                                            'turn ratio', 'left step', 'right step'}
+
+
+def test_the_board_minimum_is_what_the_bridge_sent_not_what_was_asked():
+    """
+    The minimum written is what motor_bridge sent, not the ladder step asked for.
+
+    Through the bridge's raise-or-zero rule (minimum 3) a ladder step of 2 counts is sent
+    as 3 and moves the wheel: the minimum written is 3, and the finding says so (before,
+    the self-test wrote 2 here, which the firmware does not start from rest).
+    """
+    codec = ROSArduinoBridgeProtocol(TPR, PID_RATE, FIRMWARE_MIN_COUNTS)
+    test, _ = run_selftest(WiringFaults(), sent=codec.wheel_speed_to_counts_per_frame)
+    findings = analyse(test, GEOMETRY.wheel_radius_m, GEOMETRY.wheel_separation_m, TPR,
+                       PID_RATE, True, codec.wheel_speed_to_counts_per_frame,
+                       FIRMWARE_MIN_COUNTS)
+    minimum = [f for f in findings if f.check.endswith('smallest command')]
+    assert [f.params['/**']['board_min_counts'] for f in minimum] == [3, 3]
+    for finding in minimum:
+        assert '2 counts per PID frame, sent as 3' in finding.message, finding.message
+        assert 'board_min_counts 1 to measure below it' in finding.message, finding.message
 
 
 @pytest.mark.parametrize('faults, fragment', [

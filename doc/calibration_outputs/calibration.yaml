@@ -3,7 +3,7 @@
 # navkf_setup gyro
 /**:
   ros__parameters:
-    board_min_counts: 2
+    board_min_counts: 3
     left_wheel_radius_multiplier: 0.998468
     right_wheel_radius_multiplier: 1.001532
     wheel_separation: 0.161947

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from navkf_ros.core.calibration.gyro import stamps_period_s, still_gyro
 from navkf_ros.core.calibration.step_response import (
@@ -192,8 +192,17 @@ def _moved(phase: Phase, moved_rad: float = 0.05) -> bool:
 
 def analyse(test: SelfTest, wheel_radius_m: float, wheel_separation_m: float,
             ticks_per_rev: int, pid_rate_hz: float,
-            gyro_invert: Optional[bool] = None) -> List[Finding]:
-    """Return the findings of a finished (or stopped) self-test."""
+            gyro_invert: Optional[bool] = None,
+            sent_counts: Optional[Callable[[float], int]] = None,
+            bridge_min_counts: int = 0) -> List[Finding]:
+    """
+    Return the findings of a finished (or stopped) self-test.
+
+    ``sent_counts`` maps a wheel command [rad/s] to the counts per PID frame the motor
+    bridge really sends for it (its raise-or-zero rule with ``bridge_min_counts``); by
+    default the plain rounding. The board minimum written is what was sent, never the
+    command: a bridge that raised 2 counts to its minimum 3 moved the wheel with 3.
+    """
     findings: List[Finding] = []
     by_kind: Dict[str, List[Phase]] = {}
     for phase in test.phases:
@@ -228,11 +237,19 @@ def analyse(test: SelfTest, wheel_radius_m: float, wheel_separation_m: float,
                                     f'no command up to {max(c for c, _ in trials):.2f} '
                                     'rad/s moved the wheel from rest'))
             continue
-        counts = max(1, counts_per_frame(smallest, ticks_per_rev, pid_rate_hz))
+        asked = max(1, counts_per_frame(smallest, ticks_per_rev, pid_rate_hz))
+        counts = asked if sent_counts is None else max(1, abs(sent_counts(smallest)))
         fix = {'/**': {'board_min_counts': counts}}   # motor_bridge and the controller
+        how = f'{counts} counts per PID frame'
+        if counts != asked:
+            how = (f'{asked} counts per PID frame, sent as {counts} by motor_bridge with '
+                   f'board_min_counts {bridge_min_counts}')
+        if bridge_min_counts > 1 and counts == bridge_min_counts:
+            how += ('; the board may start lower: run with board_min_counts 1 to '
+                    'measure below it')
         findings.append(Finding(
-            f'{wheel} smallest command', INFO, f'{smallest:.2f} rad/s ({counts} counts per '
-            'PID frame) moves the wheel from rest', fix))
+            f'{wheel} smallest command', INFO, f'{smallest:.2f} rad/s ({how}) moves the '
+            'wheel from rest', fix))
     return findings
 
 

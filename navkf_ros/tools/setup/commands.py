@@ -25,6 +25,7 @@ from navkf_ros.core.calibration.selftest import analyse, SelfTest, SelfTestLimit
 from navkf_ros.core.calibration.umbmark import umbmark
 from navkf_ros.core.calibration.wiring import summary
 from navkf_ros.core.kinematics import ticks_to_angle
+from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS, ROSArduinoBridgeProtocol
 from navkf_ros.tools.setup.report import (
     changes_text, findings_table, params_of, write_allan_plot)
 
@@ -53,6 +54,7 @@ class Robot:
     right_joint: str = 'right_wheel_joint'
     gyro_invert: bool = True
     gyro_scale: float = 1.0
+    board_min_counts: int = FIRMWARE_MIN_COUNTS
 
 
 def load_robot(params_files: List[str], overlay: str) -> Robot:
@@ -67,14 +69,15 @@ def load_robot(params_files: List[str], overlay: str) -> Robot:
                  float(bridge.get('pid_rate', d.pid_rate_hz)),
                  str(bridge.get('left_wheel_joint', d.left_joint)),
                  str(bridge.get('right_wheel_joint', d.right_joint)),
-                 bool(gyro.get('invert', d.gyro_invert)), float(gyro.get('scale', 1.0)))
+                 bool(gyro.get('invert', d.gyro_invert)), float(gyro.get('scale', 1.0)),
+                 int(bridge.get('board_min_counts', d.board_min_counts)))
 
 
 def live_robot(robot: Robot, client, out: Out) -> Robot:
     """Return ``robot`` with the values motor_bridge and gyro_driver really run with."""
     bridge = client.node_parameters('motor_bridge', [
         'wheel_radius', 'wheel_separation', 'ticks_per_rev', 'pid_rate', 'left_wheel_joint',
-        'right_wheel_joint'])
+        'right_wheel_joint', 'board_min_counts'])
     gyro = client.node_parameters('gyro_driver', ['invert', 'scale'])
     if not bridge:
         out('motor_bridge does not answer get_parameters: using the params files')
@@ -85,7 +88,8 @@ def live_robot(robot: Robot, client, out: Out) -> Robot:
                  str(bridge.get('left_wheel_joint', robot.left_joint)),
                  str(bridge.get('right_wheel_joint', robot.right_joint)),
                  bool(gyro.get('invert', robot.gyro_invert)),
-                 float(gyro.get('scale', robot.gyro_scale)))
+                 float(gyro.get('scale', robot.gyro_scale)),
+                 int(bridge.get('board_min_counts', robot.board_min_counts)))
     client.left_joint, client.right_joint = live.left_joint, live.right_joint
     return live
 
@@ -171,8 +175,12 @@ def run_selftest(client, robot: Robot, args, out: Out, ask: Ask) -> int:
         return EXIT_DECLINED
     client.wait_for_robot(args.connect_timeout, need_gyro=False)
     client.drive(test, args.control_rate, total + 60.0)
+    # the counts motor_bridge really sends for a ladder command (its raise-or-zero rule)
+    codec = ROSArduinoBridgeProtocol(robot.ticks_per_rev, robot.pid_rate_hz,
+                                     robot.board_min_counts)
     findings = analyse(test, robot.wheel_radius_m, robot.wheel_separation_m,
-                       robot.ticks_per_rev, robot.pid_rate_hz, robot.gyro_invert)
+                       robot.ticks_per_rev, robot.pid_rate_hz, robot.gyro_invert,
+                       codec.wheel_speed_to_counts_per_frame, robot.board_min_counts)
     out(findings_table(findings))
     finish(params_of(findings), args, out, 'navkf_setup selftest')
     status = summary(findings)
