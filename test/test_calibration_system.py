@@ -201,6 +201,7 @@ def test_umbmark_from_an_ends_file_needs_no_robot_and_writes_the_overlay(domain_
     assert values['right_wheel_radius_multiplier'] / values['left_wheel_radius_multiplier'] \
         == pytest.approx(1.003, rel=1e-4)
     assert 'wheel_separation_multiplier 1.0100' in out, out
+    assert 'get_parameters' not in out, out   # no node asked: no robot needed
     with open(ends, 'a') as f:
         f.write('cw 0.1\n')
     code, out = run_setup(domain_id, ['umbmark', '--ends', ends, '--overlay', overlay], 60)

@@ -25,6 +25,15 @@ def world(key):
     return simulate_world(SCENARIOS_BY_KEY[key], 1, CONFIG)
 
 
+#: the first seconds of a world: its 5 s still start and the first turns (CPU time)
+PREFIX_S = 20.0
+
+
+def prefix(w, messages):
+    """The messages stamped in the first PREFIX_S of the world, in arrival order."""
+    return [m for m in messages if m.t_s < w.start_t_s + PREFIX_S]
+
+
 @pytest.mark.parametrize('key', ['reordered', 'rates_10_30'])
 def test_any_arrival_order_gives_what_the_stamp_order_buffer_gives(key):
     """Up to 0.2 s of jitter: every estimator ends exactly where the hold buffer ends."""
@@ -32,9 +41,9 @@ def test_any_arrival_order_gives_what_the_stamp_order_buffer_gives(key):
     ref = {m: make_estimator(m, CONFIG) for m in ESTIMATORS}
     for est in ref.values():
         est.reset(w.start, w.start_t_s)
-    replay(ref, w.arrivals(0, 0.0), 'stamp')
+    replay(ref, prefix(w, w.arrivals(0, 0.0)), 'stamp')
     for order, jitter in ((0, 0.0), (1, 0.03), (2, 0.2)):
-        messages = w.arrivals(order, jitter)
+        messages = prefix(w, w.arrivals(order, jitter))
         if jitter:
             assert [m.t_s for m in messages] != sorted(m.t_s for m in messages)
         f = Fusion(w)

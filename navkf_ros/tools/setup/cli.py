@@ -78,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--runs', type=int, default=5, help='runs per direction (5)')
     p.add_argument('--speed', type=_positive, default=0.1, help='[m/s] (0.1)')
     p.add_argument('--ends', metavar='FILE', default=None,
-                   help='do not drive: read "cw|ccw X Y" end errors [m] from FILE')
+                   help='do not drive: read "cw|ccw X Y" end errors [m] from FILE '
+                        '(no ROS: the wheelbase is the params files\' and the overlay\'s)')
     p = sub.add_parser('gyro', parents=[common], help='gyro bias, noise, Allan, scale')
     p.add_argument('--still', type=_positive, default=300.0,
                    help='stand still [s] (300; 1 deg/h needs about 1200)')
@@ -120,6 +121,14 @@ def main(argv: Optional[List[str]] = None) -> int:
             client.stop()
             print(f'navkf_setup {args.command}: interrupted, wheels stopped', file=sys.stderr)
             raise
+
+    if args.command == 'umbmark' and args.ends:
+        # Nothing moves and no node is asked: a robot need not be running (or near).
+        try:
+            return command(None, robot, args, out, input)
+        except (SetupError, ValueError) as exc:
+            print(f'navkf_setup umbmark: {exc}', file=sys.stderr)
+            return EXIT_USAGE
 
     # rclpy's own SIGINT handler shuts the context down, and the wheels could then not
     # be told to stop: Ctrl-C is a plain KeyboardInterrupt here (body stops the wheels).
