@@ -30,7 +30,7 @@ PREFIX_S = 20.0
 
 
 def prefix(w, messages):
-    """The messages stamped in the first PREFIX_S of the world, in arrival order."""
+    """Keep the messages stamped in the first PREFIX_S of the world, in arrival order."""
     return [m for m in messages if m.t_s < w.start_t_s + PREFIX_S]
 
 

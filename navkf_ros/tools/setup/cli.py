@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--speed', type=_positive, default=0.1, help='[m/s] (0.1)')
     p.add_argument('--ends', metavar='FILE', default=None,
                    help='do not drive: read "cw|ccw X Y" end errors [m] from FILE '
-                        '(no ROS: the wheelbase is the params files\' and the overlay\'s)')
+                        "(no ROS: the wheelbase is the params files' and the overlay's)")
     p = sub.add_parser('gyro', parents=[common], help='gyro bias, noise, Allan, scale')
     p.add_argument('--still', type=_positive, default=300.0,
                    help='stand still [s] (300; 1 deg/h needs about 1200)')
