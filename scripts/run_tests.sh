@@ -6,7 +6,7 @@
 # Runs scripts/dev_env.sh (venv + colcon build), then pytest over test/ against the
 # installed package, each ROS test isolated on its own ROS_DOMAIN_ID with discovery
 # limited to localhost. Exits non-zero when any test fails or when no test ran.
-# The test files are spread over NAVKF_TEST_WORKERS pytest-xdist workers (default 2;
+# The test files are spread over NAVKF_TEST_WORKERS pytest-xdist workers (default 3;
 # each file stays on one worker, the slowest files first: test/conftest.py; 0 runs
 # everything in this one process).
 set -euo pipefail
@@ -22,7 +22,7 @@ set +u; source "$repo/.ws/activate.sh"; set -u
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export PYTHONDONTWRITEBYTECODE=1
 cd "$repo"
-workers="${NAVKF_TEST_WORKERS:-2}"
+workers="${NAVKF_TEST_WORKERS:-3}"
 if ! [[ "$workers" =~ ^[0-9]+$ ]]; then
     echo "run_tests: NAVKF_TEST_WORKERS must be a whole number, got '$workers'" >&2
     exit 2
