@@ -1,7 +1,11 @@
 """Fixtures shared by the tests: an isolated ROS domain and a probe context."""
 
+import fcntl
 import os
 import signal
+import sys
+import tempfile
+import time
 
 import pytest
 
@@ -53,19 +57,90 @@ def scratch(tmp_path):
 #: ``pytest-xdist --dist loadfile`` (scripts/run_tests.sh) starts them at once on separate
 #: workers instead of leaving one of them for the end. A file not named here keeps its
 #: place after these; a stale list only costs time, never a result.
+#: With SYSTEM_FILES limited to SYSTEM_SLOTS at once, a system file follows work that
+#: needs no slot on each worker where it can.
 SLOW_FILES_FIRST = (
     'test_bench_system.py',
     'test_calibration_system.py',
-    'test_system.py',
     'test_motor_bridge_node.py',
-    'test_record_replay_system.py',
     'test_table2_paper.py',
+    'test_system.py',
     'test_gyro_driver_node.py',
-    'test_bringup.py',
+    'test_record_replay_system.py',
     'test_estimators_bench.py',
+    'test_bringup.py',
     'test_quadratic_controller_node.py',
     'test_lint.py',
 )
+
+#: Test files that run whole systems in real time (fake_hardware and the robot's nodes,
+#: about one core each on this package's rates). Three at once on a 2-core machine starve
+#: each other's nodes: measured, three bring-ups and a busy core, 8 of 18 goals ABORTED
+#: at the 0.29 deg tolerance (the final heading pulses need their timing); two at once
+#: with a busy core: 18 of 18 (two bring-ups, 12 goals) reached. So at most
+#: NAVKF_TEST_SYSTEMS (default 2) of these files run at once on the machine, across
+#: pytest workers and runs (a lock file per slot in the temporary folder, like the
+#: domain ids); a worker waits for a slot before the file's first test, outside that
+#: test's timeout.
+SYSTEM_FILES = (
+    'test_bench_system.py',
+    'test_bringup.py',
+    'test_calibration_system.py',
+    'test_record_replay_system.py',
+    'test_system.py',
+)
+SYSTEM_SLOT_WAIT_S = 1800.0
+_slot = {'file': None, 'lock': None}
+
+
+def _system_slots() -> int:
+    value = os.environ.get('NAVKF_TEST_SYSTEMS', '2')
+    try:
+        return max(1, int(value))
+    except ValueError:
+        raise pytest.UsageError(f'NAVKF_TEST_SYSTEMS must be a whole number, got {value!r}')
+
+
+def _take_system_slot(name: str) -> None:
+    """Lock one of the machine's system slots for test file ``name`` (waits for one)."""
+    slots = _system_slots()
+    deadline = time.monotonic() + SYSTEM_SLOT_WAIT_S
+    while True:
+        for k in range(slots):
+            lock = open(os.path.join(tempfile.gettempdir(), f'navkf_ros_system_slot_{k}.lock'),
+                        'a')
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                lock.close()
+                continue
+            _slot.update(file=name, lock=lock)
+            return
+        if time.monotonic() > deadline:
+            # a holder that never ends has its own timeouts; do not hang the run here
+            print(f'conftest: no system slot free after {SYSTEM_SLOT_WAIT_S:.0f} s: '
+                  f'{name} runs without one', file=sys.stderr)
+            return
+        time.sleep(0.2)
+
+
+def _free_system_slot() -> None:
+    if _slot['lock'] is not None:
+        _slot['lock'].close()
+    _slot.update(file=None, lock=None)
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Hold a system slot from a system file's first test to its last (see SYSTEM_FILES)."""
+    name = os.path.basename(str(item.path))
+    if name in SYSTEM_FILES and _slot['file'] != name:
+        _free_system_slot()
+        _take_system_slot(name)
+    yield
+    if _slot['file'] is not None and (
+            nextitem is None or os.path.basename(str(nextitem.path)) != _slot['file']):
+        _free_system_slot()
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -314,10 +314,18 @@ class QuadraticController(Node):
         t_s = now_ns * 1e-9
         if not goal.started and not self._start(goal, pose, t_s):
             return
+        corrections = self._tracker.corrections
         try:
             v, w = self._tracker.compute(pose, twist, t_s)
         except ValueError as exc:
             self._tracker.abort(str(exc))
+        if self._tracker.corrections > corrections and \
+                self._tracker.status is TrackerStatus.EXECUTING:
+            dist, err = self._tracker.last_correction
+            self.get_logger().info(
+                f'goal {goal.id_text}: stopped {dist * 1000:.1f} mm, {math.degrees(err):.2f} '
+                f'deg off: correction {self._tracker.corrections} of '
+                f'{self._tracker.config.max_corrections}')
         status = self._tracker.status
         if status is not TrackerStatus.EXECUTING:
             self._end(_STATUS_CODES.get(status, GoalStatus.STATUS_ABORTED),
