@@ -45,7 +45,7 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from navkf_ros.core.controller import PathTracker, TrackerStatus
 from navkf_ros.core.controller.path import PathError
-from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
+from navkf_ros.core.kinematics import angle_diff, inverse_kinematics, Pose2D
 from navkf_ros.nodes.common import (
     declare_parameters, default_qos, DiagnosticsPublisher, OK, OVERRIDABLE, ParameterError,
     run_node, sensor_qos, WARN)
@@ -321,7 +321,9 @@ class QuadraticController(Node):
             self._tracker.abort(str(exc))
         if self._tracker.corrections > corrections and \
                 self._tracker.status is TrackerStatus.EXECUTING:
-            dist, err = self._tracker.last_correction
+            target = self._tracker.path.goal
+            dist = math.hypot(target.x - pose.x, target.y - pose.y)
+            err = angle_diff(target.yaw, pose.yaw)
             self.get_logger().info(
                 f'goal {goal.id_text}: stopped {dist * 1000:.1f} mm, {math.degrees(err):.2f} '
                 f'deg off: correction {self._tracker.corrections} of '
