@@ -126,10 +126,8 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         assert bodies[:2] == ['MIA,I,B,115200,R,100,D,Y,N', 'MIB,RESET'], bodies
 
         # Turn a little, stand still, reset: the device sees it, the yaw restarts at 0.
-        time.sleep(0.5)
+        assert data.wait_for(lambda msg: abs(_yaw(msg)) > 5 * DEG, 10.0) is not None
         gyro.rate_rad_s = 0.0
-        time.sleep(0.1)
-        assert abs(_yaw(data.last())) > 5 * DEG
         response = ros.call(Trigger, '/gyro_driver/reset', timeout=10.0)
         assert response.success, response.message
         assert wait_until(lambda: gyro.emulator.resets == 2, 5.0)
@@ -152,7 +150,9 @@ def test_values_units_sign_wrap_reset_and_start_commands(ros, gyro_link):
         stamps = [_stamp_s(m) for m in msgs]
         assert all(b > a for a, b in zip(stamps, stamps[1:]))
         now_s = ros.node.get_clock().now().nanoseconds * 1e-9
-        assert abs(stamps[-1] - now_s) < 1.0  # stamped with the arrival time
+        # stamped with the system time of the read (not the device's time); the bound
+        # allows for delivery to this process up to seconds late on a busy machine
+        assert abs(stamps[-1] - now_s) < 5.0
 
         m = msgs[-1]
         assert m.header.frame_id == 'imu_link'
@@ -207,10 +207,12 @@ def test_int16_wrapping_device_gives_no_64_deg_jump(ros, gyro_link):
         with gyro.lock:
             gyro.rate_rad_s = 0.0
             truth = emulator.sensor.internal_angle_rad
-        time.sleep(0.3)  # the last packets of the turn land
-        data.clear()
-        assert data.wait_for_count(5, 10.0)
-        error = math.remainder(_yaw(data.last()) - truth, 2.0 * math.pi)
+            stopped_s = time.time()
+        # A message read 0.5 s after the stop, by the driver's stamp: on a busy machine the
+        # packets of the turn can reach this process late (0.9 s behind seen).
+        after = data.wait_for(lambda m: _stamp_s(m) > stopped_s + 0.5, 20.0)
+        assert after is not None, node.output()
+        error = math.remainder(_yaw(after) - truth, 2.0 * math.pi)
         assert abs(error) < 0.5 * DEG, error / DEG
         status = diag.wait_for(
             lambda a: any(s.name.endswith(': gyro') and
