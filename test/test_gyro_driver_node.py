@@ -279,20 +279,25 @@ def test_one_percent_corrupted_bytes(ros, gyro_link):
         assert raw.wait_for_count(20, 20.0), node.output()
 
         def mark():
-            # A short silence (shorter than reopen_timeout) lets in-flight messages land,
-            # so both counts refer to the same packets.
+            # A short silence (shorter than reopen_timeout) between the packets counted;
+            # the messages are counted by the driver's stamps (its read times), not by
+            # when they arrive here (late on a busy machine).
             with gyro.lock:
                 emulator.silent = True
+                counts = emulator.packets_sent, emulator.packets_hit, time.time()
             time.sleep(0.5)
             with gyro.lock:
-                counts = emulator.packets_sent, emulator.packets_hit, len(raw)
                 emulator.silent = False
             return counts
 
-        sent0, hit0, n0 = mark()
+        sent0, hit0, t0 = mark()
         time.sleep(3.0)
-        sent1, hit1, n1 = mark()
-        sent, intact, received = sent1 - sent0, (sent1 - sent0) - (hit1 - hit0), n1 - n0
+        sent1, hit1, t1 = mark()
+        # delivery keeps the order: once a message read after the second silence is here,
+        # every message of the packets counted is
+        assert raw.wait_for(lambda m: _stamp_s(m) > t1 + 0.5, 10.0) is not None
+        received = sum(1 for m in raw.messages if t0 + 0.25 < _stamp_s(m) < t1 + 0.25)
+        sent, intact = sent1 - sent0, (sent1 - sent0) - (hit1 - hit0)
         assert sent >= 250
         assert received >= 0.97 * intact, (sent, intact, received)
         assert received <= sent
@@ -329,26 +334,27 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
         status = diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.OK), 5.0)
         assert status is not None, node.output()
 
+        # By the driver's stamps (its read times), not the delivery here: on a busy machine
+        # messages read before the port went can still arrive after.
         with gyro.lock:
             gyro.device.vanish()
-        time.sleep(0.3)
-        raw.clear()
+            t_gone = time.time()
         time.sleep(1.5)  # several retry periods without a port
-        assert len(raw) == 0
+        assert not [_stamp_s(m) - t_gone for m in raw.messages if _stamp_s(m) > t_gone + 0.1]
         diag.clear()
         assert diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.ERROR), 3.0) is not None
         with gyro.lock:
             gyro.device.reappear()
         t_back = time.time()
-        assert raw.wait_for_count(1, 5.0)
-        # By the driver's stamp (its read time), not the delivery here (a busy machine).
-        assert _stamp_s(raw.messages[0]) - t_back < 2.0
+        first = raw.wait_for(lambda m: _stamp_s(m) > t_gone + 0.1, 5.0)
+        assert first is not None and _stamp_s(first) - t_back < 2.0
         assert wait_until(lambda: int(_values(_gyro_status(diag)).get('reconnects', 0)) >= 1,
                           5.0)
 
         # Silence: the port stays, the bytes stop.
         with gyro.lock:
             gyro.emulator.silent = True
+            t_silent = time.time()
         time.sleep(0.1)
         diag.clear()
         assert diag.wait_for(lambda a: _has_level(a, DiagnosticStatus.ERROR), 3.0) is not None
@@ -357,8 +363,8 @@ def test_port_vanishes_and_comes_back_then_device_goes_silent(ros, gyro_link):
         with gyro.lock:
             gyro.emulator.silent = False
         t_back = time.time()
-        assert raw.wait_for_count(1, 5.0)
-        assert _stamp_s(raw.messages[0]) - t_back < 2.0
+        first = raw.wait_for(lambda m: _stamp_s(m) > t_silent + 0.5, 5.0)
+        assert first is not None and _stamp_s(first) - t_back < 2.0
 
         # Half the expected rate (the device switched to 50 Hz): a WARN, still publishing.
         with gyro.lock:

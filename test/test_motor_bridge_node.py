@@ -193,6 +193,10 @@ def stopped(rig):
         lambda: max(abs(w) for w in rig.dev.plant.wheel_speeds_rad_s) < 1e-3, 3.0)
 
 
+def _stamps(msgs):
+    return [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]
+
+
 def reading_at_rest(rig):
     """
     Wait for the wheels to rest, then for a reading of them at rest; return it.
@@ -515,12 +519,14 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
         assert rig.dev.last_m() == (m_args(0.1 / RADIUS),) * 2, rig.log()
         before = reading_at_rest(rig).position
 
+        # By the bridge's stamps (its read times), not the arrivals here: on a busy machine
+        # states read before the port went can still arrive after.
         with rig.dev.lock:
             rig.dev.pty.vanish()
-        time.sleep(0.3)
-        n = len(rig.states)
-        time.sleep(0.7)
-        assert len(rig.states) <= n + 1          # no stale states while the port is gone
+            t_gone = time.time()
+        time.sleep(1.0)
+        late = [t - t_gone for t in _stamps(rig.states.messages) if t > t_gone + 0.3]
+        assert len(late) <= 1, late              # no stale states while the port is gone
         assert wait_until(lambda: rig.diag_value('state') == 'disconnected', 3.0)
         with rig.dev.lock:
             # the Arduino resets when it is plugged in again: counts start from zero
@@ -544,10 +550,10 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
             rest_counts = rig.dev.board.encoder_counts
         with rig.dev.lock:
             rig.dev.board.no_reply = True
-        time.sleep(0.5)
-        n = len(rig.states)
-        time.sleep(0.5)
-        assert len(rig.states) == n
+            t_quiet = time.time()
+        time.sleep(1.0)
+        late = [t - t_quiet for t in _stamps(rig.states.messages) if t > t_quiet + 0.5]
+        assert not late, late
         # the wheels turn while nobody listens (pushed; the board does not reset)
         with rig.dev.lock:
             rig.dev.plant.set_wheel_targets(3.0, 2.0)
