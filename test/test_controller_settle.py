@@ -201,3 +201,20 @@ def test_heading_pulse_learns_what_a_pulse_turns():
     assert pulse.c == pytest.approx(math.radians(4.0) / first ** 2)
     assert pulse.sign == -1.0
     assert pulse.until_s - 10.0 < first * math.sqrt(3.0)
+
+
+def test_heading_pulse_that_hardly_moved_is_lengthened_a_little_not_sized_from_it():
+    """A pulse that turned 0.01 of 0.30 deg (seen under load): the next is ~1.4x, not 5x."""
+    from navkf_ros.core.controller.settle import HeadingPulse
+    pulse = HeadingPulse(math.radians(3.0), c0_rad_s2=1.0)
+    assert pulse.start(math.radians(-0.30), 0.0)
+    first = pulse.until_s
+    assert pulse.start(math.radians(-0.29), 10.0)
+    second = pulse.until_s - 10.0
+    assert pulse.c == pytest.approx(0.5)
+    assert second == pytest.approx(first * math.sqrt(2.0 * 0.29 / 0.30))
+    # learning by the result is bounded: 10x the planned turn gives c at most 4x
+    pulse = HeadingPulse(math.radians(10.0), c0_rad_s2=1.0)
+    assert pulse.start(math.radians(0.5), 0.0)
+    assert pulse.start(math.radians(-4.5), 10.0)                 # turned 5 deg for 0.5
+    assert pulse.c == pytest.approx(4.0)

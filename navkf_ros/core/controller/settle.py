@@ -111,7 +111,9 @@ class HeadingPulse:
     open-loop instead: the floor rate for ``T`` seconds, then zero, and the result is
     read at the next standstill. The turn of a pulse grows about as ``c T^2`` (the PWM
     ramp); ``c`` starts at ``c0_rad_s2`` and is learned from each pulse's result, so the
-    next pulse is sized from what the robot really did.
+    next pulse is sized from what the robot really did: by at most a factor 4 per pulse,
+    and a pulse that turned less than a quarter of what it was sized for (too short to
+    start the wheels, or cut short) only makes the next one a little longer.
 
     Parameters
     ----------
@@ -145,14 +147,20 @@ class HeadingPulse:
             self._last = None
             return False
         if self._last is not None:
-            before, duration = self._last
+            before, duration, planned = self._last
             moved = abs(before - err_rad)
-            if moved > 1e-6:
-                self.c = min(20.0 * self._c0, max(0.05 * self._c0, moved / duration ** 2))
+            if moved < 0.25 * planned:
+                # It hardly moved: the pulse ended before the PWM ramp started the wheels
+                # (or the command came late). c T^2 does not describe that dead time:
+                # a little longer each time, not a pulse sized from the few counts seen.
+                self.c = max(0.05 * self._c0, 0.5 * self.c)
             else:
-                self.c = max(0.05 * self._c0, 0.5 * self.c)     # it did not move: longer
+                # one result is one sample (a late command makes a pulse longer): at most
+                # a factor 4 per pulse
+                learned = min(4.0 * self.c, max(0.25 * self.c, moved / duration ** 2))
+                self.c = min(20.0 * self._c0, max(0.05 * self._c0, learned))
         duration = min(1.0, max(0.05, math.sqrt(abs(err_rad) / self.c)))
-        self._last = (err_rad, duration)
+        self._last = (err_rad, duration, min(abs(err_rad), self.c * duration ** 2))
         self.until_s = t_s + duration
         self.sign = math.copysign(1.0, err_rad)
         return True
