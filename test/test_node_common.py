@@ -1,7 +1,12 @@
-"""The shared node helpers: parameter declaration/validation and diagnostics."""
+"""The shared node helpers: parameter declaration/validation, diagnostics, run_node."""
+
+import signal
+import subprocess
+import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from harness import wait_until
+from harness import ros_env, wait_until
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, ERROR, geometry_specs, OK, ParameterError,
     ParamSpec, validate_value)
@@ -85,3 +90,58 @@ def test_diagnostics_publisher_publishes_each_task(ros):
     finally:
         ros.executor.remove_node(node)
         node.destroy_node()
+
+
+STUCK_NODE = """
+import sys
+import time
+from rclpy.node import Node
+from navkf_ros.nodes.common import run_node
+
+
+class Stuck(Node):
+    def __init__(self):
+        super().__init__('stuck_on_close')
+        print('up', flush=True)
+
+    def close(self):
+        print('closing', flush=True)
+        if sys.argv[1] == 'hang':
+            time.sleep(60)
+
+
+sys.exit(run_node(Stuck, [], shutdown_deadline_s=1.0))
+"""
+
+
+def _run_and_terminate(tmp_path, domain_id, mode):
+    script = tmp_path / 'stuck.py'
+    script.write_text(STUCK_NODE)
+    proc = subprocess.Popen([sys.executable, str(script), mode], stdout=subprocess.PIPE,
+                            text=True, env=ros_env(domain_id))
+    try:
+        assert proc.stdout.readline().strip() == 'up'
+        started = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.stdout.readline().strip() == 'closing'
+        code = proc.wait(timeout=30)
+        return code, time.monotonic() - started
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+@pytest.mark.timeout(60)
+def test_a_way_out_that_hangs_is_ended_by_the_shutdown_deadline(tmp_path, domain_id):
+    """close() (or DDS teardown) stuck after SIGTERM: the kernel ends it at the deadline."""
+    code, took = _run_and_terminate(tmp_path, domain_id, 'hang')
+    assert code == -signal.SIGALRM, code
+    assert took < 30
+
+
+@pytest.mark.timeout(60)
+def test_a_clean_way_out_exits_0_before_the_deadline_fires(tmp_path, domain_id):
+    """The deadline is only a backstop: a normal SIGTERM stop exits 0."""
+    code, _ = _run_and_terminate(tmp_path, domain_id, 'ok')
+    assert code == 0

@@ -57,6 +57,12 @@ EXIT_BAD_PARAMETER = 2
 EXIT_FATAL = 1
 #: longest time run_node's loop waits before it looks at a pending SIGINT/SIGTERM
 SPIN_PERIOD_S = 0.1
+#: longest time run_node's way out (the node's close(), its destruction, the DDS
+#: participant's) may take before the kernel ends the process (SIGALRM, exit status 142
+#: in a shell): Fast DDS 2.14 can deadlock destroying a participant while the other
+#: nodes leave at the same moment (seen when a bring-up killed by SIGKILL takes all its
+#: nodes down at once). The bring-up scripts escalate to SIGKILL after 6 s themselves.
+SHUTDOWN_DEADLINE_S = 5.0
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -391,13 +397,17 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
+def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None,
+             shutdown_deadline_s: float = SHUTDOWN_DEADLINE_S) -> int:
     """
     Run a node until shutdown; the body of every executable's ``main()``.
 
     The node may define ``close()``: it is called on every way out (Ctrl-C, SIGTERM,
     an error) before the node is destroyed and before the context shuts down, which is
     where drivers stop motors and close ports and the controller publishes its stop.
+    From the moment the loop ends, the way out has ``shutdown_deadline_s``: past it an
+    alarm (``SIGALRM``, default action) ends the process whatever thread is stuck, even
+    one holding the GIL inside DDS (see :data:`SHUTDOWN_DEADLINE_S`).
     A :class:`ParameterError` from the constructor ends the process with exit code 2
     and the message on stderr and in the log. Before ``rclpy.init`` the environment gets
     the DDS transports of :mod:`navkf_ros.nodes.dds` (no shared memory).
@@ -432,6 +442,7 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
         if rclpy.ok():
             raise
     finally:
+        _arm_shutdown_deadline(shutdown_deadline_s)
         if node is not None:
             close = getattr(node, 'close', None)
             if callable(close):
@@ -441,6 +452,36 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return code
+
+
+def take_queued(subscription: Any, limit: int) -> List[Tuple[Any, Dict[str, Any]]]:
+    """
+    Take up to ``limit`` messages already received on ``subscription``, oldest first.
+
+    Each is ``(message, message_info)``, as a subscription callback with info gets them.
+    (``handle.take_message`` is what rclpy's executor calls: rclpy has no public take;
+    an rclpy without it, or a destroyed subscription, gives nothing.)
+    """
+    out: List[Tuple[Any, Dict[str, Any]]] = []
+    while len(out) < limit:
+        try:
+            with subscription.handle:
+                taken = subscription.handle.take_message(subscription.msg_type,
+                                                         subscription.raw)
+        except Exception:  # noqa: B902 - InvalidHandle, AttributeError
+            return out
+        if taken is None:
+            return out
+        out.append((taken[0], taken[1]))
+    return out
+
+
+def _arm_shutdown_deadline(deadline_s: float) -> None:
+    """Have the kernel end this process ``deadline_s`` from now unless it exits first."""
+    if deadline_s <= 0 or not hasattr(signal, 'alarm'):
+        return
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.alarm(max(1, math.ceil(deadline_s)))
 
 
 def _report_fatal(node: Optional[Node], text: str) -> None:
