@@ -2,6 +2,7 @@
 
 import math
 import os
+import signal
 import time
 
 from builtin_interfaces.msg import Time as TimeMsg
@@ -523,5 +524,53 @@ def test_the_calibration_overlay_sets_the_wheel_radii_and_the_wheelbase_prior(ro
                                                'right_wheel_radius_multiplier'])
         values = ros.call(GetParameters, '/ekf_node/get_parameters', request, 10.0).values
         assert [v.double_value for v in values] == [0.0005, 1.02]
+    finally:
+        node.stop()
+
+
+@pytest.mark.timeout(90)
+def test_a_node_that_fell_behind_takes_the_queued_gyro_before_each_wheel_reading(ros):
+    """
+    Stopped while 0.4 s of both inputs queue up: it takes the gyro first, stays on it.
+
+    SIGSTOP, then SIGCONT: the node takes the queued gyro samples ahead of the wheel
+    readings, so that the gyro does not fall behind the wheels (the executor alone takes
+    one of each per wait), and the gyro stays in use throughout.
+    """
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics', 100)
+    node = start(ros, mode='gyro', publish_comparison=False)
+    try:
+        robot = Robot(ros)
+        robot.wait_connected()
+        robot.drive(0.0, 0.4, 0.5)
+        before = odom_at(odom, robot.t)
+        assert before is not None
+        yaw_before, true_before = yaw_of(before), robot.yaw
+        node.send_signal(signal.SIGSTOP)
+        try:
+            w = 0.4
+            wl, wr = -0.5 * w * SEPARATION / RADIUS, 0.5 * w * SEPARATION / RADIUS
+            for _ in range(20):   # 20 wheel readings, 40 gyro samples: inside both queues
+                for _half in range(2):
+                    robot.t += 0.5 * DT
+                    robot.yaw += w * 0.5 * DT
+                    robot.send_gyro(robot.t, robot.yaw, w)
+                robot.left += wl * DT
+                robot.right += wr * DT
+                robot.send_joints(robot.t, robot.left, robot.right)
+            time.sleep(0.3)   # let the messages reach the stopped node's sockets
+        finally:
+            node.send_signal(signal.SIGCONT)
+        # Odometry never goes back in time: what was published at the queued gyro
+        # samples' stamps stays; the readings after the stall carry the whole turn.
+        robot.drive(0.0, 0.4, 0.2)
+        last = odom_at(odom, robot.t)
+        assert last is not None
+        assert yaw_of(last) - yaw_before == pytest.approx(robot.yaw - true_before, abs=0.01)
+        _, values = diag_values(
+            diag, 'inputs', lambda sv: int(sv[1]['gyro_taken_before_wheels']) > 0)
+        assert values['gyro_in_use'] == 'True'
+        assert 'gyro lost' not in node.output()
     finally:
         node.stop()

@@ -52,16 +52,14 @@ from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
 from navkf_ros.nodes.common import (
     declare_parameters, default_qos, DiagnosticsPublisher, ERROR, OK, OVERRIDABLE,
-    ParameterError, planar_odometry, run_node, sensor_qos, WARN)
+    ParameterError, planar_odometry, run_node, sensor_qos, take_queued, WARN)
+from navkf_ros.nodes.covariance import covariance_6x6, twist_covariance_6x6
 from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Int64MultiArray
 from std_srvs.srv import Trigger
 
-#: Variance put on what a planar estimator does not estimate (z, roll, pitch and their
-#: rates, the sideways speed).
-UNESTIMATED_VARIANCE = 1e6
 #: No wheel message for this long (wall time) is an ERROR in the diagnostics.
 WHEELS_STALE_S = 1.0
 #: Input rates are measured over this many seconds of arrivals.
@@ -73,34 +71,16 @@ REPLAY_HISTORY_S = 0.5
 #: the gyro sample after it before it is fused without it (its gyro heading then
 #: extrapolated); none waits when the gyro sent nothing for gyro_timeout.
 WHEEL_WAIT_S = 0.12
+#: Before each wheel reading, the gyro messages already queued (at most this many; the
+#: queue is 50 deep) are taken: the executor takes one message per subscription and
+#: wait, so a node short of CPU would drain the 100 Hz gyro no faster than the wheels,
+#: fall behind by the whole queue, past REPLAY_HISTORY_S, and drop every sample as late.
+GYRO_TAKE_MAX = 100
 
 
 def stamp_seconds(stamp: Any) -> float:
     """Convert a builtin_interfaces/Time to seconds."""
     return stamp.sec + 1e-9 * stamp.nanosec
-
-
-def covariance_6x6(pose3: Any) -> List[float]:
-    """Return the row-major 6x6 (x, y, z, roll, pitch, yaw) covariance of a 3x3 one."""
-    out = [0.0] * 36
-    for i in (2, 3, 4):
-        out[7 * i] = UNESTIMATED_VARIANCE
-    index = (0, 1, 5)
-    for r in range(3):
-        for c in range(3):
-            out[6 * index[r] + index[c]] = float(pose3[r][c])
-    return out
-
-
-def twist_covariance_6x6(twist2: Any) -> List[float]:
-    """Return the row-major 6x6 twist covariance of a 2x2 (v, w) one."""
-    out = [0.0] * 36
-    for i in (1, 2, 3, 4):
-        out[7 * i] = UNESTIMATED_VARIANCE
-    out[0] = float(twist2[0][0])
-    out[5] = out[30] = float(twist2[0][1])
-    out[35] = float(twist2[1][1])
-    return out
 
 
 class _RateMeter:
@@ -155,7 +135,8 @@ class EkfNode(Node):
         self._counts: Dict[str, int] = {
             'wheel_messages': 0, 'gyro_messages': 0, 'duplicates': 0, 'out_of_order': 0,
             'not_finite': 0, 'missing_joints': 0, 'time_jumps': 0, 'resets': 0,
-            'gyro_without_orientation': 0, 'set_pose_rejected': 0}
+            'gyro_without_orientation': 0, 'set_pose_rejected': 0,
+            'gyro_taken_before_wheels': 0}
         self._wheel_rate = _RateMeter()
         self._gyro_rate = _RateMeter()
         self._gyro_was_in_use: Optional[bool] = None
@@ -167,9 +148,9 @@ class EkfNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joints, sensor_qos(),
                                  qos_overriding_options=OVERRIDABLE)
         gyro_topic = 'imu/data' if p['gyro_input'] == 'angle' else 'imu/data_raw'
-        self.create_subscription(Imu, gyro_topic,
-                                 self._on_imu_timed if p['publish_timing'] else self._on_imu,
-                                 sensor_qos(), qos_overriding_options=OVERRIDABLE)
+        self._imu_sub = self.create_subscription(
+            Imu, gyro_topic, self._on_imu_timed if p['publish_timing'] else self._on_imu,
+            sensor_qos(), qos_overriding_options=OVERRIDABLE)
         self.create_subscription(PoseWithCovarianceStamped, 'set_pose', self._on_set_pose,
                                  default_qos(), qos_overriding_options=OVERRIDABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -234,7 +215,18 @@ class EkfNode(Node):
             return True
         return False
 
+    def _take_queued_gyro(self) -> None:
+        """Fuse the gyro messages already queued before a wheel reading (see the doc)."""
+        taken = take_queued(self._imu_sub, GYRO_TAKE_MAX)
+        self._counts['gyro_taken_before_wheels'] += len(taken)
+        for msg, info in taken:
+            if self._params['publish_timing']:
+                self._on_imu_timed(msg, info)
+            else:
+                self._on_imu(msg)
+
     def _on_joints(self, msg: JointState) -> None:
+        self._take_queued_gyro()
         self._wheel_rate.tick(self._now_s())
         self._counts['wheel_messages'] += 1
         p = self._params
