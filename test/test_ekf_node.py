@@ -77,7 +77,7 @@ class Robot:
         return last is not None and \
             last.header.stamp.sec + 1e-9 * last.header.stamp.nanosec >= t - 1e-6
 
-    def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0, ordered=False):
+    def drive(self, v, w, seconds, gyro=True, gyro_rate_extra=0.0, ordered=False, paced=True):
         """
         Publish ``seconds`` of stamps (at 4x real time) driving at (v, w).
 
@@ -86,13 +86,14 @@ class Robot:
         (50 deep) would drop messages, or the gyro would lag past gyro_timeout.
         ``ordered``: each wheel reading only after the node published odom at the gyro
         sample of the same time (publish_on_gyro), so that the node never takes the
-        two topics out of order (as it may when messages bunch up).
+        two topics out of order (as it may when messages bunch up). ``paced=False``:
+        all at once, without the waits (for a node that is stopped).
         """
         wl = (v - 0.5 * w * SEPARATION) / RADIUS
         wr = (v + 0.5 * w * SEPARATION) / RADIUS
         sent = []
         for _ in range(int(round(seconds / DT))):
-            if len(sent) >= 5:
+            if paced and len(sent) >= 5:
                 wait_until(lambda: self._caught_up(sent[-5]), 1.0)
             for _half in range(2):
                 self.t += 0.5 * DT
@@ -106,7 +107,8 @@ class Robot:
             self.right += wr * DT
             self.send_joints(self.t, self.left, self.right)
             sent.append(self.t)
-            time.sleep(0.005)
+            if paced:
+                time.sleep(0.005)
 
 
 def odom_at(collector, t, timeout=10.0):
@@ -549,16 +551,8 @@ def test_a_node_that_fell_behind_takes_the_queued_gyro_before_each_wheel_reading
         yaw_before, true_before = yaw_of(before), robot.yaw
         node.send_signal(signal.SIGSTOP)
         try:
-            w = 0.4
-            wl, wr = -0.5 * w * SEPARATION / RADIUS, 0.5 * w * SEPARATION / RADIUS
-            for _ in range(20):   # 20 wheel readings, 40 gyro samples: inside both queues
-                for _half in range(2):
-                    robot.t += 0.5 * DT
-                    robot.yaw += w * 0.5 * DT
-                    robot.send_gyro(robot.t, robot.yaw, w)
-                robot.left += wl * DT
-                robot.right += wr * DT
-                robot.send_joints(robot.t, robot.left, robot.right)
+            # 20 wheel readings, 40 gyro samples: inside both queues (50 deep)
+            robot.drive(0.0, 0.4, 0.4, paced=False)
             time.sleep(0.3)   # let the messages reach the stopped node's sockets
         finally:
             node.send_signal(signal.SIGCONT)
