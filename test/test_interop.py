@@ -388,7 +388,7 @@ def test_package_xml_declares_every_import():
 
 @pytest.mark.timeout(60)
 def test_qos_overridden_from_the_params_file(ros, domain_id, scratch):
-    """qos_overrides in the params file change a subscription's and a publisher's QoS."""
+    """qos_overrides change a subscription's and a publisher's QoS; mismatched peers are named."""
     import yaml
     path = os.path.join(scratch, 'qos.yaml')
     with open(path, 'w') as fh:
@@ -408,5 +408,19 @@ def test_qos_overridden_from_the_params_file(ros, domain_id, scratch):
         assert pub.reliability == ReliabilityPolicy.BEST_EFFORT
         imu = ros.node.get_subscriptions_info_by_topic('/imu/data')[0].qos_profile
         assert imu.reliability == ReliabilityPolicy.BEST_EFFORT   # not overridden
+
+        # Peers the overridden endpoints cannot talk to are named in the node's log (its
+        # QosWatch, not rclpy's event handlers: see navkf_ros/nodes/qos_watch.py).
+        ros.publisher(JointState, 'joint_states', BEST_EFFORT)
+        ros.subscribe(Odometry, 'odom', RELIABLE)
+        assert wait_until(lambda: 'cannot be received' in node.output()
+                          and 'cannot receive' in node.output(), 15.0), node.output()
+        log = node.output()
+        assert ("publisher of /navkf_test_probe on topic '/joint_states' cannot be received "
+                'by this subscription (Best effort publisher and reliable subscription)') \
+            in log, log
+        assert ("subscription of /navkf_test_probe on topic '/odom' cannot receive from this "
+                'publisher (Best effort publisher and reliable subscription)') in log, log
+        assert 'New publisher discovered' not in log   # rclpy's handlers are not there
     finally:
         node.stop()

@@ -55,7 +55,7 @@ from navkf_ros.nodes.common import (
     ParameterError, planar_odometry, run_node, sensor_qos, take_queued, WARN)
 from navkf_ros.nodes.covariance import covariance_6x6, twist_covariance_6x6
 from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
-from rclpy.node import Node
+from navkf_ros.nodes.qos_watch import WatchedNode
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Int64MultiArray
 from std_srvs.srv import Trigger
@@ -103,7 +103,7 @@ class _RateMeter:
         return now_s - self._times[-1] if self._times else None
 
 
-class EkfNode(Node):
+class EkfNode(WatchedNode):
     """Fuse joint_states and the gyro into odom (see the module docstring)."""
 
     def __init__(self) -> None:

@@ -43,6 +43,7 @@ from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
     non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, planar_odometry, run_node,
     validate_value, WARN)
+from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
 from navkf_ros.sim.faults import ByteCorrupter
 from navkf_ros.sim.gyro_model import GyroErrorModel
@@ -52,7 +53,6 @@ from navkf_ros.sim.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 from navkf_ros.sim.wiring import FloorOracle, WiredPlant, WiringFaults
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
@@ -204,7 +204,7 @@ class _Port:
         return data
 
 
-class FakeHardware(Node):
+class FakeHardware(WatchedNode):
     """The simulated robot: simulator core + gyro and motor-board emulators on ptys."""
 
     def __init__(self) -> None:

@@ -42,7 +42,7 @@ from navkf_ros.devices.serial_port import Backoff, PortFailed, PortUnavailable, 
 from navkf_ros.nodes.common import (
     declare_parameters, default_qos, DiagnosticsPublisher, ERROR, non_empty, OK, OVERRIDABLE,
     ParamSpec, run_node, steady_clock, WARN)
-from rclpy.node import Node
+from navkf_ros.nodes.qos_watch import WatchedNode
 from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
@@ -119,7 +119,7 @@ PARAMS = [
 ]
 
 
-class GyroDriver(Node):
+class GyroDriver(WatchedNode):
     """The CruizCore gyro driver node (see the module docstring)."""
 
     def __init__(self) -> None:

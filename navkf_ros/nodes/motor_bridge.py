@@ -36,7 +36,7 @@ from navkf_ros.nodes.common import (
     DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs, non_empty, OK,
     OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN,
     wheel_radius_multiplier_specs)
-from rclpy.node import Node
+from navkf_ros.nodes.qos_watch import WatchedNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -98,7 +98,7 @@ def parameter_specs():
     ]
 
 
-class MotorBridge(Node):
+class MotorBridge(WatchedNode):
     """ROS node bridging wheel commands and joint states to a motor board on a serial port."""
 
     def __init__(self) -> None:

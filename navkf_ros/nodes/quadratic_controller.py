@@ -53,8 +53,8 @@ from navkf_ros.nodes.controller_goals import (
     ControllerGoal, finish, GoalRejected, NavigateToPoseServer, planar,
     pose_from_msg, quaternion_yaw)
 from navkf_ros.nodes.controller_parameters import SPECS, tracker_config
+from navkf_ros.nodes.qos_watch import WatchedNode
 from rclpy.duration import Duration
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rclpy.time import Time
@@ -76,7 +76,7 @@ _STATUS_CODES = {
 }
 
 
-class QuadraticController(Node):
+class QuadraticController(WatchedNode):
     """The quadratic_controller node (see the module docstring)."""
 
     def __init__(self) -> None:
