@@ -135,7 +135,7 @@ TIMES = ('written', 'read', 'imu published', 'imu received', 'callback', 'odom p
 #: The stages of the breakdown: (label, index of the start time, of the end time).
 STAGES = (
     ('packet written -> driver read (pty, driver wake-up, read)', 0, 1),
-    ('driver read -> imu published (decode, imu/data_raw, imu/data)', 1, 2),
+    ('driver read -> imu published (decode, imu/data publish)', 1, 2),
     ('imu published -> received by ekf_node (DDS)', 2, 3),
     ('imu received -> ekf_node callback entered (executor)', 3, 4),
     ('callback entered -> odom published (fusion, message)', 4, 5),

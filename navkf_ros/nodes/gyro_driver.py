@@ -199,18 +199,12 @@ class GyroDriver(WatchedNode):
     def _publish(self, sample: HostSample) -> None:
         # A sample is stamped a little before its arrival; under use_sim_time before the
         # first /clock the ROS clock reads 0, and a stamp cannot go below it.
+        # imu/data first: ekf_node's default input (gyro_input 'angle') does not wait for
+        # the imu/data_raw publish (0.05 ms at the median, 0.2 ms at the p99; benchmarks.md).
         stamp = Time(nanoseconds=max(0, sample.stamp_ns)).to_msg()
-        raw = Imu()
-        raw.header.stamp = stamp
-        raw.header.frame_id = self._raw_template.header.frame_id
-        raw.angular_velocity.z = sample.rate_rad_s
-        raw.angular_velocity_covariance = self._raw_template.angular_velocity_covariance
-        raw.orientation_covariance = self._raw_template.orientation_covariance
-        raw.linear_acceleration_covariance = self._raw_template.linear_acceleration_covariance
-        self._pub_raw.publish(raw)
-
         data = Imu()
-        data.header = raw.header
+        data.header.stamp = stamp
+        data.header.frame_id = self._data_template.header.frame_id
         data.angular_velocity.z = sample.rate_rad_s
         half = 0.5 * sample.yaw_rad
         data.orientation.z = math.sin(half)
@@ -220,6 +214,14 @@ class GyroDriver(WatchedNode):
         data.linear_acceleration_covariance = \
             self._data_template.linear_acceleration_covariance
         self._pub_data.publish(data)
+
+        raw = Imu()
+        raw.header = data.header
+        raw.angular_velocity.z = sample.rate_rad_s
+        raw.angular_velocity_covariance = self._raw_template.angular_velocity_covariance
+        raw.orientation_covariance = self._raw_template.orientation_covariance
+        raw.linear_acceleration_covariance = self._raw_template.linear_acceleration_covariance
+        self._pub_raw.publish(raw)
 
     # -- the link ------------------------------------------------------------------------
     def _report(self, text: str) -> None:
