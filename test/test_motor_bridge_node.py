@@ -568,11 +568,16 @@ def test_port_loss_and_silent_board_are_survived(tmp_path):
         assert min(pushed) > 100
         assert rig.states.wait_for_count(n + 5, 8.0), rig.log()
         assert wait_until(lambda: rig.diag_value('reconnects') == '2', 3.0)
-        # the turning during the break is in the angles
+        # the turning during the break is in the angles, to a count at each end: "at rest"
+        # is below 1e-3 rad/s and the motor model's speed decays exponentially, so a
+        # wheel can still cross a count between a reading of the bridge and the board's
+        # counts read here (one count more, once in a fresh run); a lost break would be
+        # more than 100 counts off
         after = rig.states.last().position
+        count = 2 * math.pi / TPR
         for i in (0, 1):
-            assert after[i] - rest[i] == pytest.approx(pushed[i] * 2 * math.pi / TPR,
-                                                       abs=1e-9)
+            assert after[i] - rest[i] == pytest.approx(pushed[i] * count,
+                                                       abs=2 * count + 1e-9)
         assert rig.node.poll() is None
         assert 'board stopped answering' in rig.log()
         assert 'encoder counts went on across' in rig.log()
