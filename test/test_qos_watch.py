@@ -76,3 +76,31 @@ def test_watched_node_has_no_event_handlers_and_reports_each_mismatched_peer_onc
         node.destroy_node()
         plain.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.timeout(30)
+def test_a_failing_graph_query_is_logged_once_and_not_raised(ros, capfd):
+    """The timer's check must not end the node it watches (a driver) when rcl fails."""
+    context = Context()
+    rclpy.init(context=context, domain_id=ros.domain_id)
+    node = WatchedNode('watched', context=context)
+    try:
+        node.create_publisher(Imu, 'imu/data', RELIABLE)
+        calls = []
+
+        def broken(topic):
+            calls.append(topic)
+            raise RuntimeError('graph query failed')
+        node.get_subscriptions_info_by_topic = broken
+        capfd.readouterr()
+        node.qos_watch.check_safely()
+        node.qos_watch.check_safely()
+        assert len(calls) == 2                  # it went on checking
+        err = capfd.readouterr().err
+        assert err.count('QoS check of the peers failed') == 1, err   # and said so once
+        assert 'graph query failed' in err
+        with pytest.raises(RuntimeError):
+            node.qos_watch.check()              # the direct call still raises
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)

@@ -95,7 +95,19 @@ class QosWatch:
         self._reported: Set[Tuple[str, str, bytes]] = set()
         #: Every mismatch found so far, newest last: (topic, peer node, why).
         self.found: List[Tuple[str, str, str]] = []
-        self._timer = node.create_timer(period_s, self.check)
+        self._failed = False
+        self._timer = node.create_timer(period_s, self.check_safely)
+
+    def check_safely(self) -> None:
+        """Check from the timer: a failing graph query is logged once, never raised."""
+        try:
+            self.check()
+        except Exception as exc:  # noqa: B902 - a check must not end a driver
+            if not self._failed and self._node.context.ok():
+                self._failed = True
+                self._node.get_logger().warning(
+                    f'QoS check of the peers failed ({exc!r}); it goes on every '
+                    'period, this is logged once')
 
     def check(self) -> List[str]:
         """Check now; log and return the mismatches not reported before."""
