@@ -443,13 +443,13 @@ class Bridge:
         self.bench = bench
         self.period_s = 1.0 / poll_hz
         link = bench.link
-        settings = BridgeSettings(
+        settings = BridgeSettings(**dict(dict(
             port='bench', baud=57600, wheel_radius=0.033, wheel_separation=0.16,
             wheel_speed_limit=speed_limit_rad_s, max_wheel_speed=15.0, max_wheel_accel=1e6,
             command_timeout=1.0, poll_rate=poll_hz, startup_delay=link.startup_delay_s,
             reply_timeout=link.reply_timeout_s,
             silence_tolerance=link.max_silent * link.reply_timeout_s,
-            silent_timeout=link.silent_timeout_s, **settings_options)
+            silent_timeout=link.silent_timeout_s), **settings_options))
         self.logic = MotorBridgeLogic(bench.proto, settings, link=link)
         self.tracker = self.logic.tracker
         bench.logic = self.logic
@@ -578,7 +578,7 @@ def test_bridge_stops_on_bad_input_and_on_command_timeout():
     logic = bridge.logic
     line = logic.wheel_command([1.0], bench.t)
     assert line.level == LogLevel.WARNING and 'expected [left, right]' in line.text
-    assert logic.twist_command(math.nan, 0.0, bench.t) is not None
+    assert logic.wheel_command([math.nan, 0.0], bench.t) is not None
     assert logic.counters['rejected_commands'] == 2
     assert logic.wheel_command([4.0, 4.0], bench.t) is None
     logic.control_step(bench.t)

@@ -237,6 +237,10 @@ class MotorBoardProtocol(abc.ABC):
         """Return the board's integer speed units a command carries (for diagnostics)."""
         raise NotImplementedError(f'{type(self).__name__} has no integer speed units')
 
+    def speed_ceiling_rad_s(self, limit_rad_s: float) -> float:
+        """Return the largest speed whose command does not exceed ``limit_rad_s`` [rad/s]."""
+        return limit_rad_s
+
 
 _INT_RE = re.compile(rb'-?[0-9]+\Z')
 # the firmware parses arguments with AVR atoi(), a 16-bit int
@@ -304,6 +308,16 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
     def max_wheel_speed_rad_s(self) -> float:
         """Return the largest speed [rad/s] an ``m`` argument can carry (firmware int)."""
         return self.counts_per_frame_to_wheel_speed(_ARG_MAX)
+
+    def speed_ceiling_rad_s(self, limit_rad_s: float) -> float:
+        """
+        Return the speed of the largest whole ``m`` count at most ``limit_rad_s`` [rad/s].
+
+        ``m`` rounds to whole counts per frame, so a speed just under a limit can round up
+        past it; a target clamped to this ceiling never does (0 when no count fits).
+        """
+        counts = math.floor(self.exact_counts_per_frame(limit_rad_s) + 1e-9)
+        return self.counts_per_frame_to_wheel_speed(max(0, min(counts, _ARG_MAX)))
 
     def counts_to_angle_rad(self, counts: float) -> float:
         """Convert encoder counts to wheel angle [rad]: ``counts * 2 pi / ticks_per_rev``."""

@@ -31,8 +31,12 @@ import math
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from navkf_ros.core.kinematics import inverse_kinematics
+from navkf_ros.devices import bridge_diagnostics
 from navkf_ros.devices.board_commands import discontinuity_text, GainsKeeper, StallMonitor
 from navkf_ros.devices.bridge_results import BridgeStep, Health, LogLevel, LogLine, PortDrop
+from navkf_ros.devices.command_gate import CommandGate
+from navkf_ros.devices.command_mux import CommandMux, default_inputs
+from navkf_ros.devices.emergency_stop import EmergencyStop
 from navkf_ros.devices.motor_board import (
     FIRMWARE_PID_GAINS, InvalidCommandReply, MotorBoardProtocol)
 from navkf_ros.devices.motor_link import (
@@ -105,11 +109,16 @@ class MotorBridgeLogic:
         The node's validated parameters (:class:`BridgeSettings`).
     link
         The board link; by default one built from ``settings``.
+    gate
+        The e-stop and the command mux every command goes through; by default
+        :func:`~navkf_ros.devices.command_mux.default_inputs` with ``command_timeout``
+        and no stop latched.
 
     """
 
     def __init__(self, protocol: MotorBoardProtocol, settings: BridgeSettings,
-                 link: Optional[MotorBoardLink] = None) -> None:
+                 link: Optional[MotorBoardLink] = None,
+                 gate: Optional[CommandGate] = None) -> None:
         s = settings
         self.protocol = protocol
         self.settings = s
@@ -121,7 +130,11 @@ class MotorBridgeLogic:
                                   silent_timeout_s=s.silent_timeout)
         self.link = link
         self.tracker = WheelEncoderTracker(protocol, s.wheel_speed_limit)
-        self.limiter = WheelSpeedLimiter(s.max_wheel_speed, s.max_wheel_accel)
+        self.gate = gate or CommandGate(CommandMux(default_inputs(s.command_timeout)),
+                                        EmergencyStop())
+        # the ceiling, not max_wheel_speed: m's rounding must not carry a wheel past it
+        self.limiter = WheelSpeedLimiter(protocol.speed_ceiling_rad_s(s.max_wheel_speed),
+                                         s.max_wheel_accel)
         self.backoff = Backoff(BACKOFF_FIRST_S, BACKOFF_MAX_S)
         #: the board's PID gains, sent with u after every connect and board reset
         self.gains = GainsKeeper(s.pid_gains)
@@ -131,58 +144,76 @@ class MotorBridgeLogic:
         #: stops because the board refused our speeds (not counted in the diagnostics)
         self.refused_speed_stops = 0
         self._opened_s = 0.0
-        self._problem = 'port not opened yet'
+        self.problem = 'port not opened yet'
         self._ever_ready = False
         self._silent_since: Optional[float] = None
-        self._target = (0.0, 0.0)
-        self._last_command_s: Optional[float] = None
         self._timed_out = True
+        self.last_source = ''
         self._last_control_s: Optional[float] = None
-        self._commanded = (0.0, 0.0)
-        self._measured = (math.nan, math.nan)
+        self.commanded = (0.0, 0.0)
+        self.measured = (math.nan, math.nan)
         self.counters = {'reconnects': 0, 'silences_ridden_out': 0, 'port_failures': 0,
                          'silent_board': 0,
                          'garbled_board': 0, 'rejected_commands': 0, 'command_timeouts': 0,
                          'poll_overruns': 0, 'joint_states_published': 0}
-        self._diag_last = (0, 0, 0)
+        self.diag_last = (0, 0, 0)
 
     # -- commands ------------------------------------------------------------------
 
-    def _reject(self, why: str) -> LogLine:
+    def _reject(self, source: str, why: str, t_s: float) -> LogLine:
         self.counters['rejected_commands'] += 1
+        # a bad message is a stop from its input (held for that input's timeout)
+        refused = self._accept(source, 0.0, 0.0, t_s)
         self.stop_now()
-        return _warning(f'rejected wheel command ({why}); stopping', 2.0, 'rejected')
+        return refused or _warning(f'rejected wheel command on {source} ({why}); stopping',
+                                   2.0, 'rejected')
 
-    def _accept(self, left_rad_s: float, right_rad_s: float, t_s: float) -> None:
-        self._target = (left_rad_s, right_rad_s)
-        self._last_command_s = t_s
-        self._timed_out = False
+    def _accept(self, source: str, left_rad_s: float, right_rad_s: float,
+                t_s: float) -> Optional[LogLine]:
+        return self.gate.offer(source, (left_rad_s, right_rad_s), t_s)
 
-    def wheel_command(self, values: Sequence[float], t_s: float) -> Optional[LogLine]:
-        """Take [left, right] wheel speeds [rad/s] received at ``t_s``; stop on bad input."""
+    def wheel_command(self, values: Sequence[float], t_s: float,
+                      source: str = 'wheel_commands') -> Optional[LogLine]:
+        """Take [left, right] wheel speeds [rad/s] of input ``source``; stop on bad input."""
         data = list(values)
         if len(data) != 2:
-            return self._reject(f'expected [left, right], got {len(data)} values')
+            return self._reject(source, f'expected [left, right], got {len(data)} values', t_s)
         if not all(math.isfinite(v) for v in data):
-            return self._reject(f'non-finite value in {data}')
-        self._accept(data[0], data[1], t_s)
-        return None
+            return self._reject(source, f'non-finite value in {data}', t_s)
+        return self._accept(source, data[0], data[1], t_s)
 
-    def twist_command(self, v_m_s: float, w_rad_s: float, t_s: float) -> Optional[LogLine]:
-        """Take a body twist received at ``t_s`` as wheel speeds; stop on bad input."""
+    def twist_command(self, v_m_s: float, w_rad_s: float, t_s: float,
+                      source: str = 'cmd_vel') -> Optional[LogLine]:
+        """Take a body twist of input ``source`` as wheel speeds; stop on bad input."""
         if not (math.isfinite(v_m_s) and math.isfinite(w_rad_s)):
-            return self._reject(f'non-finite cmd_vel linear.x={v_m_s} angular.z={w_rad_s}')
+            return self._reject(
+                source, f'non-finite twist linear.x={v_m_s} angular.z={w_rad_s}', t_s)
         s = self.settings
-        self._accept(*inverse_kinematics(
+        return self._accept(source, *inverse_kinematics(
             v_m_s, w_rad_s, s.wheel_radius, s.wheel_separation,
             s.left_wheel_radius_multiplier, s.right_wheel_radius_multiplier), t_s)
-        return None
+
+    # -- the emergency stop (the latch is self.gate.estop) -----------------------------
+
+    def emergency_stop(self, t_s: float, who: str, stop: bool = True,
+                       from_topic: bool = False) -> Optional[LogLine]:
+        """Take a stop request (``estop`` topic or ``~/estop``); stop the motors at once."""
+        estop = self.gate.estop
+        latched_now = estop.on_topic(stop, t_s, who) if from_topic else \
+            estop.request_stop(t_s, who)
+        line = self.gate.stopped(latched_now, t_s)
+        if self.gate.latched:
+            self.stop_now()
+        return line
+
+    def release(self, t_s: float, who: str) -> Tuple[bool, str]:
+        """Re-arm when no stop source holds; nothing moves until a new command."""
+        return self.gate.release(t_s, who)
 
     def stop_now(self) -> None:
-        """Zero the target and the ramp, and put ``m 0 0`` at the head of the queue."""
-        self._target = (0.0, 0.0)
+        """Zero the ramp and put ``m 0 0`` at the head of the queue."""
         self.limiter.reset()
-        self._commanded = (0.0, 0.0)
+        self.commanded = (0.0, 0.0)
         if self.link.ready:
             self.link.command_stop()
 
@@ -194,31 +225,34 @@ class MotorBridgeLogic:
         self._last_control_s = t_s
         if not self.link.ready:
             self.limiter.reset()
-            self._commanded = (0.0, 0.0)
+            self.commanded = (0.0, 0.0)
             return None
-        line = None
+        line = self.gate.check(t_s)
+        if line is not None:
+            self.stop_now()
         self._send_gains_if_due(t_s)
-        stale = self._last_command_s is None or \
-            t_s - self._last_command_s > self.settings.command_timeout
+        chosen = self.gate.select(t_s)
+        stale = chosen is None
         if not stale and not self.gains.acknowledged:
             # a board that did not take our gains runs on unknown ones: hold it stopped
             self.limiter.reset()
-            self._commanded = (0.0, 0.0)
+            self.commanded = (0.0, 0.0)
             self.link.command_stop()
         elif stale:
-            if not self._timed_out:
-                self._timed_out = True
+            if not self._timed_out and not self.gate.latched:
                 self.counters['command_timeouts'] += 1
-                line = _info(f'no wheel command for {self.settings.command_timeout} s: '
-                             'stopping')
-            self._target = (0.0, 0.0)
+                timeout = self.gate.mux.input(self.last_source).timeout_s
+                line = _info(f'no wheel command for {timeout} s: stopping')
+            self._timed_out = True
             self.limiter.reset()
-            self._commanded = (0.0, 0.0)
+            self.commanded = (0.0, 0.0)
             # m 0 0 at every step keeps the board stopped and its auto-stop quiet
             self.link.command_stop()
         else:
-            left, right = self.limiter.step(self._target[0], self._target[1], dt)
-            self._commanded = self.protocol.quantize_wheel_speeds(left, right)
+            self._timed_out = False
+            self.last_source, target = chosen
+            left, right = self.limiter.step(target[0], target[1], dt)
+            self.commanded = self.protocol.quantize_wheel_speeds(left, right)
             self.link.command_speeds(left, right)
         if not self.link.request_encoders():
             self.counters['poll_overruns'] += 1
@@ -247,8 +281,8 @@ class MotorBridgeLogic:
         self.stall.clear()
         self.link.on_port_closed()
         self.limiter.reset()
-        self._commanded = (0.0, 0.0)
-        self._measured = (math.nan, math.nan)
+        self.commanded = (0.0, 0.0)
+        self.measured = (math.nan, math.nan)
 
     def port_failed(self, problem: str) -> PortDrop:
         """Count a failed read or write; the port is to be dropped (no stop can go out)."""
@@ -259,9 +293,9 @@ class MotorBridgeLogic:
         """Set :attr:`next_open_s` after the port could not be opened or was dropped."""
         delay_s = self.backoff.next_delay()
         text = f'{problem}; retrying in {delay_s:.1f} s'
-        line = (LogLine(LogLevel.ERROR, text) if problem != self._problem
+        line = (LogLine(LogLevel.ERROR, text) if problem != self.problem
                 else _warning(text, 10.0, 'reopen'))
-        self._problem = problem
+        self.problem = problem
         self.next_open_s = t_s + delay_s
         return line
 
@@ -332,7 +366,7 @@ class MotorBridgeLogic:
         self._silent_since = None
         self._ever_ready = True
         self.backoff.reset()
-        self._problem = ''
+        self.problem = ''
         # the next reading decides whether the board's counts went on
         self.tracker.reconnected(event.t_s)
         # whatever the board did before, it starts from a stop, then gets its gains
@@ -345,13 +379,13 @@ class MotorBridgeLogic:
     def _on_silent(self, t_s: float, logs: List[LogLine]) -> None:
         # the link sends m 0 0 and pings; nothing is commanded until it answers
         self._silent_since = t_s
-        self._problem = (f'board not answering ({self.link.max_silent} requests in a row '
+        self.problem = (f'board not answering ({self.link.max_silent} requests in a row '
                          'without a byte of reply): motors stopped, pinging it on the open '
                          'port')
-        logs.append(LogLine(LogLevel.ERROR, self._problem))
+        logs.append(LogLine(LogLevel.ERROR, self.problem))
         self.limiter.reset()
-        self._commanded = (0.0, 0.0)
-        self._measured = (math.nan, math.nan)
+        self.commanded = (0.0, 0.0)
+        self.measured = (math.nan, math.nan)
 
     def _on_lost(self, why: LostReason) -> PortDrop:
         s = self.settings
@@ -386,7 +420,7 @@ class MotorBridgeLogic:
             result.logs.append(line)
         if state is not None:
             self._check_stall(event.t_s, (left_raw, right_raw), result.logs)
-            self._measured = (state.left_rad_s, state.right_rad_s)
+            self.measured = (state.left_rad_s, state.right_rad_s)
             result.joint_states.append(state)
             self.counters['joint_states_published'] += 1
 
@@ -404,7 +438,7 @@ class MotorBridgeLogic:
 
     def _check_stall(self, t_s: float, raw: Tuple[int, int], logs: List[LogLine]) -> None:
         try:
-            commanded = self.protocol.command_counts(*self._commanded)
+            commanded = self.protocol.command_counts(*self.commanded)
         except NotImplementedError:
             return
         before = self.stall.stalls
@@ -426,61 +460,4 @@ class MotorBridgeLogic:
 
     def diagnose(self, t_s: float) -> Tuple[Health, str, Dict[str, Any]]:
         """Return the diagnostics at ``t_s``: level, message and values."""
-        stats = self.link.stats
-        tracker = self.tracker.stats
-        failures = (stats.timeouts, stats.errors, tracker.rejected)
-        new_failures = failures != self._diag_last
-        self._diag_last = failures
-        if not self.port_open:
-            level, message = Health.ERROR, f'disconnected: {self._problem}'
-        elif self.link.silent:
-            level, message = Health.ERROR, self._problem
-        elif not self.link.ready:
-            level, message = Health.ERROR, 'port open, waiting for the board to answer'
-        elif not self.gains.acknowledged and self.gains.failures_in_a_row:
-            level, message = Health.ERROR, (
-                f'the board does not answer OK to {self.gains.text} '
-                f'({self.gains.failures_in_a_row} tries): motors held stopped')
-        elif self.stall.text:
-            level, message = Health.WARN, f'wheel not moving: {self.stall.text}'
-        elif new_failures:
-            level, message = Health.WARN, 'board answering, with timeouts or bad replies'
-        else:
-            level, message = Health.OK, 'board answering'
-        age = math.inf if self._last_command_s is None else t_s - self._last_command_s
-        values = {
-            'port': self.settings.port,
-            'state': ('ready' if self.link.ready else 'silent' if self.link.silent else
-                      'connecting' if self.port_open else 'disconnected'),
-            'round_trip_last_ms': stats.last_rtt_s * 1e3,
-            'round_trip_mean_ms': stats.mean_rtt_s * 1e3,
-            'round_trip_max_ms': stats.max_rtt_s * 1e3,
-            'requests': stats.requests,
-            'replies': stats.replies,
-            'timeouts': stats.timeouts,
-            'errors': stats.errors,
-            'invalid_command_replies': stats.invalid_command_replies,
-            'malformed_replies': stats.malformed_replies,
-            'unexpected_replies': stats.unexpected_replies,
-            'partial_replies': stats.partial_replies,
-            'stray_bytes': stats.stray_bytes,
-            'retries': stats.retries,
-            'implausible_readings': tracker.rejected,
-            'counts_continued_after_reconnect': tracker.continued,
-            'counter_resets': tracker.resets,
-            'counter_jumps': tracker.jumps,
-            'commanded_left_rad_s': self._commanded[0],
-            'commanded_right_rad_s': self._commanded[1],
-            'measured_left_rad_s': self._measured[0],
-            'measured_right_rad_s': self._measured[1],
-            'command_age_s': age,
-            'pid_gains': self.gains.text,
-            'pid_gains_acknowledged': self.gains.acknowledged,
-            'pid_gains_sent': self.gains.sent,
-            'pid_gains_failures': self.gains.failures,
-            'board_min_counts': self.settings.board_min_counts,
-            'wheel_stalls': self.stall.stalls,
-            'stalled_wheels': self.stall.text or 'none',
-        }
-        values.update(self.counters)
-        return level, message, values
+        return bridge_diagnostics.diagnose(self, t_s)

@@ -25,6 +25,9 @@ import time
 from typing import Dict, Optional, Tuple
 
 from geometry_msgs.msg import Twist, TwistStamped
+from navkf_ros.devices.command_gate import CommandGate
+from navkf_ros.devices.command_mux import CommandMux
+from navkf_ros.devices.emergency_stop import EmergencyStop
 from navkf_ros.devices.motor_board import (
     check_pid_gains, FIRMWARE_PID_GAINS, pid_gains_problem, ROSArduinoBridgeProtocol)
 from navkf_ros.devices.motor_bridge_logic import (
@@ -36,9 +39,12 @@ from navkf_ros.nodes.common import (
     DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs, non_empty, OK,
     OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN,
     wheel_radius_multiplier_specs)
+from navkf_ros.nodes.command_inputs import (
+    graph_clients, graph_publishers, input_specs, latched_qos, mux_inputs, safety_specs)
 from navkf_ros.nodes.qos_watch import WatchedNode
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray, String
+from std_srvs.srv import SetBool, Trigger
 
 #: period of the serial I/O timer: how often received bytes are looked at [s]
 IO_PERIOD_S = 0.005
@@ -95,7 +101,7 @@ def parameter_specs():
                   'over this long is reported (diagnostics WARN)', 's',
                   min_value=0.0, max_value=60.0, exclusive_min=True),
         cmd_vel_stamped_spec(),
-    ]
+    ] + safety_specs()
 
 
 class MotorBridge(WatchedNode):
@@ -120,8 +126,24 @@ class MotorBridge(WatchedNode):
                 f"parameter 'wheel_speed_limit' {p['wheel_speed_limit']} rad/s must exceed "
                 f"max_wheel_speed {p['max_wheel_speed']} rad/s, or good encoder readings "
                 'are dropped')
+        ceiling = self.protocol.speed_ceiling_rad_s(p['max_wheel_speed'])
+        if self.protocol.command_counts(ceiling, ceiling)[0] < max(1, p['board_min_counts']):
+            raise ParameterError(
+                f"parameter 'max_wheel_speed' {p['max_wheel_speed']} rad/s is below the "
+                f"smallest speed the board executes (board_min_counts "
+                f"{p['board_min_counts']}): no command could move a wheel")
         p['pid_gains'] = check_pid_gains(p['pid_gains'])
-        self.logic = MotorBridgeLogic(self.protocol, BridgeSettings.from_params(p))
+        # the command inputs: names first, then each one's topic, type, priority, timeout
+        self._inputs = declare_parameters(
+            self, input_specs(p['command_inputs'], p['command_timeout']))
+        try:
+            mux = CommandMux(mux_inputs(p['command_inputs'], self._inputs))
+            estop = EmergencyStop(p['estop_heartbeat_timeout'], p['start_latched'],
+                                  time.monotonic())
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        self.logic = MotorBridgeLogic(self.protocol, BridgeSettings.from_params(p),
+                                      gate=CommandGate(mux, estop))
         self.joint_names = [p['left_wheel_joint'], p['right_wheel_joint']]
         self._port = SerialPort(p['port'], p['baud'], write_timeout_s=WRITE_TIMEOUT_S)
         #: throttle key -> when a line of it was last logged [s, monotonic]
@@ -129,19 +151,32 @@ class MotorBridge(WatchedNode):
 
         qos = {'qos_profile': default_qos(), 'qos_overriding_options': OVERRIDABLE}
         self._js_pub = self.create_publisher(JointState, 'joint_states', **qos)
-        self.create_subscription(Float64MultiArray, 'wheel_commands', self._on_wheel_command,
-                                 **qos)
-        if p['cmd_vel_stamped']:
-            self.create_subscription(TwistStamped, 'cmd_vel',
-                                     lambda m: self._on_twist(m.twist), **qos)
-        else:
-            self.create_subscription(Twist, 'cmd_vel', self._on_twist, **qos)
+        for name in p['command_inputs']:
+            self._subscribe_input(name, self._inputs[f'topics.{name}.topic'],
+                                  self._inputs[f'topics.{name}.type'], qos)
+        # the emergency stop: a stop published before this node started still holds
+        latched = {'qos_profile': latched_qos(), 'qos_overriding_options': OVERRIDABLE}
+        self.create_subscription(Bool, 'estop', self._on_estop_topic, **latched)
+        self.create_service(SetBool, '~/estop', self._on_estop_service)
+        self.create_service(Trigger, '~/release', self._on_release)
+        self._estop_pub = self.create_publisher(Bool, '~/estop_state', **latched)
+        self._source_pub = self.create_publisher(String, '~/active_source', **latched)
+        self._published_state: Optional[Tuple[bool, str]] = None
+        self._estop_who = ''
         self._diagnostics = DiagnosticsPublisher(self, hardware_id=p['port'])
         self._diagnostics.add('motor board', self._diagnose)
+        self._publish_state()
         # Serial I/O on a steady clock: with use_sim_time and no /clock it must not stall.
         steady = steady_clock()
         self.create_timer(IO_PERIOD_S, self._io_step, clock=steady)
         self.create_timer(1.0 / p['poll_rate'], self._control_step, clock=steady)
+        if estop.latched:
+            self.get_logger().error(
+                'EMERGENCY STOP latched at start (start_latched): call ~/release to drive')
+        self.get_logger().info(
+            'command inputs (priority, timeout): ' + ', '.join(
+                f'{i.name} on {self._inputs[f"topics.{i.name}.topic"]} ({i.priority}, '
+                f'{i.timeout_s:g} s)' for i in mux.inputs))
         self.get_logger().info(
             f"motor_bridge: {p['port']} at {p['baud']} baud, ticks_per_rev "
             f"{p['ticks_per_rev']}, pid_rate {p['pid_rate']} Hz, poll_rate "
@@ -174,16 +209,77 @@ class MotorBridge(WatchedNode):
 
     # -- commands and the control step ---------------------------------------------
 
-    def _on_wheel_command(self, msg: Float64MultiArray) -> None:
-        self._log(self.logic.wheel_command(msg.data, time.monotonic()))
+    def _subscribe_input(self, name: str, topic: str, kind: str, qos: dict) -> None:
+        logic = self.logic
+        if kind == 'wheels':
+            self.create_subscription(Float64MultiArray, topic, lambda m: self._log(
+                logic.wheel_command(m.data, time.monotonic(), name)), **qos)
+            return
 
-    def _on_twist(self, msg: Twist) -> None:
-        self._log(self.logic.twist_command(msg.linear.x, msg.angular.z, time.monotonic()))
+        def on_twist(msg: Twist) -> None:
+            self._log(logic.twist_command(msg.linear.x, msg.angular.z, time.monotonic(),
+                                          name))
+        if self._params['cmd_vel_stamped']:
+            self.create_subscription(TwistStamped, topic, lambda m: on_twist(m.twist), **qos)
+        else:
+            self.create_subscription(Twist, topic, on_twist, **qos)
 
     def _control_step(self) -> None:
         self._log(self.logic.control_step(time.monotonic()))
+        self._publish_state()
         if self.logic.link.ready:
             self._io_step()
+
+    # -- the emergency stop --------------------------------------------------------
+
+    def _stopped(self, line: Optional[LogLine]) -> None:
+        """Log a stop, write its m 0 0 now, publish the state."""
+        self._log(line)
+        self._publish_state()
+        if self.logic.link.ready:
+            self._io_step()
+
+    def _on_estop_topic(self, msg: Bool) -> None:
+        # rclpy names no publisher per message: the graph does (looked up on a change)
+        if msg.data or not self._estop_who:
+            self._estop_who = graph_publishers(self, self.resolve_topic_name('estop'))
+        self._stopped(self.logic.emergency_stop(time.monotonic(), self._estop_who,
+                                                stop=msg.data, from_topic=True))
+
+    def _on_estop_service(self, request: SetBool.Request, response: SetBool.Response
+                          ) -> SetBool.Response:
+        name = self.resolve_service_name('~/estop')
+        who = f'service {name} ({graph_clients(self, name)})'
+        if request.data:
+            self._stopped(self.logic.emergency_stop(time.monotonic(), who))
+            response.success = True
+            response.message = self.logic.gate.estop.cause.text(time.monotonic())
+        else:
+            response.success, response.message = self._release(who)
+        return response
+
+    def _on_release(self, _request: Trigger.Request, response: Trigger.Response
+                    ) -> Trigger.Response:
+        name = self.resolve_service_name('~/release')
+        response.success, response.message = self._release(
+            f'service {name} ({graph_clients(self, name)})')
+        return response
+
+    def _release(self, who: str) -> Tuple[bool, str]:
+        released, text = self.logic.release(time.monotonic(), who)
+        (self.get_logger().warning if released else self.get_logger().error)(text)
+        self._publish_state()
+        return released, text
+
+    def _publish_state(self) -> None:
+        state = (self.logic.gate.latched, self.logic.gate.active)
+        if state == self._published_state:
+            return
+        if self._published_state is None or state[0] != self._published_state[0]:
+            self._estop_pub.publish(Bool(data=state[0]))
+        if self._published_state is None or state[1] != self._published_state[1]:
+            self._source_pub.publish(String(data=state[1]))
+        self._published_state = state
 
     # -- serial I/O ----------------------------------------------------------------
 
@@ -252,7 +348,11 @@ class MotorBridge(WatchedNode):
     # -- diagnostics and shutdown --------------------------------------------------
 
     def _diagnose(self) -> Tuple[bytes, str, dict]:
-        level, message, values = self.logic.diagnose(time.monotonic())
+        now = time.monotonic()
+        level, message, values = self.logic.diagnose(now)
+        cause = self.logic.gate.estop.cause
+        values['estop_since'] = '' if cause is None else time.strftime(
+            '%Y-%m-%dT%H:%M:%SZ', time.gmtime(time.time() - (now - cause.since_s)))
         return _LEVELS[level], message, values
 
     def close(self) -> None:

@@ -133,6 +133,9 @@ class RobotSimulator:
         self._noise: list = []
         self._noise_index = 0
         self._external_yaw_rate = 0.0
+        self._push_left = 0.0
+        self._push_right = 0.0
+        self._motor_power = True
 
     # ------------------------------------------------------------------ commands
 
@@ -149,6 +152,27 @@ class RobotSimulator:
         if isinstance(yaw_rate_rad_s, bool) or not math.isfinite(yaw_rate_rad_s):
             raise ValueError(f'yaw_rate_rad_s must be a finite number, got {yaw_rate_rad_s!r}')
         self._external_yaw_rate = float(yaw_rate_rad_s)
+
+    def set_push(self, left_rad_s: float, right_rad_s: float) -> None:
+        """
+        Turn the wheels by these speeds [rad/s] on top of the motors (an external push).
+
+        The robot rolls with its wheels (the encoders count it), whatever the motors do;
+        (0, 0) ends the push.
+        """
+        for name, value in (('left_rad_s', left_rad_s), ('right_rad_s', right_rad_s)):
+            if isinstance(value, bool) or not math.isfinite(value):
+                raise ValueError(f'{name} must be a finite number, got {value!r}')
+        self._push_left, self._push_right = float(left_rad_s), float(right_rad_s)
+
+    def set_motor_power(self, on: bool) -> None:
+        """Cut (False) or restore the motors' power: unpowered wheels run down to rest."""
+        self._motor_power = bool(on)
+
+    @property
+    def motor_power(self) -> bool:
+        """Return True while the motors have power."""
+        return self._motor_power
 
     def advance(self, duration_s: float) -> None:
         """
@@ -189,7 +213,13 @@ class RobotSimulator:
         skid1 = self._errors.skid_widening_per_rad_s / dt
         skid = skid0 > 0.0 or skid1 > 0.0
         external = self._external_yaw_rate * dt
-        target_left, target_right = self._target_left, self._target_right
+        if self._motor_power:
+            target_left, target_right = self._target_left, self._target_right
+        else:
+            # no torque: the gear train's friction brings the wheels to rest (modelled
+            # with the speed loop's lag and acceleration limit towards zero)
+            target_left = target_right = 0.0
+        push_left, push_right = self._push_left * dt, self._push_right * dt
         speed_left, speed_right = self._speed_left, self._speed_right
         angle_left, angle_right = self._angle_left, self._angle_right
         x, y, yaw, distance = self._x, self._y, self._yaw, self._distance_m
@@ -213,6 +243,8 @@ class RobotSimulator:
                 change = -max_change
             rot_right = (speed_right + 0.5 * change) * dt
             speed_right += change
+            rot_left += push_left
+            rot_right += push_right
             angle_left += rot_left
             angle_right += rot_right
             travel_left = radius_left * rot_left
