@@ -115,6 +115,12 @@ class EmergencyStop:
         self._heartbeat_s = max(self._heartbeat_s, t_s)
         return False
 
+    def name_topic_publisher(self, who: str) -> None:
+        """Name the topic's publisher once known (the graph can learn it after a message)."""
+        self.topic_who = who
+        if self.cause is not None and self.cause.source == StopSource.TOPIC:
+            self.cause = dataclasses.replace(self.cause, who=who)
+
     def request_stop(self, t_s: float, who: str) -> bool:
         """Latch on a service request; return True when it latched the stop now."""
         return self._latch(StopSource.SERVICE, who, t_s)

@@ -31,6 +31,8 @@ DEFAULT_INPUTS = {
     'wheel_commands': ('wheel_commands', 'wheels', 10),
 }
 INPUT_TYPES = ('twist', 'wheels')
+#: what the graph says for an endpoint whose node is not discovered yet
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 
 
 def _names_problem(names: Any):
@@ -110,6 +112,11 @@ def graph_publishers(node: Node, topic: str) -> str:
         return f'unknown publisher ({exc})'
     names = [_full_name(i.node_namespace, i.node_name) for i in infos]
     return _listing([n for n in names if n != own], 'publisher')
+
+
+def is_unknown(who: str) -> bool:
+    """Return True when a graph look-up could not name a node (not discovered yet)."""
+    return not who or who.startswith('no ') or UNKNOWN_NODE in who
 
 
 def graph_clients(node: Node, service: str) -> str:

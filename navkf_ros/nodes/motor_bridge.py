@@ -40,7 +40,8 @@ from navkf_ros.nodes.common import (
     OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN,
     wheel_radius_multiplier_specs)
 from navkf_ros.nodes.command_inputs import (
-    graph_clients, graph_publishers, input_specs, latched_qos, mux_inputs, safety_specs)
+    graph_clients, graph_publishers, input_specs, is_unknown, latched_qos, mux_inputs,
+    safety_specs)
 from navkf_ros.nodes.qos_watch import WatchedNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
@@ -225,6 +226,10 @@ class MotorBridge(WatchedNode):
             self.create_subscription(Twist, topic, on_twist, **qos)
 
     def _control_step(self) -> None:
+        if is_unknown(self._estop_who) and self.logic.gate.estop.topic_value is not None:
+            # a latched estop can arrive before its publisher's node is discovered
+            self._estop_who = graph_publishers(self, self.resolve_topic_name('estop'))
+            self.logic.gate.estop.name_topic_publisher(self._estop_who)
         self._log(self.logic.control_step(time.monotonic()))
         self._publish_state()
         if self.logic.link.ready:
@@ -267,7 +272,11 @@ class MotorBridge(WatchedNode):
 
     def _release(self, who: str) -> Tuple[bool, str]:
         released, text = self.logic.release(time.monotonic(), who)
-        (self.get_logger().warning if released else self.get_logger().error)(text)
+        # one call site per severity (rclpy refuses a severity change at a call site)
+        if released:
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().error(text)
         self._publish_state()
         return released, text
 
