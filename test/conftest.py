@@ -70,6 +70,8 @@ SLOW_FILES_FIRST = (
     'test_estimators_bench.py',
     'test_bringup.py',
     'test_quadratic_controller_node.py',
+    'test_estop_fake_hardware.py',
+    'test_motor_bridge_estop.py',
     'test_lint.py',
 )
 

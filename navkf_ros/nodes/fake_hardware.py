@@ -20,6 +20,14 @@ the power-up gains ``motor_pid_gains`` on a motor model (``motor_full_pwm_speed`
 ``motor_max_accel``), and it resets whenever ``motor_bridge`` opens its port, as an
 Arduino does: deaf for ``motor_boot_time``, counts zero, gains back to the power-up ones.
 
+Two inputs act on the robot itself, as a safety test needs: ``~/estop`` (std_msgs/Bool,
+reliable and transient local) is the contact of a physical emergency-stop button: true
+cuts the motors' power (the board and its PID go on, the wheels run down to rest
+whatever it commands), false restores it; remap it to ``estop`` to wire the button to
+``motor_bridge`` too. ``~/push`` (geometry_msgs/Twist) is an external force: the base
+rolls at that body velocity on top of what its motors do, for ``push_duration`` after
+each message (a zero twist ends it), so a stopped robot can be seen moving.
+
 The ``wiring_*`` parameters wire the robot wrong on purpose (``navkf_ros.sim.wiring``;
 also at run time, by a parameter set), and the services ``~/floor_mark`` and
 ``~/floor_measure`` answer ``navkf_setup``'s floor measurements from the ground truth
@@ -36,13 +44,16 @@ import threading
 import time
 from typing import Any, Dict, List, Optional
 
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
+from navkf_ros.core.kinematics import inverse_kinematics
 from navkf_ros.devices.motor_board import (
     check_pid_gains, FIRMWARE_PID_GAINS, pid_gains_problem)
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
     non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, planar_odometry, run_node,
     validate_value, WARN)
+from navkf_ros.nodes.command_inputs import latched_qos
 from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
 from navkf_ros.sim.faults import ByteCorrupter
@@ -53,7 +64,7 @@ from navkf_ros.sim.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
 from navkf_ros.sim.wiring import FloorOracle, WiredPlant, WiringFaults
 from rcl_interfaces.msg import SetParametersResult
-from std_msgs.msg import Header
+from std_msgs.msg import Bool, Header
 from std_srvs.srv import Trigger
 
 _DEFAULT_ODOM = OdometryErrorModel()
@@ -113,6 +124,8 @@ SPECS = geometry_specs() + frame_specs() + [
               min_value=1e-5, max_value=0.02),
     ParamSpec('ground_truth_rate', 50.0, 'ground_truth/odom publication rate', 'Hz',
               min_value=1.0, max_value=1000.0),
+    ParamSpec('push_duration', 0.5, 'How long one ~/push message pushes the robot', 's',
+              min_value=0.0, max_value=60.0, exclusive_min=True),
     ParamSpec('publish_packet_times', False,
               'Publish the wall time of every gyro packet written on ~/gyro_packet_times '
               '(std_msgs/Header; for navkf_bench latency)'),
@@ -257,6 +270,11 @@ class FakeHardware(WatchedNode):
             self._packet_pub = self.create_publisher(Header, '~/gyro_packet_times', 100)
         self._packets_written = 0
         self.create_timer(1.0 / p['ground_truth_rate'], self._publish_ground_truth)
+        self._push_until_s: Optional[float] = None
+        self._power_cuts = 0
+        self._pushes = 0
+        self.create_subscription(Bool, '~/estop', self._on_estop, latched_qos())
+        self.create_subscription(Twist, '~/push', self._on_push, 10)
         self.create_service(Trigger, '~/floor_mark', self._on_floor_mark)
         self.create_service(Trigger, '~/floor_measure', self._on_floor_measure)
         self._diag = DiagnosticsPublisher(self)
@@ -285,6 +303,31 @@ class FakeHardware(WatchedNode):
                 self.gyro_port.set_connected(values['gyro_connected'])
             if 'motor_connected' in values:
                 self.motor_port.set_connected(values['motor_connected'])
+
+    def _on_estop(self, msg: Bool) -> None:
+        """The button's contact: true cuts the motors' power."""
+        with self._lock:
+            was_on = self.sim.motor_power
+            self.sim.set_motor_power(not msg.data)
+        if was_on == msg.data:
+            self._power_cuts += int(msg.data)
+            self.get_logger().warning('emergency stop button: motor power ' +
+                                      ('CUT' if msg.data else 'restored'))
+
+    def _on_push(self, msg: Twist) -> None:
+        """Push the base at a body velocity for push_duration (zero: stop pushing)."""
+        v, w = msg.linear.x, msg.angular.z
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.get_logger().warning(f'~/push ignored: not finite ({v}, {w})')
+            return
+        p = self._params
+        left, right = inverse_kinematics(v, w, p['wheel_radius'], p['wheel_separation'])
+        with self._lock:
+            self.sim.set_push(left, right)
+            pushing = v != 0.0 or w != 0.0
+            self._push_until_s = self.sim.time_s + p['push_duration'] if pushing else None
+        self._pushes += int(pushing)
+        self.get_logger().warning(f'fault injection: pushed at {v:g} m/s, {w:g} rad/s')
 
     def _on_set_parameters(self, params: List[Any]) -> SetParametersResult:
         runtime = {s.name: s for s in RUNTIME_SPECS + WIRING_SPECS if not s.read_only}
@@ -334,6 +377,9 @@ class FakeHardware(WatchedNode):
         sim = self.sim
         if t > sim.time_s:
             sim.advance(t - sim.time_s)
+        if self._push_until_s is not None and sim.time_s >= self._push_until_s:
+            sim.set_push(0.0, 0.0)
+            self._push_until_s = None
         command = self.motor_port.receive()
         if self.motor_port.device.is_open and self.motor_port.device.take_opened():
             self.board.power_cycle(t)
@@ -398,6 +444,10 @@ class FakeHardware(WatchedNode):
                 'motor_resets': self.board.power_cycles,
                 'motor_pid_gains': ':'.join(str(g) for g in self.board.pid_gains),
                 'motor_pwm': ' '.join(str(v) for v in self.board.pwm),
+                'motor_power': self.sim.motor_power,
+                'motor_power_cuts': self._power_cuts,
+                'pushes': self._pushes,
+                'pushing': self._push_until_s is not None,
             }
         if self._loop_error:
             return WARN, f'device loop stopped: {self._loop_error}', values
