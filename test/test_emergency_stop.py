@@ -112,9 +112,9 @@ def test_mux_refuses_ambiguous_inputs():
         CommandMux([MuxInput('a', 1, 1.0), MuxInput('a', 2, 1.0)])
     with pytest.raises(ValueError, match='same priority'):
         CommandMux([MuxInput('a', 1, 1.0), MuxInput('b', 1, 1.0)])
-    for bad in (dict(priority=256), dict(priority=-1), dict(priority=1.5),
-                dict(timeout_s=0.0), dict(timeout_s=math.inf), dict(name='a b')):
-        args = dict(name='a', priority=1, timeout_s=1.0)
+    for bad in ({'priority': 256}, {'priority': -1}, {'priority': 1.5},
+                {'timeout_s': 0.0}, {'timeout_s': math.inf}, {'name': 'a b'}):
+        args = {'name': 'a', 'priority': 1, 'timeout_s': 1.0}
         args.update(bad)
         with pytest.raises(ValueError):
             MuxInput(**args)

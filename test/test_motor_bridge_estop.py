@@ -121,7 +121,7 @@ def wheels_at_rest(rig, timeout_s=3.0):
 
 @pytest.mark.timeout(90)
 def test_a_stop_published_before_start_holds_and_no_source_moves_the_robot(estop_rig):
-    """estop true before the bridge starts: latched; each input refused; release rules."""
+    """A stop published before the bridge starts: latched, each input refused, release rules."""
     rig = estop_rig
     rig.estop.publish(Bool(data=True))
     rig.start()

@@ -443,13 +443,15 @@ class Bridge:
         self.bench = bench
         self.period_s = 1.0 / poll_hz
         link = bench.link
-        settings = BridgeSettings(**dict(dict(
-            port='bench', baud=57600, wheel_radius=0.033, wheel_separation=0.16,
-            wheel_speed_limit=speed_limit_rad_s, max_wheel_speed=15.0, max_wheel_accel=1e6,
-            command_timeout=1.0, poll_rate=poll_hz, startup_delay=link.startup_delay_s,
-            reply_timeout=link.reply_timeout_s,
-            silence_tolerance=link.max_silent * link.reply_timeout_s,
-            silent_timeout=link.silent_timeout_s), **settings_options))
+        values = {
+            'port': 'bench', 'baud': 57600, 'wheel_radius': 0.033, 'wheel_separation': 0.16,
+            'wheel_speed_limit': speed_limit_rad_s, 'max_wheel_speed': 15.0,
+            'max_wheel_accel': 1e6, 'command_timeout': 1.0, 'poll_rate': poll_hz,
+            'startup_delay': link.startup_delay_s, 'reply_timeout': link.reply_timeout_s,
+            'silence_tolerance': link.max_silent * link.reply_timeout_s,
+            'silent_timeout': link.silent_timeout_s}
+        values.update(settings_options)
+        settings = BridgeSettings(**values)
         self.logic = MotorBridgeLogic(bench.proto, settings, link=link)
         self.tracker = self.logic.tracker
         bench.logic = self.logic

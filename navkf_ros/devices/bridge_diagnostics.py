@@ -77,11 +77,13 @@ def diagnose(logic: Any, t_s: float) -> Tuple[Health, str, Dict[str, Any]]:
     values.update(logic.gate.values(t_s))
     return level, message, values
 
+
 def moving_while_stopped(logic: Any) -> bool:
     """Return True when a wheel turns by more than two counts per poll while stopped."""
     at_rest = logic.protocol.counts_to_angle_rad(2) * logic.settings.poll_rate
     return logic.gate.latched and any(abs(w) > at_rest for w in logic.measured
-                                     if math.isfinite(w))
+                                      if math.isfinite(w))
+
 
 def _stopped_text(logic: Any, t_s: float) -> str:
     text = f'EMERGENCY STOP: {logic.gate.estop.cause.text(t_s)}'

@@ -76,7 +76,7 @@ class CommandMux:
         #: commands taken, per input
         self.received = {i.name: 0 for i in inputs}
 
-    def input(self, name: str) -> MuxInput:
+    def get_input(self, name: str) -> MuxInput:
         """Return the input called ``name`` (KeyError for an unknown one)."""
         return self._by_name[name]
 

@@ -144,7 +144,7 @@ class EmergencyStop:
         """Return the stop sources that still hold (a release is refused while any does)."""
         held = []
         if self.topic_value:
-            held.append(f"topic estop is still true (last from {self.topic_who})")
+            held.append(f'topic estop is still true (last from {self.topic_who})')
         if self.heartbeat_stale(t_s):
             held.append(f'no estop heartbeat for {self.heartbeat_age_s(t_s):.1f} s '
                         f'(timeout {self.heartbeat_timeout_s:g} s)')

@@ -241,7 +241,7 @@ class MotorBridgeLogic:
         elif stale:
             if not self._timed_out and not self.gate.latched:
                 self.counters['command_timeouts'] += 1
-                timeout = self.gate.mux.input(self.last_source).timeout_s
+                timeout = self.gate.mux.get_input(self.last_source).timeout_s
                 line = _info(f'no wheel command for {timeout} s: stopping')
             self._timed_out = True
             self.limiter.reset()
@@ -380,8 +380,8 @@ class MotorBridgeLogic:
         # the link sends m 0 0 and pings; nothing is commanded until it answers
         self._silent_since = t_s
         self.problem = (f'board not answering ({self.link.max_silent} requests in a row '
-                         'without a byte of reply): motors stopped, pinging it on the open '
-                         'port')
+                        'without a byte of reply): motors stopped, pinging it on the open '
+                        'port')
         logs.append(LogLine(LogLevel.ERROR, self.problem))
         self.limiter.reset()
         self.commanded = (0.0, 0.0)

@@ -49,11 +49,11 @@ from nav_msgs.msg import Odometry
 from navkf_ros.core.kinematics import inverse_kinematics
 from navkf_ros.devices.motor_board import (
     check_pid_gains, FIRMWARE_PID_GAINS, pid_gains_problem)
+from navkf_ros.nodes.command_inputs import latched_qos
 from navkf_ros.nodes.common import (
     declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
     non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, planar_odometry, run_node,
     validate_value, WARN)
-from navkf_ros.nodes.command_inputs import latched_qos
 from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
 from navkf_ros.sim.faults import ByteCorrupter
@@ -305,7 +305,7 @@ class FakeHardware(WatchedNode):
                 self.motor_port.set_connected(values['motor_connected'])
 
     def _on_estop(self, msg: Bool) -> None:
-        """The button's contact: true cuts the motors' power."""
+        """Take the button's contact: true cuts the motors' power."""
         with self._lock:
             was_on = self.sim.motor_power
             self.sim.set_motor_power(not msg.data)

@@ -34,14 +34,14 @@ from navkf_ros.devices.motor_bridge_logic import (
     BridgeSettings, Health, LogLevel, LogLine, MotorBridgeLogic, PortDrop)
 from navkf_ros.devices.serial_port import PortFailed, PortUnavailable, SerialPort
 from navkf_ros.devices.wheel_encoders import WheelState
+from navkf_ros.nodes.command_inputs import (
+    graph_clients, graph_publishers, input_specs, is_unknown, latched_qos, mux_inputs,
+    safety_specs)
 from navkf_ros.nodes.common import (
     board_min_counts_spec, cmd_vel_stamped_spec, declare_parameters, default_qos,
     DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs, non_empty, OK,
     OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN,
     wheel_radius_multiplier_specs)
-from navkf_ros.nodes.command_inputs import (
-    graph_clients, graph_publishers, input_specs, is_unknown, latched_qos, mux_inputs,
-    safety_specs)
 from navkf_ros.nodes.qos_watch import WatchedNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
@@ -131,7 +131,7 @@ class MotorBridge(WatchedNode):
         if self.protocol.command_counts(ceiling, ceiling)[0] < max(1, p['board_min_counts']):
             raise ParameterError(
                 f"parameter 'max_wheel_speed' {p['max_wheel_speed']} rad/s is below the "
-                f"smallest speed the board executes (board_min_counts "
+                'smallest speed the board executes (board_min_counts '
                 f"{p['board_min_counts']}): no command could move a wheel")
         p['pid_gains'] = check_pid_gains(p['pid_gains'])
         # the command inputs: names first, then each one's topic, type, priority, timeout
