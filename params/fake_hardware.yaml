@@ -36,6 +36,16 @@ motor_bridge:
     pid_gains: [20, 12, 0, 50]   # Kp Kd Ki Ko sent with u at every connect and board reset
     stall_window: 1.0            # [s] a wheel commanded to move that does not: diagnostics WARN
     cmd_vel_stamped: false
+    # Emergency stop (doc/safety.md): estop topic, ~/estop, ~/release
+    start_latched: false         # true: latched at start, ~/release before the first command
+    estop_heartbeat_timeout: 0.0 # [s] dead-man: stop when no estop false for this long (0: off)
+    # Command inputs, highest priority wins, each lets go after its timeout (twist_mux's
+    # layout: a twist_mux topics: section pastes here; type twist or wheels)
+    command_inputs: [teleop, cmd_vel, wheel_commands]
+    topics:
+      teleop: {topic: teleop/cmd_vel, type: twist, priority: 100, timeout: 0.5}
+      cmd_vel: {topic: cmd_vel, type: twist, priority: 50, timeout: 0.5}
+      wheel_commands: {topic: wheel_commands, type: wheels, priority: 10, timeout: 0.5}
 
 # --- gyro_driver ---
 gyro_driver:
@@ -108,6 +118,9 @@ quadratic_controller:
     publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
     cmd_vel_stamped: false       # cmd_vel as TwistStamped (Jazzy's diff_drive_controller)
     navigate_to_pose_action: navigate_to_pose  # nav2_msgs NavigateToPose server ('': none)
+    estop_reaction: abort        # emergency stop: abort the goal ('emergency stop') or pause
+                                 # it until ~/resume (never resumes by itself)
+    estop_state_topic: motor_bridge/estop_state  # the bridge's latched stop state
     # Speed floors: 0 derives them from the board, board_min_counts under /** (3: the
     # firmware's default gains do not start a wheel at 1-2 counts per frame) per frame of
     # 1000 // pid_rate ms: 0.0143 m/s and 0.178 rad/s with 1320 counts/rev, 33 mm wheels
@@ -137,6 +150,7 @@ fake_hardware:
     loop_rate: 500.0             # [Hz] device loop; the simulation advances on each pass
     sim_step: 0.001              # [s] simulator integration step
     ground_truth_rate: 50.0      # [Hz] ground_truth/odom
+    push_duration: 0.5           # [s] one ~/push message pushes the robot this long
     publish_packet_times: false  # ~/gyro_packet_times for navkf_bench latency
     # Odometry error model (navkf_ros/sim/simulator.py documents each one):
     e_d: 1.003                   # true right/left wheel diameter ratio (UMBmark E_d)

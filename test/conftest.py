@@ -72,6 +72,7 @@ SLOW_FILES_FIRST = (
     'test_quadratic_controller_node.py',
     'test_estop_fake_hardware.py',
     'test_motor_bridge_estop.py',
+    'test_controller_estop.py',
     'test_lint.py',
 )
 

@@ -201,3 +201,33 @@ def test_a_pushed_stopped_robot_is_reported_moving():
     assert level == Health.ERROR and 'wheels turning while stopped' in message
     assert d.bridge.tracker is d.logic.tracker
     assert d.logic.measured[0] == pytest.approx(4.0, abs=12.0 / K * 30)
+
+
+@pytest.mark.timeout(60)
+def test_stopping_time_and_distance_on_the_simulated_clock():
+    """At max_wheel_speed, a stop: the wheel at rest within the motors' deceleration."""
+    d = Driver()
+    plant = d.bench.board.plant
+    d.run(1.5, 'wheel_commands', (15.0, 15.0))
+    w0 = plant.wheel_speeds_rad_s[0]
+    assert w0 > 13.0                             # the firmware's PID settles near 15
+    t_stop, angle0 = d.bench.t, plant.wheel_angles_rad[0]
+    d.logic.emergency_stop(t_stop, '/button', from_topic=True)
+    t_rest = None
+    while t_rest is None and d.bench.t < t_stop + 2.0:
+        d.run(0.002)
+        if abs(plant.wheel_speeds_rad_s[0]) < 1e-3 / plant.geometry.wheel_radius_m:
+            t_rest = d.bench.t
+    assert t_rest is not None
+    turned = plant.wheel_angles_rad[0] - angle0
+    accel = plant.motor.max_accel_rad_s2
+    brake_s, brake_rad = w0 / accel, 0.5 * w0 * w0 / accel
+    radius = plant.geometry.wheel_radius_m
+    print(f'\nsimulated clock: stop at {w0:.2f} rad/s ({w0 * radius:.3f} m/s with '
+          f'{radius * 1e3:.0f} mm wheels): at rest (< 1 mm/s) after {(t_rest - t_stop) * 1e3:.0f}'
+          f' ms, {turned * radius * 1e3:.1f} mm (motors alone: {brake_s * 1e3:.0f} ms, '
+          f'{brake_rad * radius * 1e3:.1f} mm)')
+    # m 0 0 goes out at once: only the motors' braking and their lag's tail remain
+    tail_s = 6.0 * plant.motor.time_constant_s
+    assert brake_rad * 0.95 < turned < brake_rad + w0 * (tail_s + 0.02)
+    assert brake_s * 0.95 < t_rest - t_stop < brake_s + tail_s + 0.02

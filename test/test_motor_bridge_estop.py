@@ -226,3 +226,17 @@ def test_bad_mux_and_limit_parameters_exit_2(params, text):
                        domain_id=unique_domain_id(), timeout=20.0)
     assert proc.returncode == 2
     assert text in proc.stdout + proc.stderr
+
+
+@pytest.mark.timeout(60)
+def test_a_volatile_estop_publisher_stops_it_too(estop_rig):
+    """A button node with the default QoS (volatile) is heard; no QoS warning about it."""
+    rig = estop_rig
+    rig.start()
+    button = rig.ros.publisher(Bool, 'estop', 10)
+    assert rig.ros.wait_for_subscribers(button, 1, 10.0)
+    rig.send('cmd_vel', 0.4)
+    button.publish(Bool(data=True))
+    assert rig.estop_state.wait_for(lambda m: m.data, 5.0), rig.log()
+    time.sleep(2.5)                       # the QoS watch looks every 2 s
+    assert 'cannot be received' not in rig.log()

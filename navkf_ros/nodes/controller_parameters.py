@@ -135,6 +135,12 @@ SPECS += [
     ParamSpec('navigate_to_pose_action', 'navigate_to_pose',
               'Name of the nav2_msgs/action/NavigateToPose server (relative, as '
               "bt_navigator's); empty: no action server"),
+    ParamSpec('estop_reaction', 'abort',
+              "What an emergency stop does to the goal: abort it ('emergency stop'), or "
+              'pause it until ~/resume (never by itself)', choices=['abort', 'pause']),
+    ParamSpec('estop_state_topic', 'motor_bridge/estop_state',
+              "motor_bridge's latched emergency-stop state (std_msgs/Bool)",
+              check=lambda v: None if v else 'must not be empty'),
     ParamSpec('law', _default('law'), 'Steering law (pure_pursuit: the baseline)',
               choices=sorted(LAWS)),
     board_min_counts_spec(),

@@ -158,6 +158,9 @@ class MotorBridge(WatchedNode):
         # the emergency stop: a stop published before this node started still holds
         latched = {'qos_profile': latched_qos(), 'qos_overriding_options': OVERRIDABLE}
         self.create_subscription(Bool, 'estop', self._on_estop_topic, **latched)
+        # ... and from volatile publishers too (a transient-local subscription cannot hear
+        # them): a button node with the default QoS must stop the robot as well
+        self.create_subscription(Bool, 'estop', self._on_estop_topic, default_qos())
         self.create_service(SetBool, '~/estop', self._on_estop_service)
         self.create_service(Trigger, '~/release', self._on_release)
         self._estop_pub = self.create_publisher(Bool, '~/estop_state', **latched)

@@ -14,6 +14,9 @@ each peer on its topic (a subscription for a publisher, a publisher for a
 subscription) whose type differs or whose QoS cannot match
 (``rclpy.qos.qos_check_compatible`` says ERROR) is logged once, as a warning naming the
 peer's node and the policy. A peer that appears again (a new endpoint) is logged again.
+A peer that another endpoint of the node on the same topic talks to is no mismatch (a
+node may subscribe a topic twice on purpose: ``motor_bridge`` takes ``estop`` from
+transient-local and from volatile publishers).
 rclpy logs within milliseconds of discovery, this within ``period_s``; a user-supplied
 ``event_callbacks`` argument is passed through untouched (its handlers are rclpy's).
 """
@@ -125,7 +128,11 @@ class QosWatch:
                 if key in self._reported or peer.node_name == UNKNOWN_NODE:
                     continue   # (a peer whose name is not known yet: at the next check)
                 why = mismatch(own_type, end.qos_profile, peer, is_publisher)
-                if why is None:
+                if why is None or any(
+                        other is not end and other.topic_name == topic and mismatch(
+                            own_type, other.qos_profile, peer, is_publisher) is None
+                        for other, other_is_publisher in ends
+                        if other_is_publisher == is_publisher):
                     continue
                 self._reported.add(key)
                 who = peer_name(peer)

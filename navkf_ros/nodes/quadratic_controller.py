@@ -24,6 +24,12 @@ of the paper's 3.1, with a velocity profile, goal tolerances and a final rotate-
 * ``~/reference_path`` (nav_msgs/Path, latched), ``~/goal_status`` (action_msgs/GoalStatus,
   latched; each goal has a UUID in goal_info), ``/diagnostics``.
 * service ``~/cancel`` (std_srvs/Trigger).
+* ``estop_state_topic`` (std_msgs/Bool, latched; ``motor_bridge/estop_state``): the
+  bridge's emergency stop. When it latches, the goal is aborted with the reason
+  "emergency stop" (``estop_reaction: abort``, the default; NavigateToPose reports it)
+  or paused (``pause``: held, its time budget stopped, until ``~/resume``, std_srvs/
+  Trigger, after the release); nothing resumes by itself. Goals that arrive while it is
+  latched are aborted at once.
 * action ``navigate_to_pose`` (nav2_msgs/action/NavigateToPose, name
   ``navigate_to_pose_action``) when nav2_msgs imports:
   :class:`navkf_ros.nodes.controller_goals.NavigateToPoseServer`.
@@ -58,7 +64,7 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from rclpy.time import Time
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
 
 # Zero commands sent after a goal ends, so that a lost message does not leave the wheels
@@ -114,6 +120,11 @@ class QuadraticController(WatchedNode):
         self.create_subscription(Odometry, 'odom', self._on_odom, sensor_qos(),
                                  qos_overriding_options=OVERRIDABLE)
         self.create_service(Trigger, '~/cancel', self._on_cancel)
+        self._estopped = False
+        self._paused = False
+        self.create_subscription(Bool, p['estop_state_topic'], self._on_estop_state, latched,
+                                 qos_overriding_options=OVERRIDABLE)
+        self.create_service(Trigger, '~/resume', self._on_resume)
         self._nav_server = NavigateToPoseServer.create(
             self, p['navigate_to_pose_action'], self._start_action_goal) \
             if p['navigate_to_pose_action'] else None
@@ -145,7 +156,8 @@ class QuadraticController(WatchedNode):
         goal.info.goal_id = handle.goal_id
         goal.action = handle
         goal.done = Future()
-        self._accept(goal)
+        if not self._accept(goal):
+            return goal
         self.get_logger().info(
             f'NavigateToPose goal {goal.id_text}: ({pose.x:.3f}, {pose.y:.3f}, '
             f'{math.degrees(pose.yaw):.1f} deg) in {self._odom_frame}')
@@ -172,7 +184,8 @@ class QuadraticController(WatchedNode):
         except GoalRejected as exc:
             self.get_logger().warning(f'goal_pose rejected: {exc}')
             return
-        self._accept(ControllerGoal(self.get_clock().now().to_msg(), pose=pose))
+        if not self._accept(ControllerGoal(self.get_clock().now().to_msg(), pose=pose)):
+            return
         self.get_logger().info(
             f'goal {self._goal.id_text}: ({pose.x:.3f}, {pose.y:.3f}, '
             f'{math.degrees(pose.yaw):.1f} deg) in {self._odom_frame}')
@@ -200,11 +213,13 @@ class QuadraticController(WatchedNode):
             self.get_logger().warning(f'plan rejected: {exc}')
             return
         if len(points) == 1:
-            self._accept(ControllerGoal(self.get_clock().now().to_msg(), pose=Pose2D(
-                points[0][0], points[0][1], goal_yaw if goal_yaw is not None else 0.0)))
+            goal = ControllerGoal(self.get_clock().now().to_msg(), pose=Pose2D(
+                points[0][0], points[0][1], goal_yaw if goal_yaw is not None else 0.0))
         else:
-            self._accept(ControllerGoal(self.get_clock().now().to_msg(), waypoints=points,
-                                        goal_yaw=goal_yaw))
+            goal = ControllerGoal(self.get_clock().now().to_msg(), waypoints=points,
+                                  goal_yaw=goal_yaw)
+        if not self._accept(goal):
+            return
         self.get_logger().info(f'plan {self._goal.id_text}: {len(points)} waypoints')
 
     def _on_odom(self, msg: Odometry) -> None:
@@ -238,9 +253,49 @@ class QuadraticController(WatchedNode):
         response.message = f'goal {goal.id_text} canceled'
         return response
 
+    # --- the emergency stop -------------------------------------------------------------
+
+    def _on_estop_state(self, msg: Bool) -> None:
+        if msg.data == self._estopped:
+            return
+        self._estopped = msg.data
+        goal = self._goal
+        if not msg.data:
+            self.get_logger().warning('emergency stop released' + (
+                f': goal {goal.id_text} stays paused until ~/resume' if goal else ''))
+            return
+        self.get_logger().error('emergency stop latched by motor_bridge')
+        if goal is None:
+            return
+        if self._params['estop_reaction'] == 'abort':
+            self._tracker.abort('emergency stop')
+            self._end(GoalStatus.STATUS_ABORTED, 'emergency stop', send_stop=False)
+        else:
+            self._paused = True
+            self.get_logger().warning(f'goal {goal.id_text} paused by the emergency stop')
+
+    def _on_resume(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        response.success = False
+        if self._estopped:
+            response.message = 'emergency stop still latched: release motor_bridge first'
+        elif self._goal is None or not self._paused:
+            response.message = 'no paused goal'
+        else:
+            self._paused = False
+            response.success = True
+            response.message = f'goal {self._goal.id_text} resumed'
+            self.get_logger().info(response.message)
+        return response
+
     # --- goals -------------------------------------------------------------------------
 
-    def _accept(self, goal: ControllerGoal) -> None:
+    def _accept(self, goal: ControllerGoal) -> bool:
+        if self._estopped:
+            self.get_logger().warning(f'goal {goal.id_text} aborted: emergency stop latched')
+            self._publish_status(goal, GoalStatus.STATUS_ABORTED)
+            finish(goal, GoalStatus.STATUS_ABORTED, 'emergency stop')
+            return False
         old = self._goal
         if old is not None:
             self._publish_status(old, GoalStatus.STATUS_CANCELED)
@@ -249,7 +304,9 @@ class QuadraticController(WatchedNode):
         goal.start_ns = self.get_clock().now().nanoseconds
         self._goal = goal
         self._stop_repeats = 0
+        self._paused = False
         self._publish_status(goal, GoalStatus.STATUS_EXECUTING)
+        return True
 
     def _start(self, goal: ControllerGoal, pose: Pose2D, t_s: float) -> bool:
         try:
@@ -268,15 +325,17 @@ class QuadraticController(WatchedNode):
             f'{self._tracker.minimum_time_s:.1f} s')
         return True
 
-    def _end(self, code: int, reason: str) -> None:
+    def _end(self, code: int, reason: str, send_stop: bool = True) -> None:
         goal = self._goal
         self._goal = None
+        self._paused = False
         if goal is not None:
             self._publish_status(goal, code)
             self.get_logger().info(f'goal {goal.id_text}: {reason}')
             finish(goal, code, reason)
-        self._stop_repeats = STOP_REPEATS
-        self._send(0.0, 0.0)
+        if send_stop:   # (a stopped bridge refuses it: not sent after an emergency stop)
+            self._stop_repeats = STOP_REPEATS
+            self._send(0.0, 0.0)
 
     # --- the control loop --------------------------------------------------------------
 
@@ -295,6 +354,10 @@ class QuadraticController(WatchedNode):
         if goal.action is not None and goal.action.is_cancel_requested:
             self._tracker.cancel()
             self._end(GoalStatus.STATUS_CANCELED, 'canceled by the action client')
+            return
+        if self._paused:
+            # held by the emergency stop: nothing sent (the bridge refuses it anyway)
+            self._tracker.hold(now_ns * 1e-9)
             return
         if not self._odom_fresh(now_ns):
             if not self._stale:
@@ -396,6 +459,13 @@ class QuadraticController(WatchedNode):
         if debug is not None:
             values['cross_track_m'] = debug.cross_track_m
             values['remaining_m'] = debug.remaining_m
+        values['estop'] = self._estopped
+        values['paused'] = self._paused
+        if self._paused:
+            return WARN, 'goal paused by the emergency stop (~/resume after the release)', \
+                values
+        if self._estopped:
+            return WARN, 'emergency stop latched (motor_bridge)', values
         if self._goal is not None and not self._odom_fresh(now_ns):
             return WARN, 'odometry stale: wheels stopped', values
         return OK, 'executing' if self._goal is not None else 'idle', values
