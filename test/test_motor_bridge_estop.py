@@ -148,7 +148,7 @@ def test_a_stop_published_before_start_holds_and_no_source_moves_the_robot(estop
     assert rig.estop_state.last().data            # false on the topic does not release
     response = rig.call(Trigger, 'release')
     assert response.success, response.message
-    assert 'released by service /motor_bridge/release (client /navkf_test_probe)' \
+    assert 'released by client /navkf_test_probe (/motor_bridge/release)' \
         in response.message
     assert rig.estop_state.wait_for(lambda m: not m.data, 5.0)
     # released, no new command: still (the refused commands are not replayed)
@@ -171,12 +171,15 @@ def test_service_stop_while_driving_then_release_by_setbool_false(estop_rig):
     assert max(rig.dev.plant.wheel_speeds_rad_s) > 5.0
     t_stop = time.monotonic()
     response = rig.call(SetBool, 'estop', data=True)
-    assert response.success and 'service by service /motor_bridge/estop' in response.message
+    assert response.success and \
+        'service by client /navkf_test_probe (/motor_bridge/estop)' in response.message
     assert wheels_at_rest(rig), rig.log()
-    stop_m = [c for c in rig.dev.motor_commands() if c[0] > t_stop]
-    assert stop_m and stop_m[0][1:] == (0, 0)
+    # (an m sent while the request was on its way may come first)
+    first_stop = next(c[0] for c in rig.dev.motor_commands()
+                      if c[0] > t_stop and c[1:] == (0, 0))
+    assert first_stop - t_stop < 0.5          # generous: DDS and a busy machine
     rig.send('teleop', 0.6)
-    assert rig.moving_m_after(t_stop) == []
+    assert rig.moving_m_after(first_stop) == []
     assert rig.source.wait_for(lambda m: m.data == 'none', 5.0)
     response = rig.call(SetBool, 'estop', data=False)
     assert response.success, response.message

@@ -257,7 +257,7 @@ class MotorBridge(WatchedNode):
     def _on_estop_service(self, request: SetBool.Request, response: SetBool.Response
                           ) -> SetBool.Response:
         name = self.resolve_service_name('~/estop')
-        who = f'service {name} ({graph_clients(self, name)})'
+        who = f'{graph_clients(self, name)} ({name})'
         if request.data:
             self._stopped(self.logic.emergency_stop(time.monotonic(), who))
             response.success = True
@@ -270,7 +270,7 @@ class MotorBridge(WatchedNode):
                     ) -> Trigger.Response:
         name = self.resolve_service_name('~/release')
         response.success, response.message = self._release(
-            f'service {name} ({graph_clients(self, name)})')
+            f'{graph_clients(self, name)} ({name})')
         return response
 
     def _release(self, who: str) -> Tuple[bool, str]:
