@@ -7,10 +7,13 @@ link and codec, the emulated ROSArduinoBridge firmware on the other end.
 
 import math
 
+from navkf_ros.bench import cli
+from navkf_ros.bench import estop as estop_bench
 from navkf_ros.devices.bridge_results import Health
 from navkf_ros.devices.command_gate import CommandGate
 from navkf_ros.devices.command_mux import CommandMux, default_inputs
 from navkf_ros.devices.emergency_stop import EmergencyStop
+from navkf_ros.sim.simulator import MotorModel
 import pytest
 from test_motor_link import Bench, Bridge, K, reconnect
 
@@ -204,30 +207,24 @@ def test_a_pushed_stopped_robot_is_reported_moving():
 
 
 @pytest.mark.timeout(60)
-def test_stopping_time_and_distance_on_the_simulated_clock():
-    """At max_wheel_speed, a stop: the wheel at rest within the motors' deceleration."""
-    d = Driver()
-    plant = d.bench.board.plant
-    d.run(1.5, 'wheel_commands', (15.0, 15.0))
-    w0 = plant.wheel_speeds_rad_s[0]
-    assert w0 > 13.0                             # the firmware's PID settles near 15
-    t_stop, angle0 = d.bench.t, plant.wheel_angles_rad[0]
-    d.logic.emergency_stop(t_stop, '/button', from_topic=True)
-    t_rest = None
-    while t_rest is None and d.bench.t < t_stop + 2.0:
-        d.run(0.002)
-        if abs(plant.wheel_speeds_rad_s[0]) < 1e-3 / plant.geometry.wheel_radius_m:
-            t_rest = d.bench.t
-    assert t_rest is not None
-    turned = plant.wheel_angles_rad[0] - angle0
-    accel = plant.motor.max_accel_rad_s2
-    brake_s, brake_rad = w0 / accel, 0.5 * w0 * w0 / accel
-    radius = plant.geometry.wheel_radius_m
-    print(f'\nsimulated clock: stop at {w0:.2f} rad/s ({w0 * radius:.3f} m/s with '
-          f'{radius * 1e3:.0f} mm wheels): at rest (< 1 mm/s) after {(t_rest - t_stop) * 1e3:.0f}'
-          f' ms, {turned * radius * 1e3:.1f} mm (motors alone: {brake_s * 1e3:.0f} ms, '
-          f'{brake_rad * radius * 1e3:.1f} mm)')
+@pytest.mark.parametrize('wheel_rad_s', [5.0, 15.0])
+def test_stopping_time_and_distance_on_the_simulated_clock(wheel_rad_s):
+    """navkf_bench estop's measurement: at rest within the motors' deceleration."""
+    motor = MotorModel()
+    fig = estop_bench.measure_stop(wheel_rad_s, motor=motor)
+    assert fig.wheel_speed_rad_s > 0.9 * wheel_rad_s     # the firmware's PID settles near
     # m 0 0 goes out at once: only the motors' braking and their lag's tail remain
-    tail_s = 6.0 * plant.motor.time_constant_s
-    assert brake_rad * 0.95 < turned < brake_rad + w0 * (tail_s + 0.02)
-    assert brake_s * 0.95 < t_rest - t_stop < brake_s + tail_s + 0.02
+    tail_s = 6.0 * motor.time_constant_s
+    assert 0.95 * fig.brake_distance_m < fig.distance_m < \
+        fig.brake_distance_m + fig.speed_m_s * (tail_s + 0.02)
+    assert 0.95 * fig.brake_time_s < fig.time_s < fig.brake_time_s + tail_s + 0.02
+
+
+@pytest.mark.timeout(60)
+def test_the_estop_benchmark_command_runs_and_prints_its_figures(capsys):
+    """navkf_bench estop, a short variant: one speed and the dead-man line."""
+    assert cli.main(['estop', '--speeds', '10', '--heartbeat', '0.3']) == 0
+    out = capsys.readouterr().out
+    assert 'to rest ms' in out and 'dead-man: heartbeat timeout 0.3 s' in out
+    delay_ms = float(out.split('first m 0 0 ')[1].split(' ms')[0])
+    assert 300 <= delay_ms <= 300 + 1000 / 30 + 5        # within one control period

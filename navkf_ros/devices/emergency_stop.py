@@ -118,7 +118,11 @@ class EmergencyStop:
     def name_topic_publisher(self, who: str) -> None:
         """Name the topic's publisher once known (the graph can learn it after a message)."""
         self.topic_who = who
-        if self.cause is not None and self.cause.source == StopSource.TOPIC:
+        self.name_cause(StopSource.TOPIC, who)
+
+    def name_cause(self, source: StopSource, who: str) -> None:
+        """Name who latched the stop, when it was ``source`` (found out after the fact)."""
+        if self.cause is not None and self.cause.source == source:
             self.cause = dataclasses.replace(self.cause, who=who)
 
     def request_stop(self, t_s: float, who: str) -> bool:

@@ -116,7 +116,7 @@ def graph_publishers(node: Node, topic: str) -> str:
 
 def is_unknown(who: str) -> bool:
     """Return True when a graph look-up could not name a node (not discovered yet)."""
-    return not who or who.startswith('no ') or UNKNOWN_NODE in who
+    return not who or UNKNOWN_NODE in who
 
 
 def graph_clients(node: Node, service: str) -> str:

@@ -27,7 +27,7 @@ from typing import Dict, Optional, Tuple
 from geometry_msgs.msg import Twist, TwistStamped
 from navkf_ros.devices.command_gate import CommandGate
 from navkf_ros.devices.command_mux import CommandMux
-from navkf_ros.devices.emergency_stop import EmergencyStop
+from navkf_ros.devices.emergency_stop import EmergencyStop, StopSource
 from navkf_ros.devices.motor_board import (
     check_pid_gains, FIRMWARE_PID_GAINS, pid_gains_problem, ROSArduinoBridgeProtocol)
 from navkf_ros.devices.motor_bridge_logic import (
@@ -49,6 +49,8 @@ from std_srvs.srv import SetBool, Trigger
 
 #: period of the serial I/O timer: how often received bytes are looked at [s]
 IO_PERIOD_S = 0.005
+#: how long the graph is asked again for a ~/estop caller it did not know at the call [s]
+CALLER_LOOKUP_S = 2.0
 #: longest a write to the board may block [s]. pyserial raises 'Write timeout' after a
 #: complete write when the process was descheduled that long (a busy machine): the
 #: timeout is for a port that takes nothing, so it is not tight.
@@ -167,6 +169,8 @@ class MotorBridge(WatchedNode):
         self._source_pub = self.create_publisher(String, '~/active_source', **latched)
         self._published_state: Optional[Tuple[bool, str]] = None
         self._estop_who = ''
+        #: (service, until when) to name a ~/estop caller the graph did not know yet
+        self._caller_lookup: Optional[Tuple[str, float]] = None
         self._diagnostics = DiagnosticsPublisher(self, hardware_id=p['port'])
         self._diagnostics.add('motor board', self._diagnose)
         self._publish_state()
@@ -233,6 +237,8 @@ class MotorBridge(WatchedNode):
             # a latched estop can arrive before its publisher's node is discovered
             self._estop_who = graph_publishers(self, self.resolve_topic_name('estop'))
             self.logic.gate.estop.name_topic_publisher(self._estop_who)
+        if self._caller_lookup is not None:
+            self._name_caller(*self._caller_lookup)
         self._log(self.logic.control_step(time.monotonic()))
         self._publish_state()
         if self.logic.link.ready:
@@ -259,12 +265,21 @@ class MotorBridge(WatchedNode):
         name = self.resolve_service_name('~/estop')
         who = f'{graph_clients(self, name)} ({name})'
         if request.data:
+            if self.logic.gate.estop.cause is None:
+                # a client created just before its call may not be in the graph yet
+                self._caller_lookup = (name, time.monotonic() + CALLER_LOOKUP_S)
             self._stopped(self.logic.emergency_stop(time.monotonic(), who))
             response.success = True
             response.message = self.logic.gate.estop.cause.text(time.monotonic())
         else:
             response.success, response.message = self._release(who)
         return response
+
+    def _name_caller(self, service: str, until_s: float) -> None:
+        clients = graph_clients(self, service)
+        if not clients.startswith('no ') or time.monotonic() > until_s:
+            self._caller_lookup = None
+            self.logic.gate.estop.name_cause(StopSource.SERVICE, f'{clients} ({service})')
 
     def _on_release(self, _request: Trigger.Request, response: Trigger.Response
                     ) -> Trigger.Response:
