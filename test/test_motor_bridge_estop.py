@@ -131,15 +131,17 @@ def test_a_stop_published_before_start_holds_and_no_source_moves_the_robot(estop
         rig.send(source, 0.6)
     assert rig.moving_m_after(0.0) == [], rig.log()
     assert max(abs(w) for w in rig.dev.plant.wheel_speeds_rad_s) == 0.0
-    status = rig.diags.wait_for(lambda m: any(
-        s.name.startswith('motor_bridge') and s.level == DiagnosticStatus.ERROR and
-        'EMERGENCY STOP' in s.message for s in m.status), 5.0)
-    assert status is not None, rig.log()
+
+    def refused_on_every_input(msg):
+        return any(s.name.startswith('motor_bridge') and all(
+            int(rig.value(s, f'input_{source}_refused_while_stopped')) > 0
+            for source in ('wheel_commands', 'cmd_vel', 'teleop')) for s in msg.status)
+    # (diagnostics at 1 Hz: the one after the last refused command)
+    assert rig.diags.wait_for(refused_on_every_input, 5.0), rig.log()
     status = rig.bridge_status()
-    assert 'topic by /navkf_test_probe' in status.message
+    assert status.level == DiagnosticStatus.ERROR
+    assert status.message.startswith('EMERGENCY STOP: topic by /navkf_test_probe')
     assert rig.value(status, 'estop_since').endswith('Z')
-    for source in ('wheel_commands', 'cmd_vel', 'teleop'):
-        assert int(rig.value(status, f'input_{source}_refused_while_stopped')) > 0
     # the topic still says stop: the release is refused, and says why
     response = rig.call(Trigger, 'release')
     assert not response.success and 'topic estop is still true' in response.message

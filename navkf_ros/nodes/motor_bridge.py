@@ -263,9 +263,10 @@ class MotorBridge(WatchedNode):
     def _on_estop_service(self, request: SetBool.Request, response: SetBool.Response
                           ) -> SetBool.Response:
         name = self.resolve_service_name('~/estop')
-        who = f'{graph_clients(self, name)} ({name})'
+        clients = graph_clients(self, name)
+        who = f'{clients} ({name})'
         if request.data:
-            if self.logic.gate.estop.cause is None:
+            if self.logic.gate.estop.cause is None and clients.startswith('no '):
                 # a client created just before its call may not be in the graph yet
                 self._caller_lookup = (name, time.monotonic() + CALLER_LOOKUP_S)
             self._stopped(self.logic.emergency_stop(time.monotonic(), who))
@@ -277,9 +278,10 @@ class MotorBridge(WatchedNode):
 
     def _name_caller(self, service: str, until_s: float) -> None:
         clients = graph_clients(self, service)
+        if not clients.startswith('no '):
+            self.logic.gate.estop.name_cause(StopSource.SERVICE, f'{clients} ({service})')
         if not clients.startswith('no ') or time.monotonic() > until_s:
             self._caller_lookup = None
-            self.logic.gate.estop.name_cause(StopSource.SERVICE, f'{clients} ({service})')
 
     def _on_release(self, _request: Trigger.Request, response: Trigger.Response
                     ) -> Trigger.Response:
