@@ -172,8 +172,14 @@ def test_service_stop_while_driving_then_release_by_setbool_false(estop_rig):
     rig.send('teleop', 0.6)
     assert rig.source.wait_for(lambda m: m.data == 'teleop', 5.0), rig.log()
     assert max(rig.dev.plant.wheel_speeds_rad_s) > 5.0
+    # a caller that keeps its client, as a UI node does (one that destroys it at once,
+    # as `ros2 service call`, may be gone from the graph before it is named)
+    client = rig.ros.node.create_client(SetBool, 'motor_bridge/estop')
+    assert client.wait_for_service(timeout_sec=10.0)
     t_stop = time.monotonic()
-    response = rig.call(SetBool, 'estop', data=True)
+    future = client.call_async(SetBool.Request(data=True))
+    assert wait_until(future.done, 10.0), rig.log()
+    response = future.result()
     assert response.success and 'service by ' in response.message
     # the caller's node named in the diagnostics (looked up again until the graph knows)
     assert rig.diags.wait_for(lambda m: any(
