@@ -26,7 +26,7 @@ import abc
 from collections import deque
 import copy
 import math
-from typing import Any, Dict, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, Deque, Dict, NamedTuple, Optional, Sequence, Tuple
 
 from navkf_ros.core.estimators.config import EstimatorConfig
 from navkf_ros.core.estimators.errors import EstimatorInputError, OutOfOrderError
@@ -61,6 +61,18 @@ def _copy_state(value: Any) -> Any:
     if hasattr(value, '__dict__'):
         new.__dict__ = {k: _copy_state(v) for k, v in value.__dict__.items()}
     return new
+
+
+class Event(NamedTuple):
+    """A warning of an estimator: ``seq`` (1, 2, ...), the wheel stamp, its kind and text."""
+
+    seq: int
+    t_s: Optional[float]
+    kind: str
+    text: str
+
+
+_EVENTS_KEPT = 32
 
 
 class WheelStep(NamedTuple):
@@ -140,6 +152,8 @@ class Estimator(abc.ABC):
         self._rejected: Optional[Tuple[float, float, float]] = None
         self._rejected_run = 0
         self._gyro_in_use = False
+        self._events: Deque[Event] = deque(maxlen=_EVENTS_KEPT)
+        self._event_seq = 0
         self._reset_state(pose)
 
     def set_pose(self, pose: Pose2D, covariance: Optional[Sequence[Sequence[float]]] = None
@@ -216,6 +230,9 @@ class Estimator(abc.ABC):
             if self._rejected_run >= 3:
                 # The counters really jumped: continue from here without moving.
                 self._counts['wheel_relatches'] += 1
+                self._record_event('wheel readings', 'three implausible wheel readings in '
+                                   'a row that agree with each other: continued from them '
+                                   '(the counters jumped)')
                 self._last_wheels = self._rejected
                 self._gyro_ref = yaw_g
                 self._gyro_ref_segment = track.segment
@@ -312,6 +329,21 @@ class Estimator(abc.ABC):
     def twist_covariance(self) -> Matrix:
         """2x2 covariance of :attr:`twist` (rows/columns v, w)."""
         return self._twist_cov
+
+    @property
+    def events(self) -> Tuple[Event, ...]:
+        """
+        The latest warnings (at most ``_EVENTS_KEPT``), oldest first.
+
+        A gate that rejected a run of inputs of one kind, and what the estimator did
+        about it. ``seq`` increases by one per event: a caller logs those newer than the
+        last it logged (a rewind may repeat an event with the seq it had).
+        """
+        return tuple(self._events)
+
+    def _record_event(self, kind: str, text: str) -> None:
+        self._event_seq += 1
+        self._events.append(Event(self._event_seq, self._t_s, kind, text))
 
     @property
     def stats(self) -> Dict[str, Any]:

@@ -14,8 +14,9 @@ from typing import Any, Mapping
 from navkf_ros.core.kinematics import TWO_PI
 
 _DEG = math.pi / 180.0
-#: The gyro outputs an estimator can take: the device's integrated angle, or its rate.
-GYRO_INPUTS = ('angle', 'rate')
+#: The gyro outputs an estimator can take: the device's integrated angle, its rate, or
+#: whichever each sample carries (the angle when it has one).
+GYRO_INPUTS = ('auto', 'angle', 'rate')
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,8 @@ class EstimatorConfig:
         the "wheel did not move" threshold (half a count).
     gyro_input
         ``'angle'``: use the device's integrated angle (increments of it); ``'rate'``:
-        integrate the device's rate output.
+        integrate the device's rate output; ``'auto'`` (default): the angle when a sample
+        carries one, else the rate (see :mod:`navkf_ros.core.estimators.gyro_input`).
     gyro_timeout_s
         A gyro silent for longer than this (in stamp time) counts as lost: the
         estimators fall back to the encoders' heading and take the gyro back from its
@@ -117,7 +119,7 @@ class EstimatorConfig:
     left_wheel_radius_multiplier: float = 1.0
     right_wheel_radius_multiplier: float = 1.0
     ticks_per_rev: int = 1320
-    gyro_input: str = 'angle'
+    gyro_input: str = 'auto'
     gyro_timeout_s: float = 0.2
     wheel_speed_limit_rad_s: float = 30.0
     slip_variance_m2_per_m: float = 1e-8

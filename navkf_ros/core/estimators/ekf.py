@@ -28,9 +28,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Dict, List
+from typing import Any, Dict, List, Tuple
 
 from navkf_ros.core.estimators.base import Estimator, Matrix, WheelStep
+from navkf_ros.core.estimators.standstill import StandstillDetector
 from navkf_ros.core.kinematics import Pose2D, wrap_angle
 import numpy as np
 
@@ -50,6 +51,9 @@ _TURN_SIGMAS2 = 10.0 ** 2
 # The ZUPT's measurement noise: the wheels stand still, so the heading change is zero to
 # within this (a wheel may creep by less than a count).
 _ZUPT_VARIANCE = 1e-12
+
+#: This many comparisons rejected by the gate in a row widen the states they relate.
+_REJECT_RUN = 5
 
 
 @dataclass
@@ -83,8 +87,9 @@ class ExtendedKalmanFilter(Estimator):
     measurement, its prediction, ``H`` and ``R`` once per comparison window; the
     innovation ``y`` and its variance ``S`` of the last update are kept for the gate and
     the diagnostics. State layout: the ``STATE_*`` indices of this module. ``stats``
-    reports the estimated gyro bias and scale factor, the wheel calibration, gating
-    rejections and ZUPT updates.
+    reports the estimated gyro bias and scale factor, the wheel calibration, the updates
+    accepted and rejected by kind, the slip intervals and the priors widened; ``events``
+    the warnings (doc/estimators.md).
     """
 
     name = 'ekf'
@@ -93,17 +98,19 @@ class ExtendedKalmanFilter(Estimator):
         cfg = self.config
         self._x: List[float] = [pose.x, pose.y, pose.yaw] + [0.0] * (STATE_SIZE - 3)
         p = np.zeros((STATE_SIZE, STATE_SIZE))
-        p[STATE_GYRO_BIAS, STATE_GYRO_BIAS] = cfg.gyro_bias_std_rad_s ** 2
-        p[STATE_GYRO_SCALE, STATE_GYRO_SCALE] = cfg.gyro_scale_std ** 2
-        p[STATE_WHEEL_DIAMETER_RATIO, STATE_WHEEL_DIAMETER_RATIO] = \
-            cfg.wheel_diameter_ratio_std ** 2
-        p[STATE_WHEELBASE_SCALE, STATE_WHEELBASE_SCALE] = cfg.wheelbase_scale_std ** 2
-        p[STATE_RADIUS_SCALE, STATE_RADIUS_SCALE] = cfg.radius_scale_std ** 2
+        for i, std in self._priors().items():
+            p[i, i] = std * std
         self._P = p
         self._f_template = _prediction_jacobian_template()
+        self._standstill = StandstillDetector(cfg.zupt_hold_s,
+                                              cfg.gyro_arw_rad_per_sqrt_s ** 2)
         self._gated = 0
         self._zupt_updates = 0
         self._updates = 0
+        self._reject_run = 0
+        self._slip_intervals = 0
+        self._bias_widened = 0
+        self._calibration_widened = 0
         self._y = 0.0   # innovation of the last update [rad]
         self._S = 1.0   # its variance [rad^2]
         self._nis = 0.0
@@ -112,6 +119,14 @@ class ExtendedKalmanFilter(Estimator):
         self._pending_xy = (0.0, 0.0)
         self._spread_updates = 0
         self._new_window()
+
+    def _priors(self) -> Dict[int, float]:
+        """Return the calibration states' prior standard deviations by index."""
+        cfg = self.config
+        return {STATE_GYRO_BIAS: cfg.gyro_bias_std_rad_s, STATE_GYRO_SCALE: cfg.gyro_scale_std,
+                STATE_WHEEL_DIAMETER_RATIO: cfg.wheel_diameter_ratio_std,
+                STATE_WHEELBASE_SCALE: cfg.wheelbase_scale_std,
+                STATE_RADIUS_SCALE: cfg.radius_scale_std}
 
     def _new_window(self) -> None:
         self._x[STATE_WINDOW_HEADING] = 0.0
@@ -150,7 +165,8 @@ class ExtendedKalmanFilter(Estimator):
 
     def _step(self, step: WheelStep) -> None:
         cfg = self.config
-        zupt = step.still and step.still_s >= cfg.zupt_hold_s
+        zupt = self._standstill.update(step.still_s, step.dt_s, step.dyaw_gyro_rad,
+                                       self._rate_quantisation_variance(step.dt_s))
         if self._win.steps and zupt != self._win.zupt:
             self._close_window()
         self._predict(step, zupt)
@@ -165,6 +181,19 @@ class ExtendedKalmanFilter(Estimator):
                 not (self._step_turned or zupt) or win.duration_s >= cfg.ekf_max_window_s - 1e-9):
             self._close_window()
 
+    # ------------------------------------------------------------------ prediction
+
+    def _gyro_angle_input(self) -> bool:
+        """Whether the gyro's samples are its integrated angle (else its rate)."""
+        return self._track.kind != 'rate'
+
+    def _rate_quantisation_variance(self, dt_s: float) -> float:
+        """Variance the gyro output's resolution adds to one step's rate [rad^2/s^2]."""
+        cfg = self.config
+        if self._gyro_angle_input():
+            return 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0 / (dt_s * dt_s)
+        return cfg.gyro_rate_lsb_rad_s ** 2 / 12.0
+
     def _predict(self, step: WheelStep, zupt: bool) -> None:
         """
         Predict over one wheel interval with the measured increments as inputs.
@@ -173,62 +202,86 @@ class ExtendedKalmanFilter(Estimator):
         (``STATE_SIZE + 1`` square): ``delta``, the step's true heading change, is a
         function ``J`` of the state plus its own noise ``q_delta``.
         """
+        slip_l = self.config.slip_variance_m2_per_m * abs(step.left_m)
+        slip_r = self.config.slip_variance_m2_per_m * abs(step.right_m)
+        delta, j, q_delta = self._step_heading(step, (slip_l + slip_r) * self._inv_sep ** 2)
+        p_old = self._P
+        pa, c = self._augmented_covariance(j, q_delta)
+        ds, var_ds = self._propagate(step, delta, pa, 0.25 * (slip_l + slip_r))
+        if self._pending_xy != (0.0, 0.0):
+            self._apply_position(*self._pending_xy)
+        self._add_to_window(step, zupt, (slip_l + slip_r) * self._inv_sep ** 2)
+        self._set_twist(step, ds, delta, var_ds, float(pa[AUGMENTED_STEP_HEADING,
+                                                          AUGMENTED_STEP_HEADING]),
+                        float(c[STATE_RADIUS_SCALE]),
+                        float(p_old[STATE_RADIUS_SCALE, STATE_RADIUS_SCALE]))
+
+    def _step_heading(self, step: WheelStep, slip_dyaw: float
+                      ) -> Tuple[float, np.ndarray, float]:
+        """
+        Return the step's heading change ``delta``, ``J = d delta / d state``, its noise.
+
+        From the gyro, bias and scale removed; without it from the encoders, corrected by
+        the calibration states (the window is then not compared).
+        """
         cfg = self.config
         x = self._x
-        p = self._P
-        win = self._win
+        b, s, eps, eta = x[STATE_GYRO_BIAS:STATE_RADIUS_SCALE]
         dt, ds_e, z = step.dt_s, step.ds_m, step.dyaw_enc_rad
-        # The calibration states are contiguous: bias, scale, eps, eta, rho.
-        b, s, eps, eta, rho = x[STATE_GYRO_BIAS:STATE_WINDOW_HEADING]
         inv_l = self._inv_sep
-        slip = cfg.slip_variance_m2_per_m
-        var_l = slip * abs(step.left_m)
-        var_r = slip * abs(step.right_m)
-        slip_dyaw = (var_l + var_r) * inv_l * inv_l
-
-        j = np.zeros(STATE_SIZE)   # d delta / d state
+        j = np.zeros(STATE_SIZE)
         self._step_turned = False
         dpsi = step.dyaw_gyro_rad
-        if dpsi is not None:
-            inv_1s = 1.0 / (1.0 + s)
-            delta = (dpsi - b * dt) * inv_1s
-            j[STATE_GYRO_BIAS] = -dt * inv_1s
-            q_delta = cfg.gyro_arw_rad_per_sqrt_s ** 2 * dt * inv_1s * inv_1s
-            if cfg.gyro_input == 'rate':
-                q_delta += cfg.gyro_rate_lsb_rad_s ** 2 / 12.0 * dt * dt
-                q_read = q_delta
-            else:
-                q_read = q_delta + 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
-            # d delta / d s at this step's own heading change where it is a turn (not at
-            # noise, not at the previous window's rate: doc/estimators.md).
-            if not step.still and delta * delta > _TURN_SIGMAS2 * q_read:
-                j[STATE_GYRO_SCALE] = -delta * inv_1s
-                win.turn_rad += delta
-                # A turn in place (a turning radius under a quarter of the wheelbase)
-                # holds the window open; a curve driven along does not (its windows
-                # also teach the wheel diameter ratio, and are not lost to a gyro gap).
-                self._step_turned = abs(ds_e) < 0.25 * abs(z) / inv_l
-        else:
-            # Heading change from the encoders, corrected with the calibration states.
+        if dpsi is None:
             gain = 1.0 / (1.0 + eta)
             delta = gain * (z + eps * ds_e * inv_l)
             j[STATE_WHEEL_DIAMETER_RATIO] = gain * ds_e * inv_l
             j[STATE_WHEELBASE_SCALE] = -delta * gain
-            q_delta = gain * gain * slip_dyaw
-            win.valid = False
-        # Augmented covariance [state, delta]; c = cov(state, delta) = P J^T.
-        i_delta = AUGMENTED_STEP_HEADING
+            self._win.valid = False
+            return delta, j, gain * gain * slip_dyaw
+        inv_1s = 1.0 / (1.0 + s)
+        delta = (dpsi - b * dt) * inv_1s
+        j[STATE_GYRO_BIAS] = -dt * inv_1s
+        q_delta = self._standstill.arw2 * dt * inv_1s * inv_1s
+        if self._gyro_angle_input():
+            q_read = q_delta + 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
+        else:
+            q_delta += cfg.gyro_rate_lsb_rad_s ** 2 / 12.0 * dt * dt
+            q_read = q_delta
+        # d delta / d s at this step's own heading change where it is a turn (not at
+        # noise, not at the previous window's rate: doc/estimators.md).
+        if not step.still and delta * delta > _TURN_SIGMAS2 * q_read:
+            j[STATE_GYRO_SCALE] = -delta * inv_1s
+            self._win.turn_rad += delta
+            # A turn in place (a turning radius under a quarter of the wheelbase) holds
+            # the window open; a curve driven along does not (its windows also teach the
+            # wheel diameter ratio, and are not lost to a gyro gap).
+            self._step_turned = abs(ds_e) < 0.25 * abs(z) / inv_l
+        return delta, j, q_delta
+
+    def _augmented_covariance(self, j: np.ndarray, q_delta: float
+                              ) -> Tuple[np.ndarray, np.ndarray]:
+        """Return [state, delta]'s covariance and ``c = cov(state, delta) = P J^T``."""
+        p = self._P
         c = p @ j
         pa = np.empty((STATE_SIZE + 1, STATE_SIZE + 1))
         pa[:STATE_SIZE, :STATE_SIZE] = p
-        pa[:STATE_SIZE, i_delta] = c
-        pa[i_delta, :STATE_SIZE] = c
-        pa[i_delta, i_delta] = float(j @ c) + q_delta
+        pa[:STATE_SIZE, AUGMENTED_STEP_HEADING] = c
+        pa[AUGMENTED_STEP_HEADING, :STATE_SIZE] = c
+        pa[AUGMENTED_STEP_HEADING, AUGMENTED_STEP_HEADING] = float(j @ c) + q_delta
+        return pa, c
 
+    def _propagate(self, step: WheelStep, delta: float, pa: np.ndarray, var_ds: float
+                   ) -> Tuple[float, float]:
+        """Move the state by the step and ``P`` through ``F``; return ``ds``, its slip var."""
+        cfg = self.config
+        x = self._x
+        i_delta = AUGMENTED_STEP_HEADING
+        ds_e = step.ds_m
         mid = x[STATE_YAW] + 0.5 * delta
         cm = math.cos(mid)
         sm = math.sin(mid)
-        ds = (1.0 + rho) * ds_e
+        ds = (1.0 + x[STATE_RADIUS_SCALE]) * ds_e
         x_new = list(x)
         x_new[STATE_X] += ds * cm
         x_new[STATE_Y] += ds * sm
@@ -242,42 +295,52 @@ class ExtendedKalmanFilter(Estimator):
         f[STATE_Y, i_delta] = 0.5 * ds * cm
         f[STATE_Y, STATE_RADIUS_SCALE] = ds_e * sm
         p_new = f @ pa @ f.T
-        var_ds = 0.25 * (var_l + var_r)
         p_new[STATE_X, STATE_X] += var_ds * cm * cm
         p_new[STATE_X, STATE_Y] += var_ds * cm * sm
         p_new[STATE_Y, STATE_X] += var_ds * cm * sm
         p_new[STATE_Y, STATE_Y] += var_ds * sm * sm
         p_new[STATE_GYRO_BIAS, STATE_GYRO_BIAS] += \
-            cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * dt
+            cfg.gyro_bias_walk_rad_s_per_sqrt_s ** 2 * step.dt_s
         # A skid-steer base's effective wheelbase changes with the turn (a random walk per
         # radian turned), so the state can follow it.
         p_new[STATE_WHEELBASE_SCALE, STATE_WHEELBASE_SCALE] += \
             cfg.ekf_wheelbase_walk_per_sqrt_rad ** 2 * abs(delta)
         self._x = x_new
         self._P = p_new
-        if self._pending_xy != (0.0, 0.0):
-            self._apply_position(*self._pending_xy)
+        return ds, var_ds
 
+    def _add_to_window(self, step: WheelStep, zupt: bool, slip_dyaw: float) -> None:
+        """Add the step to the comparison window's sums."""
+        win = self._win
         win.zupt = zupt
         win.steps += 1
-        win.duration_s += dt
-        win.encoder_heading_rad += z
-        win.distance_m += ds_e
+        win.duration_s += step.dt_s
+        win.encoder_heading_rad += step.dyaw_enc_rad
+        win.distance_m += step.ds_m
         win.slip_variance += slip_dyaw
 
-        # The twist is one step's increments over dt: here the counts' and the device
-        # angle's quantisation do count (they only cancel over many steps).
-        inv_dt = 1.0 / dt
+    def _set_twist(self, step: WheelStep, ds: float, delta: float, var_ds: float,
+                   var_delta: float, cov_delta_rho: float, var_rho: float) -> None:
+        """
+        Set the twist: one step's increments over ``dt``, and their covariance.
+
+        Here the counts' and the device angle's quantisation do count (they only cancel
+        over many steps).
+        """
+        cfg = self.config
+        inv_dt = 1.0 / step.dt_s
         inv2 = inv_dt * inv_dt
+        ds_e = step.ds_m
         tick_m = self._r * cfg.tick_rad
-        var_v = (var_ds + tick_m * tick_m / 12.0
-                 + ds_e * ds_e * float(p[STATE_RADIUS_SCALE, STATE_RADIUS_SCALE])) * inv2
-        var_w = float(pa[i_delta, i_delta])
-        if cfg.gyro_input == 'angle' and dpsi is not None:
+        var_v = (var_ds + tick_m * tick_m / 12.0 + ds_e * ds_e * var_rho) * inv2
+        var_w = var_delta
+        if step.dyaw_gyro_rad is not None and self._gyro_angle_input():
             var_w += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
-        cov_vw = ds_e * float(c[STATE_RADIUS_SCALE]) * inv2
+        cov_vw = ds_e * cov_delta_rho * inv2
         self._twist = (ds * inv_dt, delta * inv_dt)
         self._twist_cov = ((var_v, cov_vw), (cov_vw, var_w * inv2))
+
+    # ------------------------------------------------------------------ updates
 
     def _close_window(self) -> None:
         """Compare the window's encoder heading change with its prediction; start anew."""
@@ -300,7 +363,7 @@ class ExtendedKalmanFilter(Estimator):
             a_lin = win.turn_rad
             # What slip or a skid-steer base can do to the encoders' reading of a turn.
             r_var += (cfg.ekf_turn_slip_std * a_lin) ** 2
-        if cfg.gyro_input == 'angle':
+        if self._gyro_angle_input():
             r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
         # Z = (1 + eta) A - eps S / L, linearised (H) at the window's turn for eta.
         h = np.zeros(STATE_SIZE)
@@ -309,20 +372,83 @@ class ExtendedKalmanFilter(Estimator):
         h[STATE_WHEEL_DIAMETER_RATIO] = -win.distance_m * inv_l
         z_hat = (g * x[STATE_WINDOW_HEADING]
                  - x[STATE_WHEEL_DIAMETER_RATIO] * win.distance_m * inv_l)
-        # A stop tells the rates and the bias, not where the robot stands.
-        updated = self._update(win.encoder_heading_rad, z_hat, h, r_var,
-                               move_position=not win.zupt)
-        if updated and win.zupt:
+        if win.zupt:
+            # A standstill: the gyro's whole output was bias. Its mean is evidence with
+            # its own uncertainty (the window's noise), never gated; when it sits beyond
+            # the gate from what the prior allows, the prior widens to it.
+            self._widen_bias_to(win.encoder_heading_rad - z_hat, h, r_var, win.duration_s)
+            # A stop tells the rates and the bias, not where the robot stands.
+            self._update(win.encoder_heading_rad, z_hat, h, r_var, move_position=False,
+                         gate=False)
             self._zupt_updates += 1
+        elif self._update(win.encoder_heading_rad, z_hat, h, r_var):
+            self._reject_run = 0
+        else:
+            self._on_rejected_comparison()
         self._new_window()
 
+    def _widen_bias_to(self, y: float, h: np.ndarray, r_var: float, duration_s: float
+                       ) -> None:
+        """
+        Widen the bias prior when a standstill's evidence is beyond the gate from it.
+
+        As if the bias had taken a step at the window's start: the bias, the window's
+        heading and the heading move together (``u``), by the variance that makes the
+        standstill's normalised innovation 1.
+        """
+        p = self._P
+        s_var = float(h @ p @ h) + r_var
+        if y * y <= self.config.gate_chi2 * s_var:
+            return
+        lever = -duration_s / (1.0 + self._x[STATE_GYRO_SCALE])
+        u = np.zeros(STATE_SIZE)
+        u[STATE_GYRO_BIAS] = 1.0
+        u[STATE_WINDOW_HEADING] = lever
+        u[STATE_YAW] = lever
+        hu = float(h @ u)
+        added = (y * y - s_var) / (hu * hu)
+        before = math.sqrt(max(float(p[STATE_GYRO_BIAS, STATE_GYRO_BIAS]), 0.0))
+        self._P = p + added * np.outer(u, u)
+        self._bias_widened += 1
+        after = math.sqrt(float(self._P[STATE_GYRO_BIAS, STATE_GYRO_BIAS]))
+        self._record_event(
+            'standstill', f'gyro bias: a standstill sits {math.sqrt(y * y / s_var):.1f} '
+            f'sigma from the estimate; its uncertainty widened from {_deg_h(before):.0f} '
+            f'to {_deg_h(after):.0f} deg/h')
+
+    def _on_rejected_comparison(self) -> None:
+        """
+        Count a comparison the gate rejected: the wheels' and the gyro's turning disagree.
+
+        The heading follows the gyro (the wheels' turning is not used). A run of
+        ``_REJECT_RUN`` in a row widens the states that relate the two (bias, wheel
+        diameter ratio, wheelbase) back to at least their priors, with a warning: a
+        calibration that has become wrong is not kept locked out.
+        """
+        self._gated += 1
+        if self._reject_run == 0:
+            self._slip_intervals += 1
+        self._reject_run += 1
+        if self._reject_run < _REJECT_RUN:
+            return
+        self._reject_run = 0
+        self._calibration_widened += 1
+        p = self._P
+        priors = self._priors()
+        for i in (STATE_GYRO_BIAS, STATE_WHEEL_DIAMETER_RATIO, STATE_WHEELBASE_SCALE):
+            p[i, i] = max(float(p[i, i]), priors[i] ** 2)
+        self._record_event(
+            'heading comparison', f'{_REJECT_RUN} comparisons of the wheels\' and the '
+            'gyro\'s turning rejected in a row (slip or a wrong calibration): the gyro '
+            'bias, wheel diameter ratio and wheelbase uncertainties widened to their priors')
+
     def _update(self, z: float, z_hat: float, h: np.ndarray, r_var: float,
-                move_position: bool = True) -> bool:
+                move_position: bool = True, gate: bool = True) -> bool:
         """
         Scalar update with measurement ``z`` [rad], its prediction, ``H`` and ``R``.
 
-        ``h`` has shape ``(STATE_SIZE,)``. The innovation is wrapped; an update whose
-        normalised innovation squared exceeds ``gate_chi2`` is rejected (counted).
+        ``h`` has shape ``(STATE_SIZE,)``. The innovation is wrapped; with ``gate``, an
+        update whose normalised innovation squared exceeds ``gate_chi2`` is rejected.
         ``move_position`` False zeroes the gain on x, y (the Joseph form below keeps P
         right for any gain). The position part is applied through
         :meth:`_apply_position`. Returns whether the state was updated.
@@ -334,8 +460,7 @@ class ExtendedKalmanFilter(Estimator):
         self._y = wrap_angle(z - z_hat)
         nis = self._y * self._y / self._S
         self._nis = nis
-        if nis > self.config.gate_chi2:
-            self._gated += 1
+        if gate and nis > self.config.gate_chi2:
             return False
         k = ph / self._S
         if not move_position:
@@ -368,19 +493,36 @@ class ExtendedKalmanFilter(Estimator):
     def _extra_stats(self) -> Dict[str, Any]:
         x = self._x
         p = self._P
+
+        def std(i: int) -> float:
+            return math.sqrt(max(float(p[i, i]), 0.0))
+
+        standstill = self._standstill
         return {
             'updates': self._updates,
             'gated': self._gated,
+            'comparisons_accepted': self._updates - self._zupt_updates,
+            'comparisons_rejected': self._gated,
             'zupt_updates': self._zupt_updates,
+            'standstill_rejected_by_gyro': standstill.rejected_by_scatter,
+            'bias_prior_widened': self._bias_widened,
+            'calibration_widened': self._calibration_widened,
+            'slip_intervals': self._slip_intervals,
             'last_nis': self._nis,
             'spread_updates': self._spread_updates,
             'gyro_bias_rad_s': x[STATE_GYRO_BIAS],
-            'gyro_bias_std_rad_s': math.sqrt(max(float(p[STATE_GYRO_BIAS, STATE_GYRO_BIAS]),
-                                                 0.0)),
+            'gyro_bias_std_rad_s': std(STATE_GYRO_BIAS),
             'gyro_scale': 1.0 + x[STATE_GYRO_SCALE],
-            'gyro_scale_std': math.sqrt(max(float(p[STATE_GYRO_SCALE, STATE_GYRO_SCALE]),
-                                            0.0)),
+            'gyro_scale_std': std(STATE_GYRO_SCALE),
+            'gyro_noise_density': math.sqrt(standstill.arw2),
             'wheel_diameter_ratio': 1.0 + x[STATE_WHEEL_DIAMETER_RATIO],
+            'wheel_diameter_ratio_std': std(STATE_WHEEL_DIAMETER_RATIO),
             'wheelbase_scale': 1.0 + x[STATE_WHEELBASE_SCALE],
+            'wheelbase_scale_std': std(STATE_WHEELBASE_SCALE),
             'radius_scale': 1.0 + x[STATE_RADIUS_SCALE],
         }
+
+
+def _deg_h(rad_s: float) -> float:
+    """Return a rate in deg/h."""
+    return math.degrees(rad_s) * 3600.0

@@ -17,6 +17,9 @@ from navkf_ros.core.estimators.errors import EstimatorInputError, OutOfOrderErro
 from navkf_ros.core.kinematics import AngleUnwrapper
 
 
+_NEEDS = {'angle': 'yaw_rad', 'rate': 'yaw_rate_rad_s', 'auto': 'yaw_rad or yaw_rate_rad_s'}
+
+
 class GyroTrack:
     """
     The gyro's heading as a continuous function of (stamp) time.
@@ -24,8 +27,10 @@ class GyroTrack:
     ``'angle'`` input: the device's integrated angle, unwrapped (it may wrap at any span
     of 2 pi); ``'rate'`` input: the rates are integrated, each sample taken as the mean
     rate over the period that ends at its stamp (what a gyro with a 50 Hz bandwidth
-    sampled at 100 Hz outputs). A gap longer than ``gap_s`` starts a new segment: a
-    heading change is only read within one segment.
+    sampled at 100 Hz outputs); ``'auto'``: each sample is taken as the angle when it
+    carries one, else as the rate (:attr:`kind` says which the current segment holds; a
+    change of kind starts a new segment). A gap longer than ``gap_s`` starts a new
+    segment: a heading change is only read within one segment.
     """
 
     _KEEP = 16  # samples kept for interpolation: a wheel stamp may lag the gyro by 0.15 s
@@ -39,12 +44,18 @@ class GyroTrack:
         self._samples: Deque[Tuple[float, float]] = deque(maxlen=self._KEEP)
         self._unwrap = AngleUnwrapper()
         self._rate = 0.0
+        self._kind: Optional[str] = None if mode == 'auto' else mode
         self.segment = 0
 
     @property
     def mode(self) -> str:
-        """``'angle'`` or ``'rate'``."""
+        """``'angle'``, ``'rate'`` or ``'auto'``."""
         return self._mode
+
+    @property
+    def kind(self) -> Optional[str]:
+        """What the current segment's samples are: ``'angle'``, ``'rate'`` (None: none yet)."""
+        return self._kind
 
     @property
     def rate_rad_s(self) -> float:
@@ -71,11 +82,14 @@ class GyroTrack:
             ``t_s`` is not newer than the previous sample's.
 
         """
-        value = yaw_rad if self._mode == 'angle' else yaw_rate_rad_s
+        kind = self._mode
+        if kind == 'auto':
+            kind = 'angle' if yaw_rad is not None else 'rate'
+        value = yaw_rad if kind == 'angle' else yaw_rate_rad_s
         if value is None:
             raise EstimatorInputError(
                 f"gyro_input '{self._mode}' needs "
-                f"{'yaw_rad' if self._mode == 'angle' else 'yaw_rate_rad_s'}")
+                f"{_NEEDS[self._mode]}")
         if not (math.isfinite(value) and math.isfinite(t_s)):
             raise EstimatorInputError(f'gyro sample not finite: t={t_s!r}, value={value!r}')
         samples = self._samples
@@ -83,9 +97,10 @@ class GyroTrack:
             t_last = samples[-1][0]
             if t_s <= t_last:
                 raise OutOfOrderError(f'gyro stamp {t_s!r} is not after {t_last!r}')
-            if t_s - t_last > self._gap_s:
+            if t_s - t_last > self._gap_s or kind != self._kind:
                 self.clear()
-        if self._mode == 'angle':
+        self._kind = kind
+        if kind == 'angle':
             yaw = self._unwrap.update(value)
             # Slope over a few samples: one increment alone carries +-1 LSB of quantisation.
             for t_old, yaw_old in samples:
