@@ -37,6 +37,17 @@ from navkf_ros.sim.sensor_feed import FEEDS, Output, replay
 
 BASELINES = ('gyro', 'gyrodometry', 'kf')
 RATIO_TARGET = 1.1
+#: The cases built from real robots' logs (issue 22), and the EKF's target there.
+NEW_CASES = ('mems_gyro', 'grass', 'wall_push')
+NEW_RATIO_TARGET = 0.8
+#: The published 95 % ellipse must hold at least this fraction of the true positions.
+COVERAGE_TARGET = 0.9
+#: Mahalanobis distance squared of the 95 % ellipse (chi-square, 2 dof).
+CHI2_2DOF_95 = 5.991
+#: Sampling of the coverage [s] and the floor added to the position covariance [m^2]
+#: (1 mm: at the reset the covariance and the error are both zero).
+COVERAGE_PERIOD_S = 0.5
+COVERAGE_FLOOR_M2 = 1e-6
 JUMP_TARGET_M = 0.05
 SPREAD_TARGET = 0.005
 #: Arrival jitter of the orders after the first (inside the reorder buffer's delay).
@@ -58,6 +69,32 @@ def max_jump_m(outputs: Sequence[Output], truth: Mapping[float, Any]) -> float:
     return worst
 
 
+def coverage_counts(outputs: Sequence[Output], truth: Mapping[float, Any]
+                    ) -> Tuple[int, int]:
+    """
+    Count the true positions inside the published 95 % ellipse: ``(inside, samples)``.
+
+    One sample per ``COVERAGE_PERIOD_S`` of outputs; the ellipse is the output's x, y
+    covariance plus ``COVERAGE_FLOOR_M2`` on the diagonal.
+    """
+    inside = samples = 0
+    next_t = -math.inf
+    for out in outputs:
+        if out.t_s < next_t or out.covariance is None:
+            continue
+        next_t = out.t_s + COVERAGE_PERIOD_S
+        q = truth[out.t_s]
+        ex, ey = out.pose.x - q.x, out.pose.y - q.y
+        a = out.covariance[0][0] + COVERAGE_FLOOR_M2
+        b = out.covariance[0][1]
+        d = out.covariance[1][1] + COVERAGE_FLOOR_M2
+        det = a * d - b * b
+        d2 = (d * ex * ex - 2.0 * b * ex * ey + a * ey * ey) / det
+        samples += 1
+        inside += d2 <= CHI2_2DOF_95
+    return inside, samples
+
+
 def run_case(key: str, seed: int, orders: int, how: str,
              config: EstimatorConfig = EstimatorConfig()) -> Dict[str, Any]:
     """
@@ -72,6 +109,8 @@ def run_case(key: str, seed: int, orders: int, how: str,
     yaw: Dict[str, float] = {}
     jump: Dict[str, float] = dict.fromkeys(ESTIMATORS, 0.0)
     ends: List[Tuple[float, float]] = []
+    coverage = (0, 0)
+    learned: Dict[str, Any] = {}
     for order in range(orders):
         estimators = {name: make_estimator(name, config) for name in ESTIMATORS}
         for est in estimators.values():
@@ -88,8 +127,38 @@ def run_case(key: str, seed: int, orders: int, how: str,
                 yaw[name] = abs(angle_diff(p.yaw, truth.yaw))
         p = estimators['ekf'].pose
         ends.append((p.x, p.y))
+        if order == 0:
+            coverage = coverage_counts(outputs['ekf'], world.truth)
+            learned = learned_figures(estimators['ekf'].stats, world)
     return {'key': key, 'seed': seed, 'position_m': pos, 'heading_rad': yaw, 'jump_m': jump,
-            'ends': ends, 'distance_m': world.distance_m}
+            'ends': ends, 'distance_m': world.distance_m, 'coverage': coverage,
+            'learned': learned}
+
+
+#: What the EKF learned, as printed: (stats key, label, scale, truth attribute or None).
+_LEARNED = (
+    ('gyro_bias_rad_s', 'bias [deg/s]', math.degrees(1.0), 'gyro_bias'),
+    ('gyro_scale', 'gyro scale', 1.0, 'gyro_scale'),
+    ('wheelbase_scale', 'wheelbase', 1.0, 'wheelbase'),
+    ('wheel_diameter_ratio', 'E_d', 1.0, 'e_d'),
+    ('bias_prior_widened', 'bias prior widened', 1.0, None),
+    ('calibration_widened', 'calibration widened', 1.0, None),
+    ('slip_intervals', 'slip intervals', 1.0, None),
+    ('comparisons_rejected', 'rejected', 1.0, None),
+    ('zupt_updates', 'standstill updates', 1.0, None),
+)
+
+
+def learned_figures(stats: Mapping[str, Any], world: Any) -> Dict[str, Tuple[float, float]]:
+    """Return ``{label: (learned, true or nan)}`` of the EKF at the end of a run."""
+    odo, gyro = world.odometry, world.gyro
+    truth = {'gyro_bias': gyro.bias_rad_s * math.degrees(1.0),
+             'gyro_scale': 1.0 + gyro.scale_factor_error,
+             # What the encoders' heading is off by: wheelbase over radius, and the turn.
+             'wheelbase': odo.e_b / odo.radius_scale / odo.turn_scale,
+             'e_d': odo.e_d}
+    return {label: (float(stats[k]) * scale, truth[t] if t else math.nan)
+            for k, label, scale, t in _LEARNED}
 
 
 def spread_m(ends: Sequence[Tuple[float, float]]) -> float:
@@ -162,6 +231,9 @@ def summarise(results: Sequence[Mapping[str, Any]]) -> Dict[str, Dict[str, Any]]
                               for r in runs),
             'distance_m': sum(r['distance_m'] for r in runs) / n,
             'runs': n,
+            'coverage': (sum(r['coverage'][0] for r in runs)
+                         / max(sum(r['coverage'][1] for r in runs), 1)),
+            'learned': [(r['seed'], r['learned']) for r in runs],
         }
     return out
 
@@ -173,8 +245,14 @@ def check_targets(summary: Mapping[str, Mapping[str, Any]]) -> List[Tuple[str, b
         pos = s['position_cm']
         best = min(pos[c] for c in BASELINES)
         ratio = pos['ekf'] / best if best > 0.0 else math.inf
-        checks.append((f'{key}: ekf <= {RATIO_TARGET} x best of {"/".join(BASELINES)}',
-                       ratio <= RATIO_TARGET, f'{ratio:.2f} x ({pos["ekf"]:.1f} cm)'))
+        target = NEW_RATIO_TARGET if key in NEW_CASES else RATIO_TARGET
+        checks.append((f'{key}: ekf <= {target} x best of {"/".join(BASELINES)}',
+                       ratio <= target, f'{ratio:.2f} x ({pos["ekf"]:.1f} cm)'))
+        if key in NEW_CASES:
+            cov = s['coverage']
+            checks.append((f'{key}: true positions inside the ekf\'s 95 % ellipse >= '
+                           f'{100 * COVERAGE_TARGET:.0f} %', cov >= COVERAGE_TARGET,
+                           f'{100 * cov:.1f} %'))
         jump = s['jump_cm']['ekf']
         checks.append((f'{key}: ekf jump <= {100 * JUMP_TARGET_M:.0f} cm',
                        jump <= 100.0 * JUMP_TARGET_M, f'{jump:.2f} cm'))
@@ -188,12 +266,31 @@ def format_table(summary: Mapping[str, Mapping[str, Any]]) -> str:
     """Return a markdown table, one row per case."""
     cols = list(ESTIMATORS)
     head = ('| case | dist [m] | ' + ' | '.join(f'{c} cm / deg' for c in cols)
-            + ' | ekf max jump [cm] | ekf order spread [%] |')
-    lines = [head, '|---|' + '---:|' * (len(cols) + 3)]
+            + ' | ekf max jump [cm] | ekf order spread [%] | ekf 95 % coverage [%] |')
+    lines = [head, '|---|' + '---:|' * (len(cols) + 4)]
     for key, s in summary.items():
         cells = [f'{s["position_cm"][c]:.1f} / {s["heading_deg"][c]:.2f}' for c in cols]
         lines.append(f'| {key} | {s["distance_m"]:.1f} | ' + ' | '.join(cells)
-                     + f' | {s["jump_cm"]["ekf"]:.2f} | {s["spread_pct"]:.3f} |')
+                     + f' | {s["jump_cm"]["ekf"]:.2f} | {s["spread_pct"]:.3f} | '
+                     f'{100 * s["coverage"]:.1f} |')
+    return '\n'.join(lines)
+
+
+def format_learned(summary: Mapping[str, Mapping[str, Any]]) -> str:
+    """Return a markdown table of what the EKF learned per case and robot (true values)."""
+    labels = [label for _, label, _, _ in _LEARNED]
+    lines = ['| case | seed | ' + ' | '.join(labels) + ' |',
+             '|---|---:|' + '---:|' * len(labels)]
+    for key, s in summary.items():
+        for seed, fig in s['learned']:
+            cells = []
+            for label in labels:
+                got, true = fig[label]
+                if math.isnan(true):
+                    cells.append(f'{got:.0f}')
+                else:
+                    cells.append(f'{got:.4f} ({true:.4f})')
+            lines.append(f'| {key} | {seed} | ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
 
@@ -249,6 +346,10 @@ def run(args: argparse.Namespace) -> int:
     print('final position error [cm] / heading error [deg], means over the robots')
     print()
     print(format_table(summary))
+    print()
+    print('What the EKF learned at the end (the truth in brackets):')
+    print()
+    print(format_learned(summary))
     print()
     print('Targets:')
     for name, ok, detail in check_targets(summary):

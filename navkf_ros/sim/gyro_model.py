@@ -23,7 +23,8 @@ from typing import Any, Mapping, Optional
 from navkf_ros.devices.cruizcore import (
     ANGLE_LSB_DEG, decode_reading, GyroReading, quantise_rate)
 
-__all__ = ['GyroErrorModel', 'GyroReading', 'GyroSensorModel', 'WRAP_MODES']
+__all__ = ['GyroErrorModel', 'GyroReading', 'GyroSensorModel', 'MEMS_RATE_LSB_RAD_S',
+           'MemsGyroSensorModel', 'WRAP_MODES']
 
 #: The device's angle wrap modes and their periods in angle LSB (0.01 deg).
 WRAP_MODES = {'pm180': 36000, 'int16': 65536}
@@ -203,3 +204,36 @@ class GyroSensorModel:
         half_lsb = span_lsb // 2
         raw = int(round(angle_deg / ANGLE_LSB_DEG))
         return (raw + half_lsb) % span_lsb - half_lsb
+
+
+#: A hobby MEMS part's rate resolution: 1/64 deg/s (a real lawn robot's gyro).
+MEMS_RATE_LSB_RAD_S = math.radians(1.0 / 64.0)
+
+
+class MemsGyroSensorModel(GyroSensorModel):
+    """
+    A hobby MEMS yaw gyro: its rate quantised to ``rate_lsb_rad_s``, an on-board heading.
+
+    The same error model as :class:`GyroSensorModel` (scale, bias with its random walk,
+    white noise); the rate output is rounded to ``rate_lsb_rad_s`` (default 1/64 deg/s),
+    the heading (what an IMU's on-board fusion publishes as its orientation) is the
+    measured rate integrated at full resolution, wrapped to [-pi, pi). Readings in the
+    device convention (clockwise positive) as :class:`GyroSensorModel`'s; ``rate_raw``
+    counts the rate's LSB, ``angle_raw`` is 0 (no integer angle word).
+    """
+
+    def __init__(self, errors: GyroErrorModel = GyroErrorModel(), seed: Optional[int] = 0,
+                 rate_lsb_rad_s: float = MEMS_RATE_LSB_RAD_S) -> None:
+        super().__init__(errors, seed)
+        if not (math.isfinite(rate_lsb_rad_s) and rate_lsb_rad_s > 0.0):
+            raise ValueError(f'rate_lsb_rad_s must be positive, got {rate_lsb_rad_s!r}')
+        self._lsb = rate_lsb_rad_s
+
+    def sample(self, dt_s: float, true_yaw_rate_rad_s: float) -> GyroReading:
+        """Advance by ``dt_s`` at the true yaw rate (REP 103); return the reading."""
+        angle_before = self._angle_rad
+        super().sample(dt_s, true_yaw_rate_rad_s)
+        measured = (self._angle_rad - angle_before) / dt_s
+        rate_raw = int(round(-measured / self._lsb))
+        angle = math.remainder(-self._angle_rad, 2.0 * math.pi)
+        return GyroReading(rate_raw, 0, rate_raw * self._lsb, angle)

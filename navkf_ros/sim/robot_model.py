@@ -147,6 +147,10 @@ class OdometryErrorModel:
         sideways in a turn, so it turns as if its wheelbase were wider by the factor
         ``1 + skid_widening + skid_widening_per_rad_s |w|`` (``w`` the wheels' yaw rate,
         the factor at most 1.5): the encoders over-read every turn by it.
+    turn_scale
+        The base turns this many times what its wheels' travel says [-]; default 1. Above
+        1: the wheels' turning reads short (a base on grass whose wheels skid sideways in
+        every turn: a real lawn robot's wheels gave 165 deg where its gyro gave 354 deg).
 
     """
 
@@ -156,6 +160,7 @@ class OdometryErrorModel:
     slip_variance_m2_per_m: float = 1e-8
     skid_widening: float = 0.0
     skid_widening_per_rad_s: float = 0.0
+    turn_scale: float = 1.0
 
     def __post_init__(self) -> None:
         """Validate the model; raise ValueError naming the bad value."""
@@ -165,6 +170,7 @@ class OdometryErrorModel:
         require_non_negative('slip_variance_m2_per_m', self.slip_variance_m2_per_m)
         require_non_negative('skid_widening', self.skid_widening)
         require_non_negative('skid_widening_per_rad_s', self.skid_widening_per_rad_s)
+        require_positive('turn_scale', self.turn_scale)
 
     @classmethod
     def ideal(cls) -> 'OdometryErrorModel':

@@ -25,10 +25,14 @@ from typing import Dict, List, Tuple
 
 from navkf_ros.core.estimators import EstimatorConfig
 from navkf_ros.core.estimators.reorder import GYRO, WHEELS
-from navkf_ros.core.kinematics import inverse_kinematics, Pose2D, ticks_to_angle
-from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel
+from navkf_ros.core.kinematics import (
+    inverse_kinematics, Pose2D, ticks_to_angle, wrap_angle)
+from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel, MemsGyroSensorModel
 from navkf_ros.sim.sensor_feed import arrival_order, Message, MessageRecorder, SensorFeed
 from navkf_ros.sim.simulator import MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator
+
+#: A hobby MEMS gyro's white rate noise: 0.01 deg/s/sqrt(Hz) [rad/sqrt(s)].
+_MEMS_NOISE_DENSITY = math.radians(0.01)
 
 #: The drive: ``(seconds, v [m/s], w [rad/s])`` segments, open loop through the motors.
 COURSE: Tuple[Tuple[float, float, float], ...] = (
@@ -77,6 +81,31 @@ class RobustnessScenario:
     bumps
         Wheel-count spikes: this many times one wheel turns by 10-40 counts within one
         reading without the robot moving (a bump lifts it, the wheel spins free).
+    gyro
+        ``'cruizcore'``: the CruizCore figures (:class:`GyroSensorModel`); ``'mems'``: a
+        hobby MEMS part (:class:`MemsGyroSensorModel`: rate in 1/64 deg/s steps, a turn-on
+        bias of 0.02-0.1 deg/s of either sign, white noise 0.01 deg/s/sqrt(Hz), the bias
+        walking at 30 deg/h per sqrt(h)).
+    gyro_output
+        What the IMU messages carry: ``'angle'`` (an orientation) or ``'rate'`` only.
+    still_start_max_s
+        Above ``still_start_s``: the standstill before the course is drawn per robot,
+        uniform between the two.
+    distance_read
+        The encoders read this fraction of the distance the base really covers, drawn
+        per robot uniform in the range (grass: 0.81-0.87).
+    turn_scale
+        The base turns this many times what its wheels say, drawn per robot uniform in
+        the range (grass: the wheels' turning about 50 % short). The robot steers by its
+        heading: its turns are commanded through the wheels divided by the factor.
+    close_loop
+        After the course, the robot turns in place towards its start and drives back to
+        it (a lawn robot's run ends at its dock: a distance error common to every
+        estimator then cancels, and the final error is the heading's).
+    pushes
+        The robot pushes against a wall this many times (at most 3): for 3 s its wheels
+        turn in place at 0.6 rad/s while the base stands (the first and third) or turns
+        the other way at 0.15 rad/s (the second).
 
     """
 
@@ -95,6 +124,13 @@ class RobustnessScenario:
     start_slip_rad: float = 0.0
     start_slip_s: float = 1.2
     stop_s: float = 0.0
+    gyro: str = 'cruizcore'
+    gyro_output: str = 'angle'
+    still_start_max_s: float = 0.0
+    distance_read: Tuple[float, float] = (1.0, 1.0)
+    turn_scale: Tuple[float, float] = (1.0, 1.0)
+    pushes: int = 0
+    close_loop: bool = False
 
     @property
     def periods_s(self) -> Tuple[float, float]:
@@ -112,7 +148,21 @@ class RobustnessScenario:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)!r}')
         if self.bumps < 0:
             raise ValueError(f'bumps must be >= 0, got {self.bumps!r}')
+        if not 0 <= self.pushes <= len(_PUSHES):
+            raise ValueError(f'pushes must be in [0, {len(_PUSHES)}], got {self.pushes!r}')
+        if self.gyro not in ('cruizcore', 'mems'):
+            raise ValueError(f"gyro must be 'cruizcore' or 'mems', got {self.gyro!r}")
+        if self.gyro_output not in ('angle', 'rate'):
+            raise ValueError(f"gyro_output must be 'angle' or 'rate', got {self.gyro_output!r}")
+        for name in ('distance_read', 'turn_scale'):
+            lo, hi = getattr(self, name)
+            if not 0.0 < lo <= hi:
+                raise ValueError(f'{name} must be a range 0 < low <= high, got {(lo, hi)!r}')
 
+
+#: The wall pushes: ``(after course segment, wheels' yaw rate, the base's yaw rate)``.
+_PUSHES = ((1, -0.6, 0.0), (5, -0.6, 0.15), (8, 0.6, 0.0))
+_PUSH_S = 3.0
 
 _NOMINAL = RobustnessScenario('nominal', 'the benchmark world: 5 s still, 50/100 Hz, in order')
 
@@ -145,6 +195,22 @@ SCENARIOS: Tuple[RobustnessScenario, ...] = (
             still_start_s=0.0, stop_s=10.0),
     replace(_NOMINAL, key='bumps', description='6 wheel-count spikes of 10-40 counts',
             bumps=6),
+    replace(_NOMINAL, key='mems_gyro',
+            description='hobby MEMS gyro: bias 0.02-0.1 deg/s, rate in 1/64 deg/s, 10/10 Hz, '
+            'rate only, 2-10 s still', gyro='mems', gyro_output='rate', wheel_rate_hz=10.0,
+            imu_rate_hz=10.0, still_start_s=2.0, still_start_max_s=10.0),
+    replace(_NOMINAL, key='grass',
+            description='lawn robot on grass: the MEMS gyro of mems_gyro, wheels read '
+            '81-87 % of the distance and 45-55 % of every turn; back to its start',
+            gyro='mems',
+            gyro_output='rate', wheel_rate_hz=10.0, imu_rate_hz=10.0, still_start_s=2.0,
+            still_start_max_s=10.0, distance_read=(0.81, 0.87), turn_scale=(1.8, 2.2),
+            close_loop=True),
+    replace(_NOMINAL, key='wall_push',
+            description='3 wall pushes: wheels turn in place, the base stands or turns the '
+            'other way; MEMS gyro with orientation, 20/20 Hz, 2-10 s still', gyro='mems',
+            wheel_rate_hz=20.0, imu_rate_hz=20.0, still_start_s=2.0, still_start_max_s=10.0,
+            pushes=3),
 )
 
 SCENARIOS_BY_KEY: Dict[str, RobustnessScenario] = {s.key: s for s in SCENARIOS}
@@ -187,28 +253,50 @@ def draw_robot(seed: int, config: EstimatorConfig, scenario: RobustnessScenario
     """
     Draw a robot of the family: its errors from the priors ``config`` tells the filters.
 
-    Wheel diameter ratio, wheelbase scale, radius scale, gyro bias and scale factor are
-    Gaussian with the configured standard deviations; slip as configured; the skid-steer
-    widening of the case; the gyro's drift and noise the CruizCore figures, the noise per
-    sample scaled to keep the angle random walk at the case's IMU rate.
+    Wheel diameter ratio, wheelbase scale, radius scale, gyro scale factor are Gaussian
+    with the configured standard deviations; slip as configured; the skid-steer widening
+    of the case, its distance read and turn scale drawn in their ranges. A CruizCore's
+    bias is Gaussian with the configured prior, its drift and noise the CruizCore figures;
+    a MEMS part's bias is 0.02-0.1 deg/s of either sign, its noise and drift a hobby
+    part's (see :class:`RobustnessScenario`). The noise per sample is scaled to keep the
+    angle random walk at the case's IMU rate.
     """
     rng = random.Random(seed * 7907 + 17)
     radius_scale = 1.0 + rng.gauss(0.0, config.radius_scale_std)
     eta = rng.gauss(0.0, config.wheelbase_scale_std)
+    e_d = 1.0 + rng.gauss(0.0, config.wheel_diameter_ratio_std)
+    gyro_bias = rng.gauss(0.0, config.gyro_bias_std_rad_s)
+    gyro_scale = rng.gauss(0.0, config.gyro_scale_std)
+    # Draws of the newer cases after the older ones: those cases keep their robots.
+    radius_scale /= rng.uniform(*scenario.distance_read)
+    turn_scale = rng.uniform(*scenario.turn_scale)
     odometry = OdometryErrorModel(
-        e_d=1.0 + rng.gauss(0.0, config.wheel_diameter_ratio_std),
-        e_b=(1.0 + eta) * radius_scale, radius_scale=radius_scale,
+        e_d=e_d, e_b=(1.0 + eta) * radius_scale, radius_scale=radius_scale,
         slip_variance_m2_per_m=config.slip_variance_m2_per_m,
         skid_widening=scenario.skid_widening,
-        skid_widening_per_rad_s=scenario.skid_widening_per_rad_s)
+        skid_widening_per_rad_s=scenario.skid_widening_per_rad_s, turn_scale=turn_scale)
     base = GyroErrorModel()
-    gyro = GyroErrorModel(
-        bias_rad_s=rng.gauss(0.0, config.gyro_bias_std_rad_s),
-        bias_drift_rad_s_per_sqrt_s=base.bias_drift_rad_s_per_sqrt_s,
-        rate_noise_std_rad_s=base.rate_noise_std_rad_s * math.sqrt(
-            0.01 / scenario.periods_s[1]),
-        scale_factor_error=rng.gauss(0.0, config.gyro_scale_std))
+    per_sample = math.sqrt(0.01 / scenario.periods_s[1])
+    if scenario.gyro == 'mems':
+        bias = math.radians(rng.uniform(0.02, 0.1)) * rng.choice((-1.0, 1.0))
+        gyro = GyroErrorModel(
+            bias_rad_s=bias, bias_drift_rad_s_per_sqrt_s=3.0 * base.bias_drift_rad_s_per_sqrt_s,
+            rate_noise_std_rad_s=_MEMS_NOISE_DENSITY / math.sqrt(scenario.periods_s[1]),
+            scale_factor_error=gyro_scale)
+    else:
+        gyro = GyroErrorModel(
+            bias_rad_s=gyro_bias, bias_drift_rad_s_per_sqrt_s=base.bias_drift_rad_s_per_sqrt_s,
+            rate_noise_std_rad_s=base.rate_noise_std_rad_s * per_sample,
+            scale_factor_error=gyro_scale)
     return odometry, gyro
+
+
+def still_start_s(seed: int, scenario: RobustnessScenario) -> float:
+    """Return how long the robot of ``seed`` stands before the course [s]."""
+    lo, hi = scenario.still_start_s, scenario.still_start_max_s
+    if hi <= lo:
+        return lo
+    return random.Random(seed * 6151 + 3).uniform(lo, hi)
 
 
 def _period_s(rate_hz: float) -> float:
@@ -216,26 +304,51 @@ def _period_s(rate_hz: float) -> float:
     return max(1, round(1000.0 / rate_hz)) / 1000.0
 
 
-def _timeline(sc: RobustnessScenario) -> Tuple[List[Tuple[float, float, float, float]], float]:
-    """Return ``[(t_end_s, v, w, external_yaw_rate)]`` and the estimators' start time."""
-    segments: List[Tuple[float, float, float, float]] = []
+#: One piece of the drive: ``(t_end_s, v, w, the base's own yaw rate, traction)``.
+Segment = Tuple[float, float, float, float, float]
+
+
+def _timeline(sc: RobustnessScenario, still_s: float) -> Tuple[List[Segment], float]:
+    """Return the drive's segments and the estimators' start time."""
+    segments: List[Segment] = []
     t = 0.0
     if sc.start_slip_rad:
         t += sc.start_slip_s
-        segments.append((t, 0.005 / sc.start_slip_s, 0.0, sc.start_slip_rad / sc.start_slip_s))
-    if sc.still_start_s > 0.0:
-        t += sc.still_start_s
-        segments.append((t, 0.0, 0.0, 0.0))
+        segments.append((t, 0.005 / sc.start_slip_s, 0.0,
+                         sc.start_slip_rad / sc.start_slip_s, 1.0))
+    if still_s > 0.0:
+        t += still_s
+        segments.append((t, 0.0, 0.0, 0.0, 1.0))
         start = 0.0
     else:
         start = 0.0 if sc.start_slip_rad else sc.moving_start_s
+    pushes = {after: (w, base) for after, w, base in _PUSHES[:sc.pushes]}
     for i, (seconds, v, w) in enumerate(COURSE):
         if sc.stop_s and i == len(COURSE) // 2:
             t += sc.stop_s
-            segments.append((t, 0.0, 0.0, 0.0))
+            segments.append((t, 0.0, 0.0, 0.0, 1.0))
         t += seconds
-        segments.append((t, v, w, 0.0))
+        segments.append((t, v, w, 0.0, 1.0))
+        if i in pushes:
+            w_wheels, w_base = pushes[i]
+            t += _PUSH_S
+            segments.append((t, 0.0, w_wheels, w_base, 0.0))
     return segments, start
+
+
+def _way_back(pose: Pose2D, home: Pose2D, radius_scale: float
+              ) -> List[Tuple[float, float, float]]:
+    """
+    Return ``(seconds, v, w)`` from the true ``pose`` back to ``home``.
+
+    The robot is guided by the truth (a dock's beacon, a boundary wire): it turns in place
+    at 1 rad/s to face home, drives there at 0.3 m/s (the wheels commanded for the true
+    distance: ``radius_scale`` is its true wheel radius over the nominal one) and stands.
+    """
+    turn = wrap_angle(math.atan2(home.y - pose.y, home.x - pose.x) - pose.yaw)
+    distance = math.hypot(home.x - pose.x, home.y - pose.y)
+    return [(abs(turn), 0.0, math.copysign(1.0, turn)),
+            (distance / (0.3 * radius_scale), 0.3, 0.0), (1.0, 0.0, 0.0)]
 
 
 def simulate_world(scenario: RobustnessScenario, seed: int,
@@ -246,8 +359,9 @@ def simulate_world(scenario: RobustnessScenario, seed: int,
     sc = scenario
     odometry, gyro_errors = draw_robot(seed, config, sc)
     sim = RobotSimulator(geometry, motor, odometry, seed=seed)
-    sensor = GyroSensorModel(gyro_errors, seed=seed + 7919)
-    segments, start_s = _timeline(sc)
+    sensor_type = MemsGyroSensorModel if sc.gyro == 'mems' else GyroSensorModel
+    sensor = sensor_type(gyro_errors, seed=seed + 7919)
+    segments, start_s = _timeline(sc, still_start_s(seed, sc))
     rng = random.Random(seed * 31 + 5)
     end_s = segments[-1][0]
     bumps = sorted((rng.uniform(start_s + 2.0, end_s - 2.0), rng.randrange(2),
@@ -269,15 +383,27 @@ def simulate_world(scenario: RobustnessScenario, seed: int,
 
     recorder = MessageRecorder()
     wheel_period_s, imu_period_s = sc.periods_s
-    feed = SensorFeed(sim, [recorder], sensor, gyro_period_s=imu_period_s,
+    feed = SensorFeed(sim, [recorder], sensor, sc.gyro_output, gyro_period_s=imu_period_s,
                       wheel_period_s=wheel_period_s,
                       wheel_offset_s=round(sc.wheel_offset_s * 1000.0) / 1000.0,
                       on_wheels=record_truth, wheel_disturbance=bump)
     r_nom, b_nom = geometry.wheel_radius_m, geometry.wheel_separation_m
-    for t_end, v, w, external in segments:
-        sim.set_wheel_targets(*inverse_kinematics(v, w, r_nom, b_nom))
+    for t_end, v, w, external, traction in segments:
+        # The robot steers by its heading: a base that turns more than its wheels say is
+        # commanded less turning through them.
+        w_wheels = w / odometry.turn_scale if traction else w
+        sim.set_wheel_targets(*inverse_kinematics(v, w_wheels, r_nom, b_nom))
         sim.set_external_yaw_rate(external)
+        sim.set_traction(traction)
         feed.run_until(t_end)
+    if sc.close_loop:
+        t_end = segments[-1][0]
+        home = truth[next(m.t_s for m in recorder.messages
+                          if m.kind == WHEELS and m.t_s >= start_s)]
+        for seconds, v, w in _way_back(sim.pose, home, odometry.radius_scale):
+            sim.set_wheel_targets(*inverse_kinematics(v, w / odometry.turn_scale, r_nom, b_nom))
+            t_end += seconds
+            feed.run_until(t_end)
     messages = [m for m in recorder.messages if m.t_s >= start_s]
     first = next(m.t_s for m in messages if m.kind == WHEELS)
     last = max(truth)

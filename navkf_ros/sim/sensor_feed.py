@@ -214,10 +214,11 @@ def arrival_order(messages: Sequence[Message], latency_s: Mapping[StreamKind, fl
 
 
 class Output(NamedTuple):
-    """An estimator's pose right after a wheel update that advanced it."""
+    """An estimator's pose (and its 3x3 covariance) right after a wheel update."""
 
     t_s: float
     pose: Pose2D
+    covariance: Optional[Tuple[Tuple[float, ...], ...]] = None
 
 
 def replay(estimators: Mapping[str, Estimator], messages: Sequence[Message],
@@ -243,7 +244,7 @@ def replay(estimators: Mapping[str, Estimator], messages: Sequence[Message],
             return
         for name, est in items:
             if est.update_wheels(m.t_s, m.a, m.b):
-                outputs[name].append(Output(m.t_s, est.pose))
+                outputs[name].append(Output(m.t_s, est.pose, est.pose_covariance))
 
     if how == 'stamp':
         buf = buffer if buffer is not None else StampOrderBuffer()

@@ -133,6 +133,7 @@ class RobotSimulator:
         self._noise: list = []
         self._noise_index = 0
         self._external_yaw_rate = 0.0
+        self._traction = 1.0
 
     # ------------------------------------------------------------------ commands
 
@@ -149,6 +150,17 @@ class RobotSimulator:
         if isinstance(yaw_rate_rad_s, bool) or not math.isfinite(yaw_rate_rad_s):
             raise ValueError(f'yaw_rate_rad_s must be a finite number, got {yaw_rate_rad_s!r}')
         self._external_yaw_rate = float(yaw_rate_rad_s)
+
+    def set_traction(self, traction: float) -> None:
+        """
+        Move the base by this fraction of its wheels' travel, 0 to 1 (default 1).
+
+        Below 1 the wheels spin: against a wall (0: the base stands while they turn), or
+        on a loose floor. The encoders still count the wheels' whole rotation.
+        """
+        if isinstance(traction, bool) or not (0.0 <= traction <= 1.0):
+            raise ValueError(f'traction must be a number in [0, 1], got {traction!r}')
+        self._traction = float(traction)
 
     def advance(self, duration_s: float) -> None:
         """
@@ -189,6 +201,8 @@ class RobotSimulator:
         skid1 = self._errors.skid_widening_per_rad_s / dt
         skid = skid0 > 0.0 or skid1 > 0.0
         external = self._external_yaw_rate * dt
+        traction = self._traction
+        turn_scale = self._errors.turn_scale
         target_left, target_right = self._target_left, self._target_right
         speed_left, speed_right = self._speed_left, self._speed_right
         angle_left, angle_right = self._angle_left, self._angle_right
@@ -215,8 +229,8 @@ class RobotSimulator:
             speed_right += change
             angle_left += rot_left
             angle_right += rot_right
-            travel_left = radius_left * rot_left
-            travel_right = radius_right * rot_right
+            travel_left = radius_left * rot_left * traction
+            travel_right = radius_right * rot_right * traction
             if slip_k > 0.0:
                 if index >= n_noise:
                     noise = self._refill_noise()
@@ -230,6 +244,8 @@ class RobotSimulator:
             if skid:
                 widen = skid0 + skid1 * abs(dyaw)
                 dyaw /= 1.0 + (widen if widen < 0.5 else 0.5)
+            if turn_scale != 1.0:
+                dyaw *= turn_scale
             if external:
                 dyaw += external
             half = 0.5 * dyaw

@@ -131,7 +131,7 @@ class EstimatorConfig:
     gyro_bias_walk_rad_s_per_sqrt_s: float = 2.424e-6   # 3 x 10 deg/h per sqrt(h)
     gyro_scale_std: float = 0.005
     gyro_angle_lsb_rad: float = 0.01 * _DEG
-    gyro_rate_lsb_rad_s: float = 0.01 * _DEG
+    gyro_rate_lsb_rad_s: float = _DEG / 64.0   # a hobby MEMS part's; the R1001E's is 0.01 deg/s
     zupt_hold_s: float = 0.5
     ekf_window_s: float = 0.25
     ekf_max_window_s: float = 5.0

@@ -54,6 +54,10 @@ _ZUPT_VARIANCE = 1e-12
 
 #: This many comparisons rejected by the gate in a row widen the states they relate.
 _REJECT_RUN = 5
+#: A comparison is a skid when its NIS exceeds this and its disagreement this fraction of
+#: the window's turn (see ``_compare_turning``).
+_SKID_NIS = 4.0
+_SKID_FRACTION = 0.1
 
 
 @dataclass
@@ -68,6 +72,7 @@ class _ComparisonWindow:
     distance_m: float = 0.0            # the nominal distance S, the lever of eps
     slip_variance: float = 0.0         # the slip's variance of Z [rad^2]
     turn_rad: float = 0.0              # heading change of the steps linearised as turns
+    roll_m: float = 0.0                # what the wheels rolled, the mean of |left|, |right|
 
 
 def _prediction_jacobian_template() -> np.ndarray:
@@ -109,6 +114,8 @@ class ExtendedKalmanFilter(Estimator):
         self._updates = 0
         self._reject_run = 0
         self._slip_intervals = 0
+        self._skid_windows = 0
+        self._in_slip = False
         self._bias_widened = 0
         self._calibration_widened = 0
         self._y = 0.0   # innovation of the last update [rad]
@@ -317,6 +324,7 @@ class ExtendedKalmanFilter(Estimator):
         win.duration_s += step.dt_s
         win.encoder_heading_rad += step.dyaw_enc_rad
         win.distance_m += step.ds_m
+        win.roll_m += 0.5 * (abs(step.left_m) + abs(step.right_m))
         win.slip_variance += slip_dyaw
 
     def _set_twist(self, step: WheelStep, ds: float, delta: float, var_ds: float,
@@ -381,11 +389,51 @@ class ExtendedKalmanFilter(Estimator):
             self._update(win.encoder_heading_rad, z_hat, h, r_var, move_position=False,
                          gate=False)
             self._zupt_updates += 1
-        elif self._update(win.encoder_heading_rad, z_hat, h, r_var):
+        else:
+            self._compare_turning(win, z_hat, h, r_var)
+        self._new_window()
+
+    def _compare_turning(self, win: _ComparisonWindow, z_hat: float, h: np.ndarray,
+                         r_var: float) -> None:
+        """
+        Update with a moving window's encoder heading change: gated, a skid down-weighted.
+
+        Beyond the gate the window is rejected (the heading follows the gyro). Within it,
+        a window whose wheels' turning departs from the gyro's by more than two sigma and
+        by more than a tenth of the turn is a skid (a base sliding in a turn, wheels
+        spinning): its encoder heading counts as if its error were the disagreement
+        itself, so it can pull neither the heading nor the gyro's scale.
+        """
+        y = wrap_angle(win.encoder_heading_rad - z_hat)
+        s_var = float(h @ self._P @ h) + r_var
+        skid = (y * y > _SKID_NIS * s_var
+                and abs(y) > _SKID_FRACTION * max(abs(win.turn_rad), abs(win.encoder_heading_rad)))
+        if skid and y * y <= self.config.gate_chi2 * s_var:
+            self._skid_windows += 1
+            r_var += y * y
+        if self._update(win.encoder_heading_rad, z_hat, h, r_var):
             self._reject_run = 0
+            if skid:
+                self._count_slip()
+            else:
+                self._in_slip = False
         else:
             self._on_rejected_comparison()
-        self._new_window()
+
+    def _count_slip(self) -> None:
+        """
+        Count a window of disagreeing turning; a run of them is one slip interval.
+
+        Wheels that slip or spin also misread the distance: the base may have moved
+        anything from none to all of what they rolled in the window, so the position's
+        covariance takes half of that roll as a standard deviation (both axes).
+        """
+        if not self._in_slip:
+            self._slip_intervals += 1
+        self._in_slip = True
+        var = (0.5 * self._win.roll_m) ** 2
+        self._P[STATE_X, STATE_X] += var
+        self._P[STATE_Y, STATE_Y] += var
 
     def _widen_bias_to(self, y: float, h: np.ndarray, r_var: float, duration_s: float
                        ) -> None:
@@ -426,8 +474,7 @@ class ExtendedKalmanFilter(Estimator):
         calibration that has become wrong is not kept locked out.
         """
         self._gated += 1
-        if self._reject_run == 0:
-            self._slip_intervals += 1
+        self._count_slip()
         self._reject_run += 1
         if self._reject_run < _REJECT_RUN:
             return
@@ -508,6 +555,7 @@ class ExtendedKalmanFilter(Estimator):
             'bias_prior_widened': self._bias_widened,
             'calibration_widened': self._calibration_widened,
             'slip_intervals': self._slip_intervals,
+            'skid_windows': self._skid_windows,
             'last_nis': self._nis,
             'spread_updates': self._spread_updates,
             'gyro_bias_rad_s': x[STATE_GYRO_BIAS],
