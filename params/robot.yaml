@@ -62,7 +62,7 @@ gyro_driver:
 ekf_node:
   ros__parameters:
     mode: ekf                    # encoder, gyro, gyrodometry, kf (the paper's) or ekf
-    gyro_input: angle            # angle: device yaw from imu/data; rate: imu/data_raw
+    gyro_input: auto             # auto: imu/data's orientation if it has one, else a rate (imu/data or imu/data_raw); angle; rate
     publish_tf: true             # odom -> base_link (needs tf2_ros; logged once if missing)
     publish_comparison: false    # true: also every other estimator on odom/<mode>
     publish_on_gyro: true        # also odom at every gyro sample (pose carried to its time)

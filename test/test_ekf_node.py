@@ -320,6 +320,32 @@ def test_gyro_dropout_falls_back_and_recovers_rate_input(ros):
         node.stop()
 
 
+@pytest.mark.timeout(90)
+def test_gyro_input_auto_takes_the_rate_of_imu_data_raw_and_says_so(ros):
+    """The default 'auto': only imu/data_raw publishes, its rate is taken, logged, diagnosed."""
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    diag = ros.subscribe(DiagnosticArray, '/diagnostics', 100)
+    node = start(ros, mode='ekf')
+    try:
+        robot = Robot(ros, gyro_topic='imu/data_raw')
+        robot.wait_connected()
+        robot.drive(0.0, 0.0, 1.5)
+        robot.drive(0.0, 0.5, 1.0, gyro_rate_extra=0.3)   # a turn the wheels do not see
+        _, values = diag_values(diag, 'inputs', lambda sv: 'imu/data_raw' in sv[1]['gyro_input'])
+        assert 'angular_velocity.z of imu/data_raw (rate)' in values['gyro_input']
+        assert values['gyro_in_use'] == 'True'
+        # The heading followed the gyro (0.8 rad), not the wheels (0.5 rad).
+        assert yaw_of(odom_at(odom, robot.t)) == pytest.approx(0.8, abs=0.05)
+        _, est = diag_values(diag, 'estimator', lambda sv: 'slip_intervals' in sv[1])
+        for key in ('gyro_bias_deg_h', 'gyro_scale', 'wheel_diameter_ratio', 'wheelbase_scale',
+                    'comparisons_accepted', 'comparisons_rejected', 'zupt_updates',
+                    'bias_prior_widened'):
+            assert key in est, key
+        assert 'gyro_input auto: angular_velocity.z of imu/data_raw' in node.output()
+    finally:
+        node.stop()
+
+
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize('params, fragment', [
     ({'mode': 'particle'}, "'mode' must be one of"),
@@ -359,7 +385,7 @@ def test_config_table_rows_parse_to_their_specs():
     assert field == 'ekf_max_window_s' and spec.unit == 's'
     assert (spec.min_value, spec.max_value, spec.exclusive_min) == (0.0, 60.0, True)
     assert spec.description.endswith('at most this long (>= compare_window)')
-    assert specs['gyro_input'][1].choices == ['angle', 'rate']
+    assert specs['gyro_input'][1].choices == ['auto', 'angle', 'rate']
     assert specs['slip_variance'][1].exclusive_min is False
     assert specs['gate_chi2'][1].unit == ''
     assert len(specs) == len(CONFIG_TABLE.strip().splitlines()[1:]) - sum(

@@ -3,8 +3,8 @@
 
 Inputs: ``joint_states`` (sensor_msgs/JointState, the wheel joints named by
 ``left_wheel_joint``/``right_wheel_joint``, cumulative angles in ``position``) and, by
-``gyro_input``, ``imu/data`` (``'angle'``: the device's integrated yaw in ``orientation``)
-or ``imu/data_raw`` (``'rate'``: ``angular_velocity.z``), REP 103 signs.
+``gyro_input`` (:mod:`navkf_ros.core.estimators.gyro_input`), ``imu/data``'s orientation
+or ``imu/data_raw``'s ``angular_velocity.z`` (``auto``: either, logged), REP 103 signs.
 
 Outputs: ``odom`` (nav_msgs/Odometry in ``odom_frame``, child ``base_frame``, pose and
 twist covariances from the estimator) at every accepted wheel message, stamped with it;
@@ -46,6 +46,8 @@ from typing import Any, Dict, List, Optional, Tuple
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import Estimator, EstimatorError, ESTIMATORS, make_estimator
+from navkf_ros.core.estimators.gyro_input import (
+    GyroInputChooser, IMU_DATA, IMU_TOPICS, topics_for)
 from navkf_ros.core.estimators.reorder import (
     Entry, EstimatorSet, GYRO, RewindReplay, WHEELS)
 from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
@@ -147,10 +149,14 @@ class EkfNode(WatchedNode):
             qos_overriding_options=OVERRIDABLE) for m in modes}
         self.create_subscription(JointState, 'joint_states', self._on_joints, sensor_qos(),
                                  qos_overriding_options=OVERRIDABLE)
-        gyro_topic = 'imu/data' if p['gyro_input'] == 'angle' else 'imu/data_raw'
-        self._imu_sub = self.create_subscription(
-            Imu, gyro_topic, self._on_imu_timed if p['publish_timing'] else self._on_imu,
-            sensor_qos(), qos_overriding_options=OVERRIDABLE)
+        self._gyro_choice = GyroInputChooser(p['gyro_input'])
+        self._imu_subs = {topic: self.create_subscription(
+            Imu, topic, (lambda m, i, t=topic: self._on_imu(m, t, i)) if p['publish_timing']
+            else (lambda m, t=topic: self._on_imu(m, t)), sensor_qos(),
+            qos_overriding_options=OVERRIDABLE) for topic in topics_for(p['gyro_input'])}
+        self._logged_event = 0
+        self.create_timer(1.0, lambda: self._gyro_choice.set_publishers(
+            *(self.count_publishers(t) for t in IMU_TOPICS)))   # which has a publisher
         self.create_subscription(PoseWithCovarianceStamped, 'set_pose', self._on_set_pose,
                                  default_qos(), qos_overriding_options=OVERRIDABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -158,7 +164,6 @@ class EkfNode(WatchedNode):
         self._timing = self.create_publisher(Int64MultiArray, '~/timing', default_qos(100)) \
             if p['publish_timing'] else None
         self._published_ns = 0   # system clock right after the last odom publish
-        self._imu_info: Dict[str, Any] = {}
         self._diag = DiagnosticsPublisher(self, period_s=p['diagnostics_period'])
         self._diag.add('inputs', self._inputs_status)
         self._diag.add('estimator', self._estimator_status)
@@ -166,7 +171,7 @@ class EkfNode(WatchedNode):
             f"mode '{self._mode}' on odom"
             + (f", comparison on odom/<{', '.join(m for m in modes if m != self._mode)}>"
                if len(modes) > 1 else '')
-            + f"; gyro from {gyro_topic} ({p['gyro_input']}); frames "
+            + f"; gyro_input {p['gyro_input']} on {', '.join(self._imu_subs)}; frames "
             f"{p['odom_frame']} -> {p['base_frame']}")
 
     # ------------------------------------------------------------------ setup
@@ -217,16 +222,15 @@ class EkfNode(WatchedNode):
 
     def _take_queued_gyro(self) -> None:
         """Fuse the gyro messages already queued before a wheel reading (see the doc)."""
-        taken = take_queued(self._imu_sub, GYRO_TAKE_MAX)
-        self._counts['gyro_taken_before_wheels'] += len(taken)
-        for msg, info in taken:
-            if self._params['publish_timing']:
-                self._on_imu_timed(msg, info)
-            else:
-                self._on_imu(msg)
+        for topic, sub in self._imu_subs.items():
+            taken = take_queued(sub, GYRO_TAKE_MAX)
+            self._counts['gyro_taken_before_wheels'] += len(taken)
+            for msg, info in taken:
+                self._on_imu(msg, topic, info)
 
     def _on_joints(self, msg: JointState) -> None:
         self._take_queued_gyro()
+        self._log_events()
         self._wheel_rate.tick(self._now_s())
         self._counts['wheel_messages'] += 1
         p = self._params
@@ -292,39 +296,35 @@ class EkfNode(WatchedNode):
         self._counts['not_finite'] += 1
         self.get_logger().warning(f'{entry.kind.value} sample rejected: {exc}')
 
-    def _on_imu_timed(self, msg: Imu, info: Dict[str, Any]) -> None:
-        """With publish_timing: the imu callback, given the DDS times of the message."""
-        self._imu_info = info
-        self._on_imu(msg)
-
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, msg: Imu, topic: str = IMU_DATA, info: Optional[Dict] = None) -> None:
         entered_ns = time.time_ns()
-        self._gyro_rate.tick(self._now_s())
-        self._counts['gyro_messages'] += 1
-        t_s = stamp_seconds(msg.header.stamp)
-        if self._params['gyro_input'] == 'angle':
-            if msg.orientation_covariance[0] == -1.0:
+        self._imu_info = info or {}
+        o = msg.orientation
+        choice = self._gyro_choice
+        read = choice.read(topic, (o.x, o.y, o.z, o.w), msg.orientation_covariance[0],
+                           msg.angular_velocity.z)
+        if choice.changed:
+            choice.acknowledge()
+            self.get_logger().info(choice.describe())
+        if read is not None or choice.setting == 'angle':
+            self._gyro_rate.tick(self._now_s())
+            self._counts['gyro_messages'] += 1
+        if read is None:
+            if choice.setting == 'angle':
                 self._counts['gyro_without_orientation'] += 1
-                self._warn_once('orientation', 'imu/data carries no orientation '
-                                '(orientation_covariance[0] = -1): with gyro_input '
-                                "'angle' the device yaw is needed (or use 'rate')")
-                return
-            o = msg.orientation
-            try:
-                value = yaw_from_quaternion(o.x, o.y, o.z, o.w)
-            except ValueError:
-                value = math.nan   # counted as not finite below
-            kwargs = {'yaw_rad': value}
-        else:
-            value = float(msg.angular_velocity.z)
-            kwargs = {'yaw_rate_rad_s': value}
+                self._warn_once('orientation', 'imu/data carries no orientation: with '
+                                "gyro_input 'angle' the device yaw is needed ('auto' or "
+                                "'rate' take its rate)")
+            return
+        t_s = stamp_seconds(msg.header.stamp)
+        kind, value = read
         if not math.isfinite(value):
             self._counts['not_finite'] += 1
             return
         if not self._check_stamp(self._gyro_guard, t_s):
             return
-        entry = self._push(GYRO, t_s, msg.header.stamp, kwargs.get('yaw_rad'),
-                           kwargs.get('yaw_rate_rad_s'))
+        entry = self._push(GYRO, t_s, msg.header.stamp, value if kind == 'angle' else None,
+                           value if kind == 'rate' else None)
         # The wheel readings this sample released first (odom stamps never go back).
         self._took_wheels(self._history.released)
         published = entry is not None and self._publish_at_gyro(t_s, entry.tag)
@@ -458,7 +458,7 @@ class EkfNode(WatchedNode):
             'gyro_rate_hz': self._gyro_rate.rate(now),
             'wheel_age_s': 'never' if wheel_age is None else wheel_age,
             'gyro_age_s': 'never' if gyro_age is None else gyro_age,
-            'gyro_input': self._params['gyro_input'],
+            'gyro_input': self._gyro_choice.describe(),
         }
         values.update(self._counts)
         uses_gyro = [e for e in self._estimators.values() if e.uses_gyro]
@@ -482,7 +482,16 @@ class EkfNode(WatchedNode):
         cov = self._primary.pose_covariance
         values['position_std_m'] = math.sqrt(max(cov[0][0] + cov[1][1], 0.0))
         values['yaw_std_rad'] = math.sqrt(max(cov[2][2], 0.0))
+        for event in self._primary.events[-3:]:
+            values[f'warning_{event.seq}'] = f'{event.kind}: {event.text}'
         return OK, f"{self._mode}: {stats.get('gated', 0)} gated updates", values
+
+    def _log_events(self) -> None:
+        """WARN once per estimator event (a gate's run of rejections, what was done)."""
+        for event in self._primary.events:
+            if event.seq > self._logged_event:
+                self._logged_event = event.seq
+                self.get_logger().warning(f'{self._mode}: {event.kind}: {event.text}')
 
 
 def main(args: Optional[List[str]] = None) -> int:

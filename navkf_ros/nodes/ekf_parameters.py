@@ -27,9 +27,10 @@ left_wheel_radius_multiplier  left_wheel_radius_multiplier (shared)
 right_wheel_radius_multiplier right_wheel_radius_multiplier (shared)
 ticks_per_rev             ticks_per_rev                    (shared)
 wheel_speed_limit         wheel_speed_limit_rad_s          (shared)
-gyro_input                gyro_input                       -              {angle, rate}
+gyro_input                gyro_input                       -              {auto, angle, rate}
     Gyro output used: 'angle' = device yaw from imu/data, 'rate' = angular_velocity.z from
-    imu/data_raw
+    imu/data_raw, 'auto' = imu/data if it has a publisher (else imu/data_raw), its
+    orientation when the message has one, else its rate
 gyro_timeout              gyro_timeout_s                   s              (0, 10]
     Gyro silent this long (stamp time): fall back to the encoders heading
 slip_variance             slip_variance_m2_per_m           m^2/m          [0, 1]

@@ -16,9 +16,11 @@ One rule for ``ekf_node`` and ``navkf_replay`` (pure, no rclpy):
 
 from __future__ import annotations
 
+import math
 from typing import Optional, Sequence, Tuple
 
 from navkf_ros.core.estimators.config import GYRO_INPUTS
+from navkf_ros.core.kinematics import yaw_from_quaternion
 
 #: The two IMU topics, in order of preference.
 IMU_DATA = 'imu/data'
@@ -106,6 +108,22 @@ class GyroInputChooser:
             self.decision = (topic, kind)
             self.changed = True
         return kind
+
+    def read(self, topic: str, quaternion_xyzw: Sequence[float], orientation_covariance_0: float,
+             rate_z: float) -> Optional[Tuple[str, float]]:
+        """
+        Return ``('angle', yaw)`` or ``('rate', rate)`` of one message, None to ignore it.
+
+        :meth:`take` decides; the yaw is the quaternion's (NaN when it is not a rotation,
+        which the estimators refuse as not finite).
+        """
+        kind = self.take(topic, has_orientation(quaternion_xyzw, orientation_covariance_0))
+        if kind != 'angle':
+            return None if kind is None else (kind, float(rate_z))
+        try:
+            return kind, yaw_from_quaternion(*quaternion_xyzw)
+        except ValueError:
+            return kind, math.nan
 
     def acknowledge(self) -> None:
         """Clear :attr:`changed` (the change was logged)."""
