@@ -245,6 +245,13 @@ def test_command_line_truth_json_and_plot(tmp_path, items, drive, capsys):
         assert abs(e['x'] - drive.final[name].x) < 1e-9
     assert figures['estimators']['ekf']['error_m'] > 0.08   # 10 cm off the truth
     assert os.path.getsize(out_png) > 1000
+    # What the EKF learned: in the table and in the JSON (issue 22).
+    assert 'what the ekf learned: gyro_bias_rad_s' in out and 'slip_intervals' in out
+    learned = figures['estimators']['ekf']['learned']
+    for key in ('gyro_bias_rad_s', 'gyro_scale', 'wheel_diameter_ratio', 'wheelbase_scale',
+                'comparisons_accepted', 'comparisons_rejected', 'zupt_updates'):
+        assert key in learned, key
+    assert learned['comparisons_accepted'] > 0
 
 
 def test_params_file_sets_the_estimators(tmp_path, items, capsys):

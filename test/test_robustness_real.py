@@ -148,5 +148,5 @@ def test_robustness_bench_runs_the_new_cases(capsys):
     out = capsys.readouterr().out
     assert rc == 0
     assert '| mems_gyro |' in out and '| wall_push |' in out
-    assert '0.8 x best of' in out and "95 % ellipse >= 90 %" in out
+    assert '0.8 x best of' in out and '95 % ellipse >= 90 %' in out
     assert 'What the EKF learned' in out and 'bias prior widened' in out

@@ -250,7 +250,7 @@ def check_targets(summary: Mapping[str, Mapping[str, Any]]) -> List[Tuple[str, b
                        ratio <= target, f'{ratio:.2f} x ({pos["ekf"]:.1f} cm)'))
         if key in NEW_CASES:
             cov = s['coverage']
-            checks.append((f'{key}: true positions inside the ekf\'s 95 % ellipse >= '
+            checks.append((f"{key}: true positions inside the ekf's 95 % ellipse >= "
                            f'{100 * COVERAGE_TARGET:.0f} %', cov >= COVERAGE_TARGET,
                            f'{100 * cov:.1f} %'))
         jump = s['jump_cm']['ekf']

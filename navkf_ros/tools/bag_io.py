@@ -23,6 +23,8 @@ import shutil
 import tempfile
 from typing import Any, Dict, List, Optional, Tuple
 
+from navkf_ros.core.estimators.gyro_input import has_orientation
+
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 IMU = 'sensor_msgs/msg/Imu'
 ODOMETRY = 'nav_msgs/msg/Odometry'
@@ -178,8 +180,9 @@ def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: st
         return good
 
     wheel_conns = typed(WHEEL_TOPIC, JOINT_STATE, required=True)
-    first, second = (ANGLE_TOPIC, RATE_TOPIC) if gyro_input == 'angle' else \
-        (RATE_TOPIC, ANGLE_TOPIC)
+    # 'auto' as ekf_node: imu/data when the bag holds it (gyro_input.GyroInputChooser).
+    first, second = (RATE_TOPIC, ANGLE_TOPIC) if gyro_input == 'rate' else \
+        (ANGLE_TOPIC, RATE_TOPIC)
     gyro_conns = typed(first, IMU, required=False)
     if gyro_conns:
         run.gyro_topic = first
@@ -231,8 +234,9 @@ def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: st
             run.wheels.append(WheelSample(_stamp_s(msg.header), recv_s, left, right))
         elif kind == 'gyro':
             yaw = None
-            if msg.orientation_covariance[0] != -1.0:
-                yaw = _yaw(msg.orientation)
+            o = msg.orientation
+            if has_orientation((o.x, o.y, o.z, o.w), msg.orientation_covariance[0]):
+                yaw = _yaw(o)
             run.gyro.append(GyroSample(_stamp_s(msg.header), recv_s, yaw,
                                        float(msg.angular_velocity.z)))
         else:

@@ -26,6 +26,7 @@ import time
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS
+from navkf_ros.core.estimators.ekf import LEARNED_STATS
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 from navkf_ros.tools.bag_io import BagError, read_run
 from navkf_ros.tools.replay_run import order_streams, replay, ReplayResult
@@ -111,6 +112,10 @@ def format_table(result: ReplayResult, bag: str) -> str:
         lines.append(f'| {TITLES.get(name, name)} | {e.x_m:.4f} | {e.y_m:.4f} | '
                      f'{math.degrees(e.yaw_rad):.2f} | {err} | {derr} | {e.path_m:.3f} | '
                      f'{live} |')
+    ekf = result.estimates.get('ekf')
+    if ekf is not None and ekf.stats:
+        lines += ['', 'what the ekf learned: ' + ', '.join(
+            f'{k} {_figure(ekf.stats[k])}' for k in LEARNED_STATS if k in ekf.stats)]
     lines.append('')
     lines.append(f'replay speed: {len(result.estimates)} estimators over '
                  f'{result.duration_s:.1f} s of stamps ({result.wheel_updates} wheel, '
@@ -120,6 +125,11 @@ def format_table(result: ReplayResult, bag: str) -> str:
         lines.append('notes:')
         lines += [f'- {n}' for n in result.notes]
     return '\n'.join(lines)
+
+
+def _figure(value: Any) -> str:
+    """Return a stats value for the table (floats to 4 significant digits)."""
+    return f'{value:.4g}' if isinstance(value, float) else str(value)
 
 
 def as_json(result: ReplayResult, bag: str, read_s: float) -> Dict[str, Any]:
@@ -136,6 +146,7 @@ def as_json(result: ReplayResult, bag: str, read_s: float) -> Dict[str, Any]:
         out['estimators'][name] = {
             'x': e.x_m, 'y': e.y_m, 'yaw': e.yaw_rad, 'yaw_deg': math.degrees(e.yaw_rad),
             'error_m': e.error_m, 'error_deg': e.error_deg, 'path_m': e.path_m,
+            'learned': {k: v for k, v in e.stats.items() if isinstance(v, (int, float))},
             'live': None if e.live is None or e.replayed is None else {
                 't_s': e.live.t_s, 'x': e.live.x_m, 'y': e.live.y_m, 'yaw': e.live.yaw_rad,
                 'replayed': {'x': e.replayed[1], 'y': e.replayed[2], 'yaw': e.replayed[3]}}}

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace as dc_replace
 import math
 import time
-from typing import Dict, List, Optional, Sequence, Tuple, TypeVar
+from typing import Any, Dict, List, Optional, Sequence, Tuple, TypeVar
 
 from navkf_ros.core.estimators import (
     EstimatorConfig, EstimatorError, ESTIMATORS, make_estimator)
@@ -65,6 +65,7 @@ class EstimateResult:
     track: List[Tuple[float, float, float, float]]
     live: Optional[PoseSample] = None
     replayed: Optional[Tuple[float, float, float, float]] = None
+    stats: Dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -246,8 +247,13 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
     the bag's ``odom`` topic came from (ekf_node's ``mode``), to pair live and replayed.
     """
     notes = list(streams.notes)
-    use_angle = config.gyro_input == 'angle'
-    if use_angle and streams.gyro and any(s.yaw_rad is None for s in streams.gyro):
+    use_angle = config.gyro_input != 'rate'   # 'auto': each sample's orientation if any
+    without = sum(s.yaw_rad is None for s in streams.gyro)
+    if config.gyro_input == 'auto' and without:
+        notes.append(f'gyro_input auto: {without} of {len(streams.gyro)} IMU messages carry '
+                     'no orientation: their angular_velocity.z is integrated')
+    if config.gyro_input == 'angle' and streams.gyro \
+            and any(s.yaw_rad is None for s in streams.gyro):
         notes.append('the IMU messages carry no orientation: the gyro rate is integrated '
                      "instead (gyro_input 'rate')")
         use_angle = False
@@ -315,6 +321,7 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
         live, replayed = _last_common(streams.odometry.get(
             'odom' if name == primary_mode else name, []), tracks[name])
         estimates[name] = EstimateResult(p.x, p.y, p.yaw, path_m, err_m, err_deg, track,
-                                         live, replayed)
+                                         live, replayed, dict(est.stats))
+        notes += [f'{name} warned at {e.t_s:.2f} s: {e.kind}: {e.text}' for e in est.events]
     return ReplayResult(estimates, truth, source, truth_track, t_last - t_first,
                         wheel_updates, gyro_updates, wall_s, streams.rates_hz, notes)

@@ -333,7 +333,7 @@ class Estimator(abc.ABC):
     @property
     def events(self) -> Tuple[Event, ...]:
         """
-        The latest warnings (at most ``_EVENTS_KEPT``), oldest first.
+        Return the latest warnings (at most ``_EVENTS_KEPT``), oldest first.
 
         A gate that rejected a run of inputs of one kind, and what the estimator did
         about it. ``seq`` increases by one per event: a caller logs those newer than the

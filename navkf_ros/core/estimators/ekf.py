@@ -26,53 +26,26 @@ doc/estimators.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 from typing import Any, Dict, List, Tuple
 
 from navkf_ros.core.estimators.base import Estimator, Matrix, WheelStep
+from navkf_ros.core.estimators.ekf_state import (  # noqa: F401 - the layout, re-exported
+    _I_N, _TURN_SIGMAS2, AUGMENTED_STEP_HEADING, ComparisonWindow, STATE_GYRO_BIAS,
+    STATE_GYRO_SCALE, STATE_RADIUS_SCALE, STATE_SIZE, STATE_WHEEL_DIAMETER_RATIO,
+    STATE_WHEELBASE_SCALE, STATE_WINDOW_HEADING, STATE_X, STATE_Y, STATE_YAW)
+from navkf_ros.core.estimators.ekf_update import ComparisonUpdates
 from navkf_ros.core.estimators.standstill import StandstillDetector
-from navkf_ros.core.kinematics import Pose2D, wrap_angle
+from navkf_ros.core.kinematics import Pose2D
 import numpy as np
 
-# The state layout (robot_localization style: one named index per state member).
-STATE_SIZE = 9
-(STATE_X, STATE_Y, STATE_YAW, STATE_GYRO_BIAS, STATE_GYRO_SCALE, STATE_WHEEL_DIAMETER_RATIO,
- STATE_WHEELBASE_SCALE, STATE_RADIUS_SCALE, STATE_WINDOW_HEADING) = range(STATE_SIZE)
-#: Index of the step's heading change ``delta`` in the augmented covariance: a state only
-#: while one step is predicted.
-AUGMENTED_STEP_HEADING = STATE_SIZE
-_I_N = np.eye(STATE_SIZE)
 
-# A step's gyro heading change is a turn (linearisation point of the scale Jacobians)
-# when it exceeds this many standard deviations of the reading's noise (squared here).
-_TURN_SIGMAS2 = 10.0 ** 2
-
-# The ZUPT's measurement noise: the wheels stand still, so the heading change is zero to
-# within this (a wheel may creep by less than a count).
-_ZUPT_VARIANCE = 1e-12
-
-#: This many comparisons rejected by the gate in a row widen the states they relate.
-_REJECT_RUN = 5
-#: A comparison is a skid when its NIS exceeds this and its disagreement this fraction of
-#: the window's turn (see ``_compare_turning``).
-_SKID_NIS = 4.0
-_SKID_FRACTION = 0.1
-
-
-@dataclass
-class _ComparisonWindow:
-    """What the steps of one comparison window add up to (see doc/estimators.md)."""
-
-    valid: bool = True                 # every step was covered by the gyro
-    zupt: bool = False                 # the wheels stand still (zero-velocity update)
-    steps: int = 0
-    duration_s: float = 0.0
-    encoder_heading_rad: float = 0.0   # the measurement Z: the encoders' heading change
-    distance_m: float = 0.0            # the nominal distance S, the lever of eps
-    slip_variance: float = 0.0         # the slip's variance of Z [rad^2]
-    turn_rad: float = 0.0              # heading change of the steps linearised as turns
-    roll_m: float = 0.0                # what the wheels rolled, the mean of |left|, |right|
+#: What the EKF learned and how its updates went, as tools show it (keys of ``stats``).
+LEARNED_STATS = (
+    'gyro_bias_rad_s', 'gyro_bias_std_rad_s', 'gyro_scale', 'gyro_noise_density',
+    'wheel_diameter_ratio', 'wheelbase_scale', 'comparisons_accepted', 'comparisons_rejected',
+    'zupt_updates', 'standstill_rejected_by_gyro', 'bias_prior_widened', 'calibration_widened',
+    'slip_intervals', 'skid_windows')
 
 
 def _prediction_jacobian_template() -> np.ndarray:
@@ -84,7 +57,7 @@ def _prediction_jacobian_template() -> np.ndarray:
     return f
 
 
-class ExtendedKalmanFilter(Estimator):
+class ExtendedKalmanFilter(ComparisonUpdates, Estimator):
     """
     Gyro/odometry EKF with bias, scale-factor and wheel calibration states.
 
@@ -139,7 +112,7 @@ class ExtendedKalmanFilter(Estimator):
         self._x[STATE_WINDOW_HEADING] = 0.0
         self._P[STATE_WINDOW_HEADING, :] = 0.0
         self._P[:, STATE_WINDOW_HEADING] = 0.0
-        self._win = _ComparisonWindow()
+        self._win = ComparisonWindow()
 
     def _set_pose(self, pose: Pose2D, cov: Matrix) -> None:
         self._x[STATE_X], self._x[STATE_Y], self._x[STATE_YAW] = pose
@@ -350,193 +323,6 @@ class ExtendedKalmanFilter(Estimator):
 
     # ------------------------------------------------------------------ updates
 
-    def _close_window(self) -> None:
-        """Compare the window's encoder heading change with its prediction; start anew."""
-        win = self._win
-        if not (win.valid and win.steps):
-            self._new_window()
-            return
-        cfg = self.config
-        x = self._x
-        inv_l = self._inv_sep
-        g = 1.0 + x[STATE_WHEELBASE_SCALE]
-        if win.zupt:
-            r_var = _ZUPT_VARIANCE
-            a_lin = 0.0
-        else:
-            # Slip adds up over the window; the counts' quantisation does not (it is the
-            # first and last count's), taken as if both wheels' errors were opposed.
-            tick_m = self._r * cfg.tick_rad
-            r_var = win.slip_variance + 8.0 * tick_m * tick_m / 12.0 * inv_l * inv_l
-            a_lin = win.turn_rad
-            # What slip or a skid-steer base can do to the encoders' reading of a turn.
-            r_var += (cfg.ekf_turn_slip_std * a_lin) ** 2
-        if self._gyro_angle_input():
-            r_var += 2.0 * cfg.gyro_angle_lsb_rad ** 2 / 12.0
-        # Z = (1 + eta) A - eps S / L, linearised (H) at the window's turn for eta.
-        h = np.zeros(STATE_SIZE)
-        h[STATE_WINDOW_HEADING] = g
-        h[STATE_WHEELBASE_SCALE] = a_lin
-        h[STATE_WHEEL_DIAMETER_RATIO] = -win.distance_m * inv_l
-        z_hat = (g * x[STATE_WINDOW_HEADING]
-                 - x[STATE_WHEEL_DIAMETER_RATIO] * win.distance_m * inv_l)
-        if win.zupt:
-            # A standstill: the gyro's whole output was bias. Its mean is evidence with
-            # its own uncertainty (the window's noise), never gated; when it sits beyond
-            # the gate from what the prior allows, the prior widens to it.
-            self._widen_bias_to(win.encoder_heading_rad - z_hat, h, r_var, win.duration_s)
-            # A stop tells the rates and the bias, not where the robot stands.
-            self._update(win.encoder_heading_rad, z_hat, h, r_var, move_position=False,
-                         gate=False)
-            self._zupt_updates += 1
-        else:
-            self._compare_turning(win, z_hat, h, r_var)
-        self._new_window()
-
-    def _compare_turning(self, win: _ComparisonWindow, z_hat: float, h: np.ndarray,
-                         r_var: float) -> None:
-        """
-        Update with a moving window's encoder heading change: gated, a skid down-weighted.
-
-        Beyond the gate the window is rejected (the heading follows the gyro). Within it,
-        a window whose wheels' turning departs from the gyro's by more than two sigma and
-        by more than a tenth of the turn is a skid (a base sliding in a turn, wheels
-        spinning): its encoder heading counts as if its error were the disagreement
-        itself, so it can pull neither the heading nor the gyro's scale.
-        """
-        y = wrap_angle(win.encoder_heading_rad - z_hat)
-        s_var = float(h @ self._P @ h) + r_var
-        skid = (y * y > _SKID_NIS * s_var
-                and abs(y) > _SKID_FRACTION * max(abs(win.turn_rad), abs(win.encoder_heading_rad)))
-        if skid and y * y <= self.config.gate_chi2 * s_var:
-            self._skid_windows += 1
-            r_var += y * y
-        if self._update(win.encoder_heading_rad, z_hat, h, r_var):
-            self._reject_run = 0
-            if skid:
-                self._count_slip()
-            else:
-                self._in_slip = False
-        else:
-            self._on_rejected_comparison()
-
-    def _count_slip(self) -> None:
-        """
-        Count a window of disagreeing turning; a run of them is one slip interval.
-
-        Wheels that slip or spin also misread the distance: the base may have moved
-        anything from none to all of what they rolled in the window, so the position's
-        covariance takes half of that roll as a standard deviation (both axes).
-        """
-        if not self._in_slip:
-            self._slip_intervals += 1
-        self._in_slip = True
-        var = (0.5 * self._win.roll_m) ** 2
-        self._P[STATE_X, STATE_X] += var
-        self._P[STATE_Y, STATE_Y] += var
-
-    def _widen_bias_to(self, y: float, h: np.ndarray, r_var: float, duration_s: float
-                       ) -> None:
-        """
-        Widen the bias prior when a standstill's evidence is beyond the gate from it.
-
-        As if the bias had taken a step at the window's start: the bias, the window's
-        heading and the heading move together (``u``), by the variance that makes the
-        standstill's normalised innovation 1.
-        """
-        p = self._P
-        s_var = float(h @ p @ h) + r_var
-        if y * y <= self.config.gate_chi2 * s_var:
-            return
-        lever = -duration_s / (1.0 + self._x[STATE_GYRO_SCALE])
-        u = np.zeros(STATE_SIZE)
-        u[STATE_GYRO_BIAS] = 1.0
-        u[STATE_WINDOW_HEADING] = lever
-        u[STATE_YAW] = lever
-        hu = float(h @ u)
-        added = (y * y - s_var) / (hu * hu)
-        before = math.sqrt(max(float(p[STATE_GYRO_BIAS, STATE_GYRO_BIAS]), 0.0))
-        self._P = p + added * np.outer(u, u)
-        self._bias_widened += 1
-        after = math.sqrt(float(self._P[STATE_GYRO_BIAS, STATE_GYRO_BIAS]))
-        self._record_event(
-            'standstill', f'gyro bias: a standstill sits {math.sqrt(y * y / s_var):.1f} '
-            f'sigma from the estimate; its uncertainty widened from {_deg_h(before):.0f} '
-            f'to {_deg_h(after):.0f} deg/h')
-
-    def _on_rejected_comparison(self) -> None:
-        """
-        Count a comparison the gate rejected: the wheels' and the gyro's turning disagree.
-
-        The heading follows the gyro (the wheels' turning is not used). A run of
-        ``_REJECT_RUN`` in a row widens the states that relate the two (bias, wheel
-        diameter ratio, wheelbase) back to at least their priors, with a warning: a
-        calibration that has become wrong is not kept locked out.
-        """
-        self._gated += 1
-        self._count_slip()
-        self._reject_run += 1
-        if self._reject_run < _REJECT_RUN:
-            return
-        self._reject_run = 0
-        self._calibration_widened += 1
-        p = self._P
-        priors = self._priors()
-        for i in (STATE_GYRO_BIAS, STATE_WHEEL_DIAMETER_RATIO, STATE_WHEELBASE_SCALE):
-            p[i, i] = max(float(p[i, i]), priors[i] ** 2)
-        self._record_event(
-            'heading comparison', f'{_REJECT_RUN} comparisons of the wheels\' and the '
-            'gyro\'s turning rejected in a row (slip or a wrong calibration): the gyro '
-            'bias, wheel diameter ratio and wheelbase uncertainties widened to their priors')
-
-    def _update(self, z: float, z_hat: float, h: np.ndarray, r_var: float,
-                move_position: bool = True, gate: bool = True) -> bool:
-        """
-        Scalar update with measurement ``z`` [rad], its prediction, ``H`` and ``R``.
-
-        ``h`` has shape ``(STATE_SIZE,)``. The innovation is wrapped; with ``gate``, an
-        update whose normalised innovation squared exceeds ``gate_chi2`` is rejected.
-        ``move_position`` False zeroes the gain on x, y (the Joseph form below keeps P
-        right for any gain). The position part is applied through
-        :meth:`_apply_position`. Returns whether the state was updated.
-        """
-        x = self._x
-        p = self._P
-        ph = p @ h
-        self._S = float(h @ ph) + r_var
-        self._y = wrap_angle(z - z_hat)
-        nis = self._y * self._y / self._S
-        self._nis = nis
-        if gate and nis > self.config.gate_chi2:
-            return False
-        k = ph / self._S
-        if not move_position:
-            k[STATE_X] = 0.0
-            k[STATE_Y] = 0.0
-        dx = [ki * self._y for ki in k.tolist()]
-        pending = (self._pending_xy[0] + dx[STATE_X], self._pending_xy[1] + dx[STATE_Y])
-        dx[STATE_X] = dx[STATE_Y] = 0.0
-        self._x = [xi + di for xi, di in zip(x, dx)]
-        self._apply_position(*pending)
-        # Joseph form (I - K H) P (I - K H)^T + K R K^T: stays symmetric positive
-        # semi-definite under rounding, which the short form P - K H P does not
-        # guarantee once the calibration variances are tiny after a long run.
-        a = _I_N - np.outer(k, h)
-        self._P = a @ p @ a.T + r_var * np.outer(k, k)
-        self._updates += 1
-        return True
-
-    def _apply_position(self, dx_m: float, dy_m: float) -> None:
-        """Move the position by (dx, dy), at most ``ekf_max_jump_m`` now; keep the rest."""
-        size = math.hypot(dx_m, dy_m)
-        limit = self.config.ekf_max_jump_m
-        scale = 1.0 if size <= limit else limit / size
-        self._x[STATE_X] += scale * dx_m
-        self._x[STATE_Y] += scale * dy_m
-        self._pending_xy = ((1.0 - scale) * dx_m, (1.0 - scale) * dy_m)
-        if scale < 1.0:
-            self._spread_updates += 1
-
     def _extra_stats(self) -> Dict[str, Any]:
         x = self._x
         p = self._P
@@ -569,8 +355,3 @@ class ExtendedKalmanFilter(Estimator):
             'wheelbase_scale_std': std(STATE_WHEELBASE_SCALE),
             'radius_scale': 1.0 + x[STATE_RADIUS_SCALE],
         }
-
-
-def _deg_h(rad_s: float) -> float:
-    """Return a rate in deg/h."""
-    return math.degrees(rad_s) * 3600.0

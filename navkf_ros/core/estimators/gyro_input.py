@@ -65,7 +65,7 @@ class GyroInputChooser:
     def __init__(self, setting: str) -> None:
         self._topics = topics_for(setting)
         self.setting = setting
-        self._publishers = {t: 0 for t in IMU_TOPICS}
+        self._publishers = dict.fromkeys(IMU_TOPICS, 0)
         self._known = False
         self.decision: Optional[Tuple[str, str]] = None
         self.changed = False

@@ -54,7 +54,7 @@ class GyroTrack:
 
     @property
     def kind(self) -> Optional[str]:
-        """What the current segment's samples are: ``'angle'``, ``'rate'`` (None: none yet)."""
+        """Return what the segment's samples are: ``'angle'``, ``'rate'`` (None: none yet)."""
         return self._kind
 
     @property
@@ -88,8 +88,7 @@ class GyroTrack:
         value = yaw_rad if kind == 'angle' else yaw_rate_rad_s
         if value is None:
             raise EstimatorInputError(
-                f"gyro_input '{self._mode}' needs "
-                f"{_NEEDS[self._mode]}")
+                f"gyro_input '{self._mode}' needs " + _NEEDS[self._mode])
         if not (math.isfinite(value) and math.isfinite(t_s)):
             raise EstimatorInputError(f'gyro sample not finite: t={t_s!r}, value={value!r}')
         samples = self._samples

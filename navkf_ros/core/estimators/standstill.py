@@ -1,5 +1,5 @@
 """
-:class:`StandstillDetector`: is the robot standing, and how noisy is its gyro?
+:class:`StandstillDetector`: whether the robot stands, and how noisy its gyro is.
 
 A robot stands when both wheels have been at rest for ``hold_s`` AND the gyro's rate,
 over the last steps, scatters no more than its noise explains (a robot pushed or carried
@@ -48,12 +48,12 @@ class StandstillDetector:
 
     @property
     def arw2(self) -> float:
-        """The angle random walk squared in use: the configured one or the learned one."""
+        """Return the angle random walk squared in use: the configured or the learned one."""
         return max(self._arw2_config, self.learned_arw2)
 
     @property
     def learned_arw2(self) -> float:
-        """The angle random walk squared shown by the standstills so far (0: none yet)."""
+        """Return the angle random walk squared the standstills showed (0: none yet)."""
         return self._shown_sum / self._shown_n if self._shown_n else 0.0
 
     def update(self, wheels_still_s: float, dt_s: float, dyaw_gyro_rad: Optional[float],
