@@ -72,7 +72,7 @@ ekf_node:
     time_jump_threshold: 1.0     # [s] a stamp this much older resets (sim restart, bag loop)
     # What the filters are told about the sensors (data sheet figures, not the truth).
     slip_variance: 1.0e-8        # [m^2/m] wheel slip variance per metre rolled
-    radius_scale_std: 0.003      # mean wheel radius uncertainty (relative)
+    radius_scale_std: 0.1        # mean wheel radius on its floor (relative; 0.003 once measured there)
     wheel_diameter_ratio_std: 0.005  # prior of UMBmark E_d - 1
     wheelbase_scale_std: 0.02    # prior of the wheelbase/radius error (0.0005 after a spin test)
     gyro_noise_density: 8.727e-5 # [rad/sqrt(s)] 0.05 deg/s per 100 Hz sample

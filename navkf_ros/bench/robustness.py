@@ -104,7 +104,7 @@ def run_case(key: str, seed: int, orders: int, how: str,
     (the worst over the orders; errors of order 0), the EKF's end points per order, and
     the distance driven.
     """
-    world = simulate_world(SCENARIOS_BY_KEY[key], seed, config)
+    world = simulate_world(SCENARIOS_BY_KEY[key], seed)
     pos: Dict[str, float] = {}
     yaw: Dict[str, float] = {}
     jump: Dict[str, float] = dict.fromkeys(ESTIMATORS, 0.0)
@@ -171,7 +171,7 @@ def nees_run(seed: int, config: EstimatorConfig = EstimatorConfig(),
              key: str = 'nominal') -> Tuple[float, float, float, float]:
     """Return the EKF's final NEES of x, y, yaw (alone) and of the three together."""
     import numpy as np
-    world = simulate_world(SCENARIOS_BY_KEY[key], seed, config)
+    world = simulate_world(SCENARIOS_BY_KEY[key], seed)
     est = make_estimator('ekf', config)
     est.reset(world.start, world.start_t_s)
     outs = replay({'ekf': est}, world.arrivals(0), 'stamp')['ekf']

@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import math
 import random
-from typing import Dict, List, Tuple
+from typing import Dict, List, Optional, Tuple
 
 from navkf_ros.core.estimators import EstimatorConfig
 from navkf_ros.core.estimators.reorder import GYRO, WHEELS
@@ -30,6 +30,12 @@ from navkf_ros.core.kinematics import (
 from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel, MemsGyroSensorModel
 from navkf_ros.sim.sensor_feed import arrival_order, Message, MessageRecorder, SensorFeed
 from navkf_ros.sim.simulator import MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator
+
+#: The robots' family: the priors the robots are drawn from (what a CruizCore and an
+#: uncalibrated differential-drive base of the package's geometry are off by).
+ROBOT_FAMILY = EstimatorConfig(
+    slip_variance_m2_per_m=1e-8, radius_scale_std=0.003, wheel_diameter_ratio_std=0.005,
+    wheelbase_scale_std=0.02, gyro_bias_std_rad_s=1.454e-4, gyro_scale_std=0.005)
 
 #: A hobby MEMS gyro's white rate noise: 0.01 deg/s/sqrt(Hz) [rad/sqrt(s)].
 _MEMS_NOISE_DENSITY = math.radians(0.01)
@@ -352,12 +358,18 @@ def _way_back(pose: Pose2D, home: Pose2D, radius_scale: float
 
 
 def simulate_world(scenario: RobustnessScenario, seed: int,
-                   config: EstimatorConfig = EstimatorConfig(),
+                   config: Optional[EstimatorConfig] = None,
                    geometry: RobotGeometry = RobotGeometry(),
                    motor: MotorModel = MotorModel()) -> World:
-    """Simulate one run of ``scenario`` (see the module docstring); deterministic in seed."""
+    """
+    Simulate one run of ``scenario`` (see the module docstring); deterministic in seed.
+
+    The robot is drawn from ``config``'s priors, by default from :data:`ROBOT_FAMILY`
+    (not from the filters' defaults: a wider prior told to a filter does not change
+    the robots).
+    """
     sc = scenario
-    odometry, gyro_errors = draw_robot(seed, config, sc)
+    odometry, gyro_errors = draw_robot(seed, config or ROBOT_FAMILY, sc)
     sim = RobotSimulator(geometry, motor, odometry, seed=seed)
     sensor_type = MemsGyroSensorModel if sc.gyro == 'mems' else GyroSensorModel
     sensor = sensor_type(gyro_errors, seed=seed + 7919)

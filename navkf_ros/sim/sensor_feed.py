@@ -17,6 +17,7 @@ import math
 import random
 from typing import Callable, Dict, List, Mapping, NamedTuple, Optional, Protocol, Sequence, Tuple
 
+from navkf_ros.core.estimators.config import GYRO_INPUTS
 from navkf_ros.core.estimators.reorder import (
     GYRO, Released, StampOrderBuffer, StreamKind, WHEELS)
 from navkf_ros.core.kinematics import Pose2D, ticks_to_angle
@@ -69,7 +70,9 @@ class SensorFeed:
     sensor
         The gyro model; None feeds the encoders only.
     gyro_input
-        ``'angle'``: the device's integrated angle; ``'rate'``: its rate output.
+        ``'angle'``: the device's integrated angle; ``'rate'``: its rate output; ``'auto'``:
+        the angle (what an estimator with ``gyro_input: auto`` takes from a device that
+        outputs both).
     gyro_period_s, wheel_period_s, wheel_offset_s
         The schedule; whole multiples of the simulator's step.
     wheel_stamp_delay_s
@@ -91,14 +94,14 @@ class SensorFeed:
                  on_wheels: Optional[WheelCallback] = None,
                  wheel_disturbance: Optional[WheelDisturbance] = None,
                  clock: Optional[Callable[[], float]] = None) -> None:
-        if gyro_input not in ('angle', 'rate'):
-            raise ValueError(f"gyro_input must be 'angle' or 'rate', got {gyro_input!r}")
+        if gyro_input not in GYRO_INPUTS:
+            raise ValueError(f'gyro_input must be one of {GYRO_INPUTS}, got {gyro_input!r}')
         if not math.isfinite(wheel_stamp_delay_s):
             raise ValueError(f'wheel_stamp_delay_s must be finite, got {wheel_stamp_delay_s!r}')
         self._sim = sim
         self._estimators = list(estimators)
         self._sensor = sensor
-        self._use_angle = gyro_input == 'angle'
+        self._use_angle = gyro_input != 'rate'   # 'auto' takes the device's angle
         self._gyro_period_s = float(gyro_period_s)
         self._gyro_steps = self._steps('gyro_period_s', gyro_period_s, positive=True)
         self._wheel_steps = self._steps('wheel_period_s', wheel_period_s, positive=True)

@@ -123,7 +123,7 @@ class EstimatorConfig:
     gyro_timeout_s: float = 0.2
     wheel_speed_limit_rad_s: float = 30.0
     slip_variance_m2_per_m: float = 1e-8
-    radius_scale_std: float = 0.003
+    radius_scale_std: float = 0.1   # the ground the wheels roll on: grass read 13-19 % short
     wheel_diameter_ratio_std: float = 0.005
     wheelbase_scale_std: float = 0.02
     gyro_arw_rad_per_sqrt_s: float = 8.727e-5     # 0.05 deg/s per 100 Hz sample

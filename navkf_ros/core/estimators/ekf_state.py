@@ -28,6 +28,8 @@ _TURN_SIGMAS2 = 10.0 ** 2
 # within this (a wheel may creep by less than a count).
 _ZUPT_VARIANCE = 1e-12
 
+#: A standstill this long is evidence of the bias beyond any gate [s].
+_MIN_STANDSTILL_S = 1.0
 #: This many comparisons rejected by the gate in a row widen the states they relate.
 _REJECT_RUN = 5
 #: A comparison is a skid when its NIS exceeds this and its disagreement this fraction of

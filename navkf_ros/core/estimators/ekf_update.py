@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from navkf_ros.core.estimators.ekf_state import (
-    _I_N, _REJECT_RUN, _SKID_FRACTION, _SKID_NIS, _ZUPT_VARIANCE, ComparisonWindow,
+    _I_N, _MIN_STANDSTILL_S, _REJECT_RUN, _SKID_FRACTION, _SKID_NIS, _ZUPT_VARIANCE, ComparisonWindow,
     STATE_GYRO_BIAS, STATE_GYRO_SCALE, STATE_SIZE, STATE_WHEEL_DIAMETER_RATIO,
     STATE_WHEELBASE_SCALE, STATE_WINDOW_HEADING, STATE_X, STATE_Y, STATE_YAW)
 from navkf_ros.core.kinematics import wrap_angle
@@ -56,12 +56,17 @@ class ComparisonUpdates:
         if win.zupt:
             # A standstill: the gyro's whole output was bias. Its mean is evidence with
             # its own uncertainty (the window's noise), never gated; when it sits beyond
-            # the gate from what the prior allows, the prior widens to it.
-            self._widen_bias_to(win.encoder_heading_rad - z_hat, h, r_var, win.duration_s)
+            # the gate from what the prior allows, the prior widens to it. A standstill
+            # shorter than _MIN_STANDSTILL_S (the moment a stop begins or ends) tells
+            # the output's quantisation more than the bias: it is gated.
+            long_enough = win.duration_s >= _MIN_STANDSTILL_S
+            if long_enough:
+                self._widen_bias_to(win.encoder_heading_rad - z_hat, h, r_var,
+                                    win.duration_s)
             # A stop tells the rates and the bias, not where the robot stands.
-            self._update(win.encoder_heading_rad, z_hat, h, r_var, move_position=False,
-                         gate=False)
-            self._zupt_updates += 1
+            if self._update(win.encoder_heading_rad, z_hat, h, r_var, move_position=False,
+                            gate=not long_enough):
+                self._zupt_updates += 1
         else:
             self._compare_turning(win, z_hat, h, r_var)
         self._new_window()

@@ -82,8 +82,10 @@ class StandstillDetector:
         if var > SCATTER_FACTOR ** 2 * expected:
             self.rejected_by_scatter += 1
             return False
-        if n == _KEEP:
-            # A full, still window: the gyro's own noise, less what the quantisation adds.
+        if n == _KEEP and quant_rate_var < self._arw2_config / dt_mean:
+            # A full, still window: the gyro's own noise, less what the quantisation adds
+            # (learned only where the noise, not the output's resolution, dominates: the
+            # steps of a quantised angle are not independent, their scatter is no noise).
             self._shown_sum += max(var - quant_rate_var, 0.0) * dt_mean
             self._shown_n += 1
         return True
