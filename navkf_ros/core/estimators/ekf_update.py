@@ -13,9 +13,10 @@ from __future__ import annotations
 import math
 
 from navkf_ros.core.estimators.ekf_state import (
-    _I_N, _MIN_STANDSTILL_S, _REJECT_RUN, _SKID_FRACTION, _SKID_NIS, _ZUPT_VARIANCE, ComparisonWindow,
-    STATE_GYRO_BIAS, STATE_GYRO_SCALE, STATE_SIZE, STATE_WHEEL_DIAMETER_RATIO,
-    STATE_WHEELBASE_SCALE, STATE_WINDOW_HEADING, STATE_X, STATE_Y, STATE_YAW)
+    _I_N, _MIN_STANDSTILL_S, _REJECT_RUN, _SKID_FRACTION, _SKID_NIS, _ZUPT_VARIANCE,
+    ComparisonWindow, STATE_GYRO_BIAS, STATE_GYRO_SCALE, STATE_SIZE,
+    STATE_WHEEL_DIAMETER_RATIO, STATE_WHEELBASE_SCALE, STATE_WINDOW_HEADING, STATE_X,
+    STATE_Y, STATE_YAW)
 from navkf_ros.core.kinematics import wrap_angle
 import numpy as np
 
