@@ -150,3 +150,15 @@ def test_robustness_bench_runs_the_new_cases(capsys):
     assert '| mems_gyro |' in out and '| wall_push |' in out
     assert '0.8 x best of' in out and '95 % ellipse >= 90 %' in out
     assert 'What the EKF learned' in out and 'bias prior widened' in out
+
+
+def test_a_stops_first_moment_does_not_widen_the_bias_prior():
+    """table2 sim2, seed 1015: a 20 ms standstill's angle steps once turned the EKF 64 deg."""
+    from navkf_ros.bench.table2.runs import calibrate, simulate_run
+    from navkf_ros.bench.table2.scenarios import SCENARIOS
+    from navkf_ros.sim.error_models import ErrorModel
+    model = ErrorModel()
+    config, spin = calibrate(model, model.estimator_config(gyro_input='angle'), 1)
+    run = simulate_run(SCENARIOS[1], 1015, model, config, separation_m=spin.separation_m)
+    assert run.position_error_m['ekf'] < 1.2 * run.position_error_m['perfect']
+    assert run.heading_error_rad['ekf'] < math.radians(0.2)
