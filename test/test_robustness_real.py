@@ -117,6 +117,11 @@ def test_gyro_input_auto_takes_the_orientation_when_there_is_one():
     assert has_orientation((0.0, 0.0, 0.1, 0.99), 0.01)
     assert not has_orientation((0.0, 0.0, 0.0, 0.0), 0.0)
     assert not has_orientation((0.0, 0.0, 0.0, 1.0), -1.0)
+    early = GyroInputChooser('auto')    # no graph yet: the first topic heard, only it
+    assert early.take('imu/data_raw', False) == 'rate'
+    assert early.take('imu/data', True) is None
+    early.set_publishers(1, 1)
+    assert early.take('imu/data', True) == 'angle' and early.take('imu/data_raw', False) is None
     c = GyroInputChooser('auto')
     c.set_publishers(1, 1)
     assert c.take('imu/data_raw', False) is None     # the other topic: fused once

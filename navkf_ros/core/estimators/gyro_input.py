@@ -67,6 +67,7 @@ class GyroInputChooser:
         self.setting = setting
         self._publishers = dict.fromkeys(IMU_TOPICS, 0)
         self._known = False
+        self._first_heard: Optional[str] = None
         self.decision: Optional[Tuple[str, str]] = None
         self.changed = False
 
@@ -76,15 +77,20 @@ class GyroInputChooser:
         self._known = True
 
     def topic(self) -> Optional[str]:
-        """Return the topic to take messages from now (None: none has a publisher yet)."""
+        """
+        Return the topic to take messages from now.
+
+        The first of the setting's topics with a publisher; while none is known to have
+        one (before the first graph check, or a message faster than discovery), the first
+        topic a message came from (None: no message yet).
+        """
         if len(self._topics) == 1:
             return self._topics[0]
-        if not self._known:
-            return None
-        for t in self._topics:
-            if self._publishers[t] > 0:
-                return t
-        return None
+        if self._known:
+            for t in self._topics:
+                if self._publishers[t] > 0:
+                    return t
+        return self._first_heard
 
     def take(self, topic: str, orientation: bool) -> Optional[str]:
         """
@@ -93,10 +99,9 @@ class GyroInputChooser:
         ``'angle'``, ``'rate'``, or None when the message is not used: another topic is
         the source, or ``'angle'`` was asked for and the message has no orientation.
         """
-        chosen = self.topic()
-        if chosen is None and not self._known and topic in self._topics:
-            chosen = topic   # no graph information yet: the first topic heard from
-        if topic != chosen:
+        if self._first_heard is None and topic in self._topics:
+            self._first_heard = topic
+        if topic != self.topic():
             return None
         if self.setting == 'rate' or (self.setting == 'auto' and not orientation):
             kind = 'rate'
