@@ -136,6 +136,7 @@ class RobotSimulator:
         self._push_left = 0.0
         self._push_right = 0.0
         self._motor_power = True
+        self._traction = 1.0
 
     # ------------------------------------------------------------------ commands
 
@@ -173,6 +174,17 @@ class RobotSimulator:
     def motor_power(self) -> bool:
         """Return True while the motors have power."""
         return self._motor_power
+
+    def set_traction(self, traction: float) -> None:
+        """
+        Move the base by this fraction of its wheels' travel, 0 to 1 (default 1).
+
+        Below 1 the wheels spin: against a wall (0: the base stands while they turn), or
+        on a loose floor. The encoders still count the wheels' whole rotation.
+        """
+        if isinstance(traction, bool) or not (0.0 <= traction <= 1.0):
+            raise ValueError(f'traction must be a number in [0, 1], got {traction!r}')
+        self._traction = float(traction)
 
     def advance(self, duration_s: float) -> None:
         """
@@ -213,6 +225,8 @@ class RobotSimulator:
         skid1 = self._errors.skid_widening_per_rad_s / dt
         skid = skid0 > 0.0 or skid1 > 0.0
         external = self._external_yaw_rate * dt
+        traction = self._traction
+        turn_scale = self._errors.turn_scale
         if self._motor_power:
             target_left, target_right = self._target_left, self._target_right
         else:
@@ -247,8 +261,8 @@ class RobotSimulator:
             rot_right += push_right
             angle_left += rot_left
             angle_right += rot_right
-            travel_left = radius_left * rot_left
-            travel_right = radius_right * rot_right
+            travel_left = radius_left * rot_left * traction
+            travel_right = radius_right * rot_right * traction
             if slip_k > 0.0:
                 if index >= n_noise:
                     noise = self._refill_noise()
@@ -262,6 +276,8 @@ class RobotSimulator:
             if skid:
                 widen = skid0 + skid1 * abs(dyaw)
                 dyaw /= 1.0 + (widen if widen < 0.5 else 0.5)
+            if turn_scale != 1.0:
+                dyaw *= turn_scale
             if external:
                 dyaw += external
             half = 0.5 * dyaw
