@@ -1,24 +1,17 @@
 """Build script of the navkf_ros ament_python package."""
 
 from glob import glob
+import os
+import runpy
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'navkf_ros'
+HERE = os.path.dirname(os.path.abspath(__file__))
 
-# One entry per executable; `ros2 run navkf_ros <name>` finds them under lib/navkf_ros.
-CONSOLE_SCRIPTS = [
-    'gyro_driver = navkf_ros.nodes.gyro_driver:main',
-    'motor_bridge = navkf_ros.nodes.motor_bridge:main',
-    'ekf_node = navkf_ros.nodes.ekf_node:main',
-    'quadratic_controller = navkf_ros.nodes.quadratic_controller:main',
-    'fake_hardware = navkf_ros.nodes.fake_hardware:main',
-    'send_goal = navkf_ros.tools.send_goal:main',
-    'navkf_bench = navkf_ros.bench.cli:main',
-    'navkf_record = navkf_ros.tools.record:main',
-    'navkf_replay = navkf_ros.tools.replay:main',
-    'navkf_setup = navkf_ros.tools.setup.cli:main',
-]
+# The executables' one table (navkf_ros/installation.py), read without importing the package.
+CONSOLE_SCRIPTS = runpy.run_path(
+    os.path.join(HERE, PACKAGE, 'installation.py'))['console_scripts']()
 
 setup(
     name=PACKAGE,

@@ -19,7 +19,7 @@ import threading
 import time
 from typing import Any, Callable, Dict, IO, List, Optional, Sequence, Tuple
 
-from navkf_ros.tools.launcher import executable_command
+from navkf_ros.installation import executable_command
 from navkf_ros.tools.probe import BackgroundNode
 from rclpy.qos import QoSProfile
 

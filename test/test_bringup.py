@@ -15,7 +15,8 @@ import sys
 import threading
 
 from harness import ros_env, wait_until
-from navkf_ros.tools.launcher import default_params_file, write_params
+from navkf_ros.installation import params_file
+from navkf_ros.tools.launcher import write_params
 import pytest
 import yaml
 
@@ -96,7 +97,7 @@ def env(domain_id, scratch):
 
 def _fake_params(scratch):
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+    return write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro},
         'motor_bridge': {'port': motor},

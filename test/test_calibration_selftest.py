@@ -5,12 +5,12 @@ import math
 from calibration_sim import GEOMETRY, make_sim
 from navkf_ros.core.calibration.selftest import analyse, SelfTest
 from navkf_ros.core.calibration.step_response import counts_per_frame
-from navkf_ros.core.calibration.wiring import FAULT, summary
+from navkf_ros.core.calibration.wiring_findings import FAULT, summary
 from navkf_ros.core.kinematics import AngleUnwrapper, ticks_to_angle
 from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS, ROSArduinoBridgeProtocol
 from navkf_ros.sim.firmware_pid import PidWheelDrive
 from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel
-from navkf_ros.sim.wiring import WiredPlant, WiringFaults
+from navkf_ros.sim.wiring_faults import WiredPlant, WiringFaults
 import pytest
 
 PID_RATE = 30.0

@@ -8,7 +8,7 @@ from navkf_ros.core.calibration.gyro import (
     allan_deviation, DEG_PER_H, gyro_scale_from_turn, still_gyro)
 from navkf_ros.core.calibration.motion import spin_path
 from navkf_ros.sim.gyro_model import GyroErrorModel, GyroSensorModel
-from navkf_ros.sim.wiring import FloorOracle
+from navkf_ros.sim.wiring_faults import FloorOracle
 import numpy as np
 import pytest
 

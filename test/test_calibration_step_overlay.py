@@ -103,8 +103,8 @@ def test_a_non_finite_value_is_never_written(tmp_path):
 def test_the_allan_plot_is_a_png_and_the_findings_table_has_every_row(tmp_path):
     """navkf_setup's outputs: a PNG of the Allan deviation, one table row per finding."""
     from navkf_ros.core.calibration.gyro import allan_deviation
-    from navkf_ros.core.calibration.wiring import Finding
-    from navkf_ros.tools.setup.report import findings_table, params_of, write_allan_plot
+    from navkf_ros.core.calibration.wiring_findings import Finding
+    from navkf_ros.tools.calibration_cli.report import findings_table, params_of, write_allan_plot
     import numpy as np
     taus, adev = allan_deviation(np.random.default_rng(2).normal(0.0, 1e-3, 5000), 0.01)
     path = tmp_path / 'allan.png'

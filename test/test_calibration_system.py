@@ -4,7 +4,7 @@ navkf_setup on fake_hardware: real processes, real ptys, real DDS (issue 14).
 One simulated robot (fake_hardware, motor_bridge, gyro_driver) serves the whole module
 on a ROS domain of its own: each test rewires it at run time (fake_hardware's
 ``wiring_*`` parameters, set by a parameter service call: the counts and the heading
-carry on, see ``navkf_ros.sim.wiring.WiredPlant.rewire``) and wires it back after.
+carry on, see ``navkf_ros.sim.wiring_faults.WiredPlant.rewire``) and wires it back after.
 """
 
 import os
@@ -167,7 +167,7 @@ def test_each_wiring_fault_fails_the_selftest_and_is_named(wired, wiring, fragme
 def test_ctrl_c_stops_the_wheels_and_exits_130(wired):
     """SIGINT in the middle of a spin test: the wheels are stopped, the exit code is 130."""
     from nav_msgs.msg import Odometry
-    from navkf_ros.nodes.common import sensor_qos
+    from navkf_ros.nodes.qos import sensor_qos
     truth = wired.ros.subscribe(Odometry, 'ground_truth/odom', sensor_qos())
     tool = NodeProcess('navkf_setup', ['spin', '--yes', '--oracle', '--still', '1',
                                        '--no-write'], domain_id=wired.domain_id)

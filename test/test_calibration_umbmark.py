@@ -4,7 +4,7 @@ from calibration_sim import make_sim, relative_error, run_script
 from navkf_ros.core.calibration.motion import square_path
 from navkf_ros.core.calibration.umbmark import (
     borenstein_formulas, square_end_error, umbmark)
-from navkf_ros.sim.wiring import FloorOracle
+from navkf_ros.sim.wiring_faults import FloorOracle
 import pytest
 
 SIDE_M = 1.0

@@ -3,9 +3,9 @@
 from dataclasses import replace
 import math
 
-from navkf_ros.bench._board_wheels import board_counts, BoardWheels
-from navkf_ros.bench._turning_grid import needed_turning_rad, run_goal, TURNING_ALLOWANCE_RAD
-from navkf_ros.bench.tracking import ClosedLoop
+from navkf_ros.bench.board_wheels import board_counts, BoardWheels
+from navkf_ros.bench.closed_loop import ClosedLoop
+from navkf_ros.bench.turning_grid import needed_turning_rad, run_goal, TURNING_ALLOWANCE_RAD
 from navkf_ros.core.controller import PathTracker, Phase, TrackerConfig, TrackerStatus
 from navkf_ros.core.controller.config import board_speed_floors
 from navkf_ros.core.controller.velocity_profile import MotionLimits, VelocityProfile

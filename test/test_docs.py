@@ -5,7 +5,7 @@ import os
 import re
 import subprocess
 
-from navkf_ros.nodes.common import ParamSpec
+from navkf_ros.nodes.parameters import ParamSpec
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -11,9 +11,9 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry
 from navkf_ros.core.estimators import EstimatorConfig
-from navkf_ros.nodes.common import validate_value
 from navkf_ros.nodes.ekf_parameters import (
     CONFIG_PARAMETERS, CONFIG_TABLE, estimator_config, parse_config_table, SPECS)
+from navkf_ros.nodes.parameters import validate_value
 import pytest
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger

@@ -2,7 +2,7 @@
 
 import argparse
 
-from navkf_ros.bench import parser as parser_bench
+from navkf_ros.bench import parser_throughput as parser_bench
 import pytest
 
 

@@ -21,8 +21,9 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from harness import NodeProcess, ros_args, wait_until
 from nav2_msgs.action import NavigateToPose
 from nav_msgs.msg import Odometry
-from navkf_ros.nodes.common import planar_odometry
-from navkf_ros.tools.launcher import default_params_file, write_params
+from navkf_ros.installation import params_file
+from navkf_ros.nodes.messages import planar_odometry
+from navkf_ros.tools.launcher import write_params
 import pytest
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -243,7 +244,7 @@ def test_every_node_under_sim_time(ros, domain_id, scratch):
     diagnostics carry its full name and hardware_id 'none'.
     """
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    params = write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+    params = write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro}, 'motor_bridge': {'port': motor}})
     joints = ros.subscribe(JointState, 'joint_states', BEST_EFFORT)

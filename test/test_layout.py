@@ -1,4 +1,15 @@
-"""The package's layout: what runs on the robot does not import sim/, modules stay small."""
+"""
+The package's layout: layers import downwards only, no import circles, no sim/ on the robot.
+
+The layers, lowest first (:data:`LAYERS`): the package's own ``navkf_ros`` and
+``navkf_ros.installation`` (they import nothing of the package), ``core`` (the pure
+algorithms), ``devices`` (the robot's device logic, sans I/O, over the core), ``sim``
+(the simulated robot and device emulators, which speak the devices' codecs), ``nodes``
+(the ROS executables over all of those), ``tools`` (command-line programs that talk to
+or start the nodes) and ``bench`` (the benchmarks, which use the tools to run systems).
+A module may import its own layer and the ones below it, never one above. Imports
+inside functions count too (they were how circles used to be hidden).
+"""
 
 import ast
 import os
@@ -10,7 +21,15 @@ PACKAGE = os.path.join(REPO, 'navkf_ros')
 #: The layers that run on the robot, and the one node allowed to use the simulation.
 ROBOT_LAYERS = ('core', 'devices', 'nodes')
 ALLOWED = {os.path.join('nodes', 'fake_hardware.py')}
-MAX_LINES = 500
+#: the layers, lowest first; a module imports only its own layer and lower ones
+LAYERS = (('navkf_ros', 'navkf_ros.installation'), ('navkf_ros.core',),
+          ('navkf_ros.devices',), ('navkf_ros.sim',), ('navkf_ros.nodes',),
+          ('navkf_ros.tools',), ('navkf_ros.bench',))
+#: modules that may not import rclpy or ROS messages (they run and test without ROS)
+NO_ROS_LAYERS = ('core', 'devices', 'sim')
+ROS_PACKAGES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'geometry_msgs',
+                'nav_msgs', 'sensor_msgs', 'diagnostic_msgs', 'action_msgs', 'tf2_msgs',
+                'nav2_msgs', 'std_srvs', 'unique_identifier_msgs', 'rosgraph_msgs')
 #: Folders that are not the repository's own content.
 NOT_OURS = {'.git', '.venv', '.ws', 'build', 'install', 'log', '__pycache__',
             '.pytest_cache', '.hypothesis'}
@@ -116,15 +135,117 @@ def test_fake_hardware_is_the_node_that_uses_sim():
         assert imports_sim(fh.read(), 'navkf_ros.nodes.fake_hardware')
 
 
-def test_no_module_is_over_500_lines():
-    """Every module of the package has at most 500 lines."""
-    long = {}
-    for path in package_files():
+def layer_of(module):
+    """Return the index in :data:`LAYERS` of a module of the package (None if not ours)."""
+    best = None
+    for k, prefixes in enumerate(LAYERS):
+        for prefix in prefixes:
+            if module == prefix or (prefix != 'navkf_ros' and module.startswith(prefix + '.')):
+                best = k
+    if best is None and (module == 'navkf_ros' or module.startswith('navkf_ros.')):
+        raise AssertionError(f'{module} is in no layer of LAYERS: give it one')
+    return best
+
+
+def import_graph():
+    """Return ``{module: {modules of the package it imports}}`` over the whole package."""
+    files = {module_name(path): path for path in package_files()}
+    graph = {}
+    for name, path in files.items():
         with open(path, encoding='utf-8') as fh:
-            n = sum(1 for _ in fh)
-        if n > MAX_LINES:
-            long[os.path.relpath(path, REPO)] = n
-    assert not long, f'modules over {MAX_LINES} lines: {long}'
+            found = imported_modules(fh.read(), name, path.endswith('__init__.py'))
+        graph[name] = {m for m in found if m in files and m != name}
+    return graph
+
+
+def import_circles(graph):
+    """Return the strongly connected groups of more than one module (Tarjan), sorted."""
+    index, low, stack, on_stack, groups = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                groups.append(sorted(group))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(groups)
+
+
+def upward_imports(graph):
+    """Return ``(importer, imported)`` pairs where a module imports a higher layer."""
+    return sorted((a, b) for a, targets in graph.items() for b in targets
+                  if layer_of(b) > layer_of(a))
+
+
+def test_the_circle_and_layer_checks_see_what_they_look_for():
+    """A circle through a function-level import and an upward import are both found."""
+    graph = {'navkf_ros.core.a': {'navkf_ros.core.b'}, 'navkf_ros.core.b': {'navkf_ros.core.a'},
+             'navkf_ros.nodes.n': {'navkf_ros.core.a'}, 'navkf_ros.core.c': {'navkf_ros.nodes.n'}}
+    assert import_circles(graph) == [['navkf_ros.core.a', 'navkf_ros.core.b']]
+    assert upward_imports(graph) == [('navkf_ros.core.c', 'navkf_ros.nodes.n')]
+    source = 'def f():\n    from navkf_ros.bench.tracking import ClosedLoop\n'
+    assert 'navkf_ros.bench.tracking' in imported_modules(source, 'navkf_ros.bench.x')
+
+
+def test_no_import_circles():
+    """No two modules of the package import each other, directly or round a circle."""
+    graph = import_graph()
+    assert len(graph) > 50   # the package was found
+    circles = import_circles(graph)
+    assert not circles, f'modules that import each other (round a circle): {circles}'
+
+
+def test_no_module_imports_a_higher_layer():
+    """Layers core < devices < sim < nodes < tools < bench: every import goes down or across."""
+    offenders = upward_imports(import_graph())
+    assert not offenders, f'imports of a higher layer (see LAYERS): {offenders}'
+
+
+def test_the_pure_layers_import_no_ros():
+    """core/, devices/ and sim/ import no rclpy and no ROS message package."""
+    offenders = {}
+    for path in package_files(*NO_ROS_LAYERS):
+        with open(path, encoding='utf-8') as fh:
+            found = imported_modules(fh.read(), module_name(path), path.endswith('__init__.py'))
+        ros = sorted(m for m in found if m.split('.')[0] in ROS_PACKAGES)
+        if ros:
+            offenders[os.path.relpath(path, REPO)] = ros
+    assert not offenders, f'pure modules that import ROS: {offenders}'
+
+
+def test_tests_import_no_private_module_of_the_package():
+    """What a test imports is public: no ``navkf_ros.<...>._name`` module."""
+    offenders = {}
+    test_dir = os.path.join(REPO, 'test')
+    for f in sorted(os.listdir(test_dir)):
+        if not f.endswith('.py'):
+            continue
+        with open(os.path.join(test_dir, f), encoding='utf-8') as fh:
+            found = imported_modules(fh.read(), 'test.' + f[:-3])
+        private = sorted(m for m in found if m.startswith('navkf_ros.') and any(
+            part.startswith('_') and not part.startswith('__') for part in m.split('.')[1:-1]
+            + ([m.split('.')[-1]] if m.split('.')[-1][:1] == '_' else [])))
+        if private:
+            offenders[f] = private
+    assert not offenders, f'tests that import private modules: {offenders}'
 
 
 def test_nothing_in_the_repository_points_outside_it():

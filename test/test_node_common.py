@@ -7,9 +7,10 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from harness import ros_env, wait_until
-from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, geometry_specs, OK, ParameterError,
-    ParamSpec, validate_value)
+from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, ERROR, OK
+from navkf_ros.nodes.parameters import (
+    declare_parameters, ParameterError, ParamSpec, validate_value)
+from navkf_ros.nodes.shared_parameters import geometry_specs
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -93,10 +94,10 @@ def test_diagnostics_publisher_publishes_each_task(ros):
 
 
 STUCK_NODE = """
+from navkf_ros.nodes.runner import run_node
+from rclpy.node import Node
 import sys
 import time
-from rclpy.node import Node
-from navkf_ros.nodes.common import run_node
 
 
 class Stuck(Node):

@@ -1,21 +1,19 @@
 """The package builds with colcon and every executable is where ``ros2 run`` looks."""
 
 import os
-import re
 import shutil
 import subprocess
 import sys
 
+from navkf_ros.installation import console_scripts
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def registered_executables():
-    """Console-script names from setup.py."""
-    with open(os.path.join(REPO, 'setup.py')) as fh:
-        text = fh.read()
-    return re.findall(r"'(\w+) = navkf_ros\.[\w.]+:main'", text)
+    """Console-script names of the package's one table (setup.py builds its entry points)."""
+    return [line.split(' = ')[0] for line in console_scripts()]
 
 
 def test_every_planned_executable_is_registered():

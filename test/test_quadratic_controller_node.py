@@ -11,7 +11,7 @@ from geometry_msgs.msg import PoseStamped, Twist
 from harness import NodeProcess, ros_args, run_to_exit, wait_until
 from nav_msgs.msg import Odometry, Path
 from navkf_ros.core.kinematics import forward_kinematics, integrate_midpoint, Pose2D
-from navkf_ros.nodes.common import planar_odometry
+from navkf_ros.nodes.messages import planar_odometry
 from navkf_ros.nodes.quadratic_controller import SPECS
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile

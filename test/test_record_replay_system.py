@@ -16,7 +16,8 @@ import signal
 import time
 
 from harness import NodeProcess, ros_env, run_to_exit, wait_until
-from navkf_ros.tools.launcher import default_params_file, SystemLauncher, write_params
+from navkf_ros.installation import params_file
+from navkf_ros.tools.launcher import SystemLauncher, write_params
 import pytest
 
 GOAL = ('0.8', '0.3', '20')
@@ -46,7 +47,7 @@ GYRO_TIMEOUT_S = 10.0
 
 def _params(scratch):
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+    return write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro}, 'motor_bridge': {'port': motor},
         'ekf_node': {'publish_comparison': True, 'gyro_timeout': GYRO_TIMEOUT_S},

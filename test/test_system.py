@@ -16,9 +16,10 @@ from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from harness import NodeProcess, ros_env, run_to_exit, wait_until
 from nav_msgs.msg import Odometry
-from navkf_ros.nodes.common import sensor_qos
+from navkf_ros.installation import params_file
+from navkf_ros.nodes.qos import sensor_qos
 from navkf_ros.tools.demo import sample_of
-from navkf_ros.tools.launcher import default_params_file, SystemLauncher, write_params
+from navkf_ros.tools.launcher import SystemLauncher, write_params
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -34,7 +35,7 @@ def system_params(scratch, **fake_hardware):
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
     hw = {'gyro_port': gyro, 'motor_port': motor}
     hw.update(fake_hardware)
-    return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+    return write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': hw,
         'gyro_driver': {'port': gyro},
         'motor_bridge': {'port': motor},

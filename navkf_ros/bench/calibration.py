@@ -28,8 +28,8 @@ import tempfile
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from navkf_ros.bench._system import add_domain_argument, FakeSystem
-from navkf_ros.tools.launcher import executable_command
+from navkf_ros.bench.fake_system import add_domain_argument, FakeSystem
+from navkf_ros.installation import executable_command
 
 #: the robot's nodes: they get the overlay (fake_hardware is the world: it does not)
 ROBOT_NODES = ('gyro_driver', 'motor_bridge', 'ekf_node', 'quadratic_controller')

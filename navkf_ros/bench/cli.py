@@ -1,23 +1,34 @@
-"""``navkf_bench``: the benchmark commands (one subcommand per module of this package)."""
+"""
+``navkf_bench``: the benchmark commands, one subcommand per benchmark module.
+
+:data:`BENCHMARKS` names them; the other modules of this package are what the
+benchmarks share (:mod:`~navkf_ros.bench.fake_system`, :mod:`~navkf_ros.bench.closed_loop`,
+:mod:`~navkf_ros.bench.board_wheels`, :mod:`~navkf_ros.bench.turning_grid`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import pkgutil
 import sys
 from typing import List, Optional
 
-import navkf_ros.bench as bench_package
-
-_NOT_BENCHMARKS = {'cli'}
+#: subcommand -> module of navkf_ros.bench (each has ``add_arguments`` and ``run``)
+BENCHMARKS = {
+    'calibration': 'calibration',
+    'filter_cost': 'filter_cost',
+    'latency': 'latency',
+    'parser': 'parser_throughput',
+    'robustness': 'robustness',
+    'soak': 'soak',
+    'table2': 'table2',
+    'tracking': 'tracking',
+}
 
 
 def benchmark_names() -> List[str]:
     """Return the names of the available benchmark subcommands, sorted."""
-    return sorted(
-        m.name for m in pkgutil.iter_modules(bench_package.__path__)
-        if not m.name.startswith('_') and m.name not in _NOT_BENCHMARKS)
+    return sorted(BENCHMARKS)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='benchmark', metavar='BENCHMARK')
     sub.required = True
     for name in benchmark_names():
-        module = importlib.import_module(f'navkf_ros.bench.{name}')
+        module = importlib.import_module(f'navkf_ros.bench.{BENCHMARKS[name]}')
         doc = (module.__doc__ or '').strip().splitlines()
         p = sub.add_parser(name, help=doc[0] if doc else name,
                            description=(module.__doc__ or '').strip(),

@@ -39,7 +39,7 @@ import time
 from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
 from nav_msgs.msg import Odometry
-from navkf_ros.bench._system import add_domain_argument, FakeSystem
+from navkf_ros.bench.fake_system import add_domain_argument, FakeSystem
 from std_msgs.msg import Header, Int64MultiArray
 
 

@@ -21,8 +21,9 @@ from typing import Any, Dict, List, Optional
 import uuid
 
 from action_msgs.msg import GoalStatus
-from navkf_ros.bench._system import add_domain_argument, FakeSystem
-from navkf_ros.tools.launcher import resident_memory_kib, SYSTEM_NODES
+from navkf_ros.bench.fake_system import add_domain_argument, FakeSystem
+from navkf_ros.installation import SYSTEM_NODES
+from navkf_ros.tools.launcher import resident_memory_kib
 from navkf_ros.tools.send_goal import goal_message, goal_outcome
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters

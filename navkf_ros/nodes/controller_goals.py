@@ -21,6 +21,7 @@ import uuid
 
 from action_msgs.msg import GoalInfo, GoalStatus
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
+from navkf_ros.nodes.messages import yaw_quaternion
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -157,8 +158,7 @@ class NavigateToPoseServer:
         msg.current_pose.header.stamp = self._node.get_clock().now().to_msg()
         msg.current_pose.pose.position.x = pose.x
         msg.current_pose.pose.position.y = pose.y
-        msg.current_pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
-        msg.current_pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
+        msg.current_pose.pose.orientation = yaw_quaternion(pose.yaw)
         msg.distance_remaining = float(remaining_m)
         msg.navigation_time = Duration(nanoseconds=max(0, now_ns - goal.start_ns)).to_msg()
         msg.estimated_time_remaining = Duration(seconds=max(0.0, remaining_s)).to_msg()

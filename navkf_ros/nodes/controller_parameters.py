@@ -13,9 +13,10 @@ from typing import Any, Dict, Tuple
 
 from navkf_ros.core.controller import MotionLimits, TrackerConfig
 from navkf_ros.core.controller.config import board_speed_floors, LAWS
-from navkf_ros.nodes.common import (
+from navkf_ros.nodes.parameters import ParameterError, ParamSpec
+from navkf_ros.nodes.shared_parameters import (
     board_min_counts_spec, cmd_vel_stamped_spec, encoder_specs, frame_specs, geometry_specs,
-    ParameterError, ParamSpec, pid_rate_spec, wheel_radius_multiplier_specs)
+    pid_rate_spec, wheel_radius_multiplier_specs)
 
 #: the one source of the controller's defaults (the bench's closed loop uses them too)
 _DEFAULTS = TrackerConfig()

@@ -9,7 +9,7 @@ inside ``StatefulWriter::matched_reader_add`` or an initial ACKNACK, with the wr
 or the participant's mutex held. A node's ``publish()`` then waits up to 333 ms: the
 stalls of ekf_node's odometry. Over UDP no port is opened and nothing sleeps.
 
-:func:`transport_environment` is the rule, applied by :func:`~navkf_ros.nodes.common.
+:func:`transport_environment` is the rule, applied by :func:`~navkf_ros.nodes.runner.
 run_node` to the process's environment before ``rclpy.init``, so every node gets it
 however it is started:
 
@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import os
 from typing import Dict, Mapping, MutableMapping, Optional
+
+from navkf_ros.installation import NotInstalled, params_file
 
 #: The Fast DDS profile of the LOCALHOST case, in the package's params folder.
 PROFILE_NAME = 'fastdds_localhost_udp.xml'
@@ -68,10 +70,9 @@ def transport_environment(environ: Mapping[str, str], profile: Optional[str]
 
 def profile_file() -> Optional[str]:
     """Return the path of the package's LOCALHOST profile, None when it is missing."""
-    from navkf_ros.tools.launcher import default_params_file, LaunchError
     try:
-        return default_params_file(PROFILE_NAME)
-    except LaunchError:
+        return params_file(PROFILE_NAME)
+    except NotInstalled:
         return None
 
 

@@ -50,12 +50,15 @@ from navkf_ros.core.estimators.reorder import (
     Entry, EstimatorSet, GYRO, RewindReplay, WHEELS)
 from navkf_ros.core.estimators.stamps import StampGuard, StampVerdict
 from navkf_ros.core.kinematics import Pose2D, yaw_from_quaternion
-from navkf_ros.nodes.common import (
-    declare_parameters, default_qos, DiagnosticsPublisher, ERROR, OK, OVERRIDABLE,
-    ParameterError, planar_odometry, run_node, sensor_qos, take_queued, WARN)
 from navkf_ros.nodes.covariance import covariance_6x6, twist_covariance_6x6
+from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, ERROR, OK, WARN
 from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
+from navkf_ros.nodes.messages import planar_odometry
+from navkf_ros.nodes.parameters import declare_parameters, ParameterError
+from navkf_ros.nodes.qos import default_qos, OVERRIDABLE, sensor_qos
 from navkf_ros.nodes.qos_watch import WatchedNode
+from navkf_ros.nodes.rclpy_private import take_queued
+from navkf_ros.nodes.runner import run_node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Int64MultiArray
 from std_srvs.srv import Trigger

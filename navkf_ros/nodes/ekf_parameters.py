@@ -7,7 +7,7 @@ default. :data:`SPECS` (what the node declares) and :func:`estimator_config` (th
 parameter values to the config) are both built from it, so a parameter and its field
 cannot drift apart. Ranges read ``[lo, hi]`` (``(`` excludes ``lo``), ``{a, b}`` lists
 the choices, ``-`` is none; rows marked ``(shared)`` are declared alike by every node that
-reads them (:mod:`navkf_ros.nodes.common`).
+reads them (:mod:`navkf_ros.nodes.shared_parameters`).
 """
 
 from __future__ import annotations
@@ -16,8 +16,9 @@ import re
 from typing import Any, Dict, List, Mapping, NamedTuple
 
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS
-from navkf_ros.nodes.common import (
-    encoder_specs, frame_specs, geometry_specs, ParamSpec, wheel_radius_multiplier_specs)
+from navkf_ros.nodes.parameters import ParamSpec
+from navkf_ros.nodes.shared_parameters import (
+    encoder_specs, frame_specs, geometry_specs, wheel_radius_multiplier_specs)
 
 CONFIG_TABLE = """
 parameter                 EstimatorConfig field            unit           range

@@ -20,7 +20,7 @@ the power-up gains ``motor_pid_gains`` on a motor model (``motor_full_pwm_speed`
 ``motor_max_accel``), and it resets whenever ``motor_bridge`` opens its port, as an
 Arduino does: deaf for ``motor_boot_time``, counts zero, gains back to the power-up ones.
 
-The ``wiring_*`` parameters wire the robot wrong on purpose (``navkf_ros.sim.wiring``;
+The ``wiring_*`` parameters wire the robot wrong on purpose (``navkf_ros.sim.wiring_faults``;
 also at run time, by a parameter set), and the services ``~/floor_mark`` and
 ``~/floor_measure`` answer ``navkf_setup``'s floor measurements from the ground truth
 (``--oracle``).
@@ -39,11 +39,14 @@ from typing import Any, Dict, List, Optional
 from nav_msgs.msg import Odometry
 from navkf_ros.devices.motor_board import (
     check_pid_gains, FIRMWARE_PID_GAINS, pid_gains_problem)
-from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, encoder_specs, frame_specs, geometry_specs,
-    non_empty, OK, ParameterError, ParamSpec, pid_rate_spec, planar_odometry, run_node,
-    validate_value, WARN)
+from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, OK, WARN
+from navkf_ros.nodes.messages import planar_odometry
+from navkf_ros.nodes.parameters import (
+    declare_parameters, non_empty, ParameterError, ParamSpec, validate_value)
 from navkf_ros.nodes.qos_watch import WatchedNode
+from navkf_ros.nodes.runner import run_node
+from navkf_ros.nodes.shared_parameters import (
+    encoder_specs, frame_specs, geometry_specs, pid_rate_spec)
 from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
 from navkf_ros.sim.faults import ByteCorrupter
 from navkf_ros.sim.gyro_model import GyroErrorModel
@@ -51,7 +54,7 @@ from navkf_ros.sim.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.sim.pty_device import PtyDevice, PtyDeviceError
 from navkf_ros.sim.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
-from navkf_ros.sim.wiring import FloorOracle, WiredPlant, WiringFaults
+from navkf_ros.sim.wiring_faults import FloorOracle, WiredPlant, WiringFaults
 from rcl_interfaces.msg import SetParametersResult
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -144,7 +147,7 @@ SPECS = geometry_specs() + frame_specs() + [
               'Gyro scale-factor error (0.005 = +0.5 %)', min_value=-0.5, max_value=0.5),
 ] + RUNTIME_SPECS
 
-# Wiring mistakes on purpose (navkf_ros.sim.wiring) and the floor oracle: issue 14.
+# Wiring mistakes on purpose (navkf_ros.sim.wiring_faults) and the floor oracle: issue 14.
 #: the wiring parameters and the WiringFaults field each sets; they may change at run
 #: time too (a robot rewired between tests; the counts and heading carry on, no jump)
 WIRING_FIELDS = {

@@ -39,10 +39,12 @@ from navkf_ros.devices.cruizcore import (
     build_config, build_reset, SUPPORTED_BAUDS, SUPPORTED_RATES_HZ, TERMINATORS)
 from navkf_ros.devices.cruizcore_host import CruizCoreHost, HostSample
 from navkf_ros.devices.serial_port import Backoff, PortFailed, PortUnavailable, SerialPort
-from navkf_ros.nodes.common import (
-    declare_parameters, default_qos, DiagnosticsPublisher, ERROR, non_empty, OK, OVERRIDABLE,
-    ParamSpec, run_node, steady_clock, WARN)
+from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, ERROR, OK, WARN
+from navkf_ros.nodes.messages import yaw_quaternion
+from navkf_ros.nodes.parameters import declare_parameters, non_empty, ParamSpec
+from navkf_ros.nodes.qos import default_qos, OVERRIDABLE
 from navkf_ros.nodes.qos_watch import WatchedNode
+from navkf_ros.nodes.runner import run_node, steady_clock
 from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
@@ -206,9 +208,7 @@ class GyroDriver(WatchedNode):
         data.header.stamp = stamp
         data.header.frame_id = self._data_template.header.frame_id
         data.angular_velocity.z = sample.rate_rad_s
-        half = 0.5 * sample.yaw_rad
-        data.orientation.z = math.sin(half)
-        data.orientation.w = math.cos(half)
+        data.orientation = yaw_quaternion(sample.yaw_rad)
         data.angular_velocity_covariance = self._data_template.angular_velocity_covariance
         data.orientation_covariance = self._data_template.orientation_covariance
         data.linear_acceleration_covariance = \

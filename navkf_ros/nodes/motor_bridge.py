@@ -31,12 +31,14 @@ from navkf_ros.devices.motor_bridge_logic import (
     BridgeSettings, Health, LogLevel, LogLine, MotorBridgeLogic, PortDrop)
 from navkf_ros.devices.serial_port import PortFailed, PortUnavailable, SerialPort
 from navkf_ros.devices.wheel_encoders import WheelState
-from navkf_ros.nodes.common import (
-    board_min_counts_spec, cmd_vel_stamped_spec, declare_parameters, default_qos,
-    DiagnosticsPublisher, encoder_specs, ERROR, frame_specs, geometry_specs, non_empty, OK,
-    OVERRIDABLE, ParameterError, ParamSpec, pid_rate_spec, run_node, steady_clock, WARN,
-    wheel_radius_multiplier_specs)
+from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, ERROR, OK, WARN
+from navkf_ros.nodes.parameters import declare_parameters, non_empty, ParameterError, ParamSpec
+from navkf_ros.nodes.qos import default_qos, OVERRIDABLE
 from navkf_ros.nodes.qos_watch import WatchedNode
+from navkf_ros.nodes.runner import run_node, steady_clock
+from navkf_ros.nodes.shared_parameters import (
+    board_min_counts_spec, cmd_vel_stamped_spec, encoder_specs, frame_specs, geometry_specs,
+    pid_rate_spec, wheel_radius_multiplier_specs)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 

@@ -45,15 +45,17 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from navkf_ros.core.controller import PathTracker, TrackerStatus
 from navkf_ros.core.controller.path import PathError
-from navkf_ros.core.kinematics import angle_diff, inverse_kinematics, Pose2D
-from navkf_ros.nodes.common import (
-    declare_parameters, default_qos, DiagnosticsPublisher, OK, OVERRIDABLE, ParameterError,
-    run_node, sensor_qos, WARN)
+from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
 from navkf_ros.nodes.controller_goals import (
     ControllerGoal, finish, GoalRejected, NavigateToPoseServer, planar,
     pose_from_msg, quaternion_yaw)
 from navkf_ros.nodes.controller_parameters import SPECS, tracker_config
+from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, OK, WARN
+from navkf_ros.nodes.messages import yaw_quaternion
+from navkf_ros.nodes.parameters import declare_parameters, ParameterError
+from navkf_ros.nodes.qos import default_qos, OVERRIDABLE, sensor_qos
 from navkf_ros.nodes.qos_watch import WatchedNode
+from navkf_ros.nodes.runner import run_node
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -321,9 +323,7 @@ class QuadraticController(WatchedNode):
             self._tracker.abort(str(exc))
         if self._tracker.corrections > corrections and \
                 self._tracker.status is TrackerStatus.EXECUTING:
-            target = self._tracker.path.goal
-            dist = math.hypot(target.x - pose.x, target.y - pose.y)
-            err = angle_diff(target.yaw, pose.yaw)
+            dist, err = self._tracker.last_correction
             self.get_logger().info(
                 f'goal {goal.id_text}: stopped {dist * 1000:.1f} mm, {math.degrees(err):.2f} '
                 f'deg off: correction {self._tracker.corrections} of '
@@ -377,8 +377,7 @@ class QuadraticController(WatchedNode):
             stamped.header = msg.header
             stamped.pose.position.x = pose.x
             stamped.pose.position.y = pose.y
-            stamped.pose.orientation.z = math.sin(0.5 * pose.yaw)
-            stamped.pose.orientation.w = math.cos(0.5 * pose.yaw)
+            stamped.pose.orientation = yaw_quaternion(pose.yaw)
             msg.poses.append(stamped)
         self._path_pub.publish(msg)
 

@@ -14,69 +14,15 @@ import copy
 import os
 import signal
 import subprocess
-import sys
 import time
-from typing import Any, Callable, Dict, IO, List, Mapping, Optional, Sequence
+from typing import Any, Callable, Dict, IO, Mapping, Optional, Sequence
 
+from navkf_ros.installation import executable_command, READY_TOPIC, SYSTEM_NODES
 import yaml
-
-#: The nodes of the fake-hardware system, in start order.
-SYSTEM_NODES = ('fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node',
-                'quadratic_controller')
-
-#: A topic per node whose publisher shows the node is up.
-READY_TOPIC = {
-    'fake_hardware': '/ground_truth/odom',
-    'gyro_driver': '/imu/data',
-    'motor_bridge': '/joint_states',
-    'ekf_node': '/odom',
-    'quadratic_controller': '/wheel_commands',
-}
-
-_MODULES = {
-    'gyro_driver': 'navkf_ros.nodes.gyro_driver',
-    'motor_bridge': 'navkf_ros.nodes.motor_bridge',
-    'ekf_node': 'navkf_ros.nodes.ekf_node',
-    'quadratic_controller': 'navkf_ros.nodes.quadratic_controller',
-    'fake_hardware': 'navkf_ros.nodes.fake_hardware',
-    'send_goal': 'navkf_ros.tools.send_goal',
-    'navkf_bench': 'navkf_ros.bench.cli',
-    'navkf_setup': 'navkf_ros.tools.setup.cli',
-    'navkf_demo': 'navkf_ros.tools.demo',
-}
 
 
 class LaunchError(RuntimeError):
     """A node could not be started or did not come up."""
-
-
-def default_params_file(name: str = 'fake_hardware.yaml') -> str:
-    """Return the path of a params file shipped with the package (installed or source)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        path = os.path.join(get_package_share_directory('navkf_ros'), 'params', name)
-        if os.path.isfile(path):
-            return path
-    except (ImportError, LookupError, ValueError, OSError):
-        pass
-    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    path = os.path.join(here, 'params', name)
-    if os.path.isfile(path):
-        return path
-    raise LaunchError(f'params file {name} not found (is navkf_ros installed?)')
-
-
-def executable_command(name: str) -> List[str]:
-    """Return the command that starts an executable (installed script, else the module)."""
-    try:
-        from ament_index_python.packages import get_package_prefix
-        path = os.path.join(get_package_prefix('navkf_ros'), 'lib', 'navkf_ros', name)
-        if os.access(path, os.X_OK):
-            return [path]
-    except (ImportError, LookupError, ValueError, OSError):
-        pass
-    return [sys.executable, '-c', f'import sys; from {_MODULES[name]} import main; '
-            'sys.exit(main())']
 
 
 def merged_params(base_file: str, overrides: Mapping[str, Mapping[str, Any]]) -> Dict:

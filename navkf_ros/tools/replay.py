@@ -46,7 +46,7 @@ def ekf_parameters(path: Optional[str]) -> Tuple[EstimatorConfig, Dict[str, Any]
     """
     # The node's own parameter table: one source of truth (it needs rclpy's messages).
     from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
-    from navkf_ros.nodes.common import validate_value
+    from navkf_ros.nodes.parameters import validate_value
 
     given: Dict[str, Any] = {}
     if path:

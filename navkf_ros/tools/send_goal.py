@@ -20,6 +20,7 @@ from typing import List, Optional
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
+from navkf_ros.nodes.messages import yaw_quaternion
 from navkf_ros.tools.ros_client import run_client
 import rclpy
 from rclpy.node import Node
@@ -68,9 +69,7 @@ def goal_message(x: float, y: float, yaw_deg: float, frame: str) -> PoseStamped:
     msg.header.frame_id = frame
     msg.pose.position.x = x
     msg.pose.position.y = y
-    half = math.radians(yaw_deg) / 2.0
-    msg.pose.orientation.z = math.sin(half)
-    msg.pose.orientation.w = math.cos(half)
+    msg.pose.orientation = yaw_quaternion(math.radians(yaw_deg))
     return msg
 
 

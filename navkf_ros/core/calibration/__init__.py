@@ -6,7 +6,7 @@ the gyro scale from the same turns, :mod:`.umbmark` Borenstein's UMBmark, :mod:`
 bias, noise and Allan deviation, :mod:`.step_response` a wheel's speed step,
 :mod:`.wiring` the self-test's findings, :mod:`.motion` the runs' motions by the wheel
 odometry, :mod:`.overlay` the ``calibration.yaml`` writer. ``navkf_setup``
-(``navkf_ros.tools.setup``) runs them on the robot; doc/calibration.md is the manual.
+(``navkf_ros.tools.calibration_cli``) runs them on the robot; doc/calibration.md is the manual.
 """
 
 from navkf_ros.core.calibration.spin import (

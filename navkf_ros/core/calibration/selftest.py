@@ -22,7 +22,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 from navkf_ros.core.calibration.gyro import stamps_period_s, still_gyro
 from navkf_ros.core.calibration.step_response import (
     counts_per_frame, smallest_moving_command, step_response)
-from navkf_ros.core.calibration.wiring import (
+from navkf_ros.core.calibration.wiring_findings import (
     FAULT, Finding, INFO, OK, turn_findings, TurnTrial, wheel_findings, WheelTrial)
 from navkf_ros.core.kinematics import ticks_to_angle
 

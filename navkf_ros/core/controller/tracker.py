@@ -101,6 +101,7 @@ class PathTracker:
         self._held_s = 0.0
         self._twist = (0.0, 0.0)
         self._corrections = 0
+        self._last_correction: Optional[Tuple[float, float]] = None
         self._creep_origin = (0.0, 0.0, 0.0)
         self._creep_dist = 0.0
         self._after_creep: Optional[Pose2D] = None
@@ -205,6 +206,11 @@ class PathTracker:
     def debug(self) -> Optional[TrackerDebug]:
         """Return what the last compute saw (None before the first)."""
         return self._debug
+
+    @property
+    def last_correction(self) -> Optional[Tuple[float, float]]:
+        """Return (distance [m], heading error [rad]) at the last correction, or None."""
+        return self._last_correction
 
     @property
     def corrections(self) -> int:
@@ -348,6 +354,7 @@ class PathTracker:
 
     def _count_correction(self, dist: float, err: float) -> bool:
         self._corrections += 1
+        self._last_correction = (dist, err)
         if self._corrections <= self.config.max_corrections:
             return True
         self._finish(TrackerStatus.ABORTED,
@@ -472,6 +479,7 @@ class PathTracker:
         self._set_path(path)
         self._replans = 0
         self._corrections = 0
+        self._last_correction = None
         self._pulse.reset()
         self._held_since = None
         self._held_s = 0.0

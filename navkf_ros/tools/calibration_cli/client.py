@@ -18,7 +18,7 @@ import time
 from typing import Callable, Dict, List, Optional, Tuple
 
 from navkf_ros.core.kinematics import AngleUnwrapper, yaw_from_quaternion
-from navkf_ros.nodes.common import default_qos, sensor_qos
+from navkf_ros.nodes.qos import default_qos, sensor_qos
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters
 import rclpy

@@ -23,10 +23,10 @@ from navkf_ros.core.calibration.overlay import (
     load_params_file, read_parameters, write_overlay)
 from navkf_ros.core.calibration.selftest import analyse, SelfTest, SelfTestLimits
 from navkf_ros.core.calibration.umbmark import umbmark
-from navkf_ros.core.calibration.wiring import summary
+from navkf_ros.core.calibration.wiring_findings import summary
 from navkf_ros.core.kinematics import ticks_to_angle
 from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS, ROSArduinoBridgeProtocol
-from navkf_ros.tools.setup.report import (
+from navkf_ros.tools.calibration_cli.report import (
     changes_text, findings_table, params_of, write_allan_plot)
 
 EXIT_OK = 0

@@ -15,8 +15,8 @@ import shutil
 import tempfile
 from typing import Any, Dict, Mapping, Optional, Sequence
 
-from navkf_ros.tools.launcher import (
-    default_params_file, SYSTEM_NODES, SystemLauncher, write_params)
+from navkf_ros.installation import params_file, SYSTEM_NODES
+from navkf_ros.tools.launcher import SystemLauncher, write_params
 from navkf_ros.tools.probe import BackgroundNode
 from rclpy.node import Node
 
@@ -62,7 +62,7 @@ class FakeSystem:
         }
         for section, values in (overrides or {}).items():
             sections.setdefault(section, {}).update(values)
-        self.params_file = write_params(default_params_file(),
+        self.params_file = write_params(params_file(),
                                         os.path.join(self.dir, 'params.yaml'), sections)
         env = dict(os.environ)
         env['ROS_DOMAIN_ID'] = str(self.domain_id)

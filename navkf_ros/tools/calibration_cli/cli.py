@@ -20,9 +20,9 @@ import sys
 from typing import List, Optional
 
 from navkf_ros.core.calibration.overlay import OverlayError
+from navkf_ros.tools.calibration_cli.client import SetupClient, SetupError
+from navkf_ros.tools.calibration_cli.commands import COMMANDS, EXIT_USAGE, live_robot, load_robot
 from navkf_ros.tools.ros_client import run_client
-from navkf_ros.tools.setup.client import SetupClient, SetupError
-from navkf_ros.tools.setup.commands import COMMANDS, EXIT_USAGE, live_robot, load_robot
 from rclpy.signals import SignalHandlerOptions
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any, Dict, Iterable, Mapping, Sequence
 
-from navkf_ros.core.calibration.wiring import Finding
+from navkf_ros.core.calibration.wiring_findings import Finding
 
 #: diff_drive_controller's names of the UMBmark corrections
 DDC_NAMES = ('left_wheel_radius_multiplier', 'right_wheel_radius_multiplier',

@@ -3,7 +3,7 @@ The turning grid of ``navkf_bench tracking --turning-grid``: short goals without
 
 From the origin, heading 0, the controller core drives to every goal of a grid (distances
 x bearings x goal headings) in closed loop on the simulator (true pose; the wheels of
-:class:`navkf_ros.bench._board_wheels.BoardWheels`), and the total turning of the run (the
+:class:`navkf_ros.bench.board_wheels.BoardWheels`), and the total turning of the run (the
 integral of the robot's measured ``|yaw rate|``) is compared with what the goal needs.
 
 What a goal *needs* (:func:`needed_turning_rad`) does not depend on the planner: the
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import math
 from typing import List, Optional, Sequence
 
+from navkf_ros.bench.closed_loop import ClosedLoop
 from navkf_ros.core.controller.tracker import PathTracker, TrackerConfig
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 
@@ -77,7 +78,6 @@ def run_goal(goal: Pose2D, config: Optional[TrackerConfig] = None, wheels: str =
              control_rate_hz: float = 20.0, step_s: float = 0.002, seed: int = 0,
              max_time_s: float = 60.0):
     """Drive from the origin to ``goal`` on the true pose; return (status, turning, time)."""
-    from navkf_ros.bench.tracking import ClosedLoop
     tracker = PathTracker(config if config is not None else TrackerConfig())
     loop = ClosedLoop(tracker, Pose2D(0.0, 0.0, 0.0), 'truth', control_rate_hz, step_s,
                       seed, wheels=wheels)

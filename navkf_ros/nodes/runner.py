@@ -1,0 +1,114 @@
+"""
+How an executable runs its node: :func:`run_node` (the body of every ``main()``).
+
+Shutdown: :func:`run_node` handles SIGINT and SIGTERM itself, so that a node's
+``close()`` (stop the motors, publish a last zero command) runs while the context is
+still up and its messages still go out; past :data:`SHUTDOWN_DEADLINE_S` the kernel ends
+the process. Also the steady clock the drivers' device timers run on.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from typing import Any, Callable, List, Optional
+
+from navkf_ros.nodes.dds import apply_transport_environment, describe as describe_dds
+from navkf_ros.nodes.parameters import ParameterError
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+EXIT_OK = 0
+EXIT_BAD_PARAMETER = 2
+EXIT_FATAL = 1
+#: longest time run_node's loop waits before it looks at a pending SIGINT/SIGTERM
+SPIN_PERIOD_S = 0.1
+#: longest time run_node's way out (the node's close(), its destruction, the DDS
+#: participant's) may take before the kernel ends the process (SIGALRM, exit status 142
+#: in a shell): Fast DDS 2.14 can deadlock destroying a participant while the other
+#: nodes leave at the same moment (seen when a bring-up killed by SIGKILL takes all its
+#: nodes down at once). The supervisor escalates to SIGKILL after 6 s itself.
+SHUTDOWN_DEADLINE_S = 5.0
+
+
+def steady_clock() -> Clock:
+    """Return a steady clock: device I/O timers run on it, so sim time cannot stall them."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None,
+             shutdown_deadline_s: float = SHUTDOWN_DEADLINE_S) -> int:
+    """
+    Run a node until shutdown; the body of every executable's ``main()``.
+
+    The node may define ``close()``: it is called on every way out (Ctrl-C, SIGTERM,
+    an error) before the node is destroyed and before the context shuts down, which is
+    where drivers stop motors and close ports and the controller publishes its stop.
+    From the moment the loop ends, the way out has ``shutdown_deadline_s``: past it an
+    alarm (``SIGALRM``, default action) ends the process whatever thread is stuck, even
+    one holding the GIL inside DDS (see :data:`SHUTDOWN_DEADLINE_S`).
+    A :class:`ParameterError` from the constructor ends the process with exit code 2
+    and the message on stderr and in the log. Before ``rclpy.init`` the environment gets
+    the DDS transports of :mod:`navkf_ros.nodes.dds` (no shared memory).
+    """
+    dds_changes = apply_transport_environment()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if dds_changes:
+        rclpy.logging.get_logger('navkf_ros').info(describe_dds(dds_changes))
+    stop = {'signal': None}
+
+    def _on_signal(signum: int, frame: Any) -> None:
+        stop['signal'] = signum
+
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node: Optional[Node] = None
+    code = EXIT_OK
+    try:
+        node = node_factory()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # The wait returns at least every SPIN_PERIOD_S, so a signal is seen that soon.
+        while stop['signal'] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+    except ParameterError as exc:
+        code = EXIT_BAD_PARAMETER
+        _report_fatal(node, f'bad parameter: {exc}')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except _rclpy.RCLError:
+        # A context shut down while the executor builds its wait set surfaces as
+        # RCLError, not ExternalShutdownException: still a clean shutdown.
+        if rclpy.ok():
+            raise
+    finally:
+        _arm_shutdown_deadline(shutdown_deadline_s)
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if callable(close):
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
+
+
+def _arm_shutdown_deadline(deadline_s: float) -> None:
+    """Have the kernel end this process ``deadline_s`` from now unless it exits first."""
+    if deadline_s <= 0 or not hasattr(signal, 'alarm'):
+        return
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.alarm(max(1, math.ceil(deadline_s)))
+
+
+def _report_fatal(node: Optional[Node], text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+    if node is not None:
+        node.get_logger().fatal(text)
+    else:
+        rclpy.logging.get_logger('navkf_ros').fatal(text)
