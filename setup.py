@@ -13,6 +13,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 CONSOLE_SCRIPTS = runpy.run_path(
     os.path.join(HERE, PACKAGE, 'installation.py'))['console_scripts']()
 
+#: the scripts installed to share/navkf_ros/scripts
+RUNTIME_SCRIPTS = ['scripts/bringup_fake.sh', 'scripts/bringup_robot.sh']
+
 setup(
     name=PACKAGE,
     version='0.1.0',
@@ -21,7 +24,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/params', glob('params/*.yaml') + glob('params/*.xml')),
-        ('share/' + PACKAGE + '/scripts', glob('scripts/*.sh')),
+        # Only what runs on a robot: the bring-ups (the test, environment and demo
+        # scripts are the repository's, for development).
+        ('share/' + PACKAGE + '/scripts', RUNTIME_SCRIPTS),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

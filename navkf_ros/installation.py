@@ -82,15 +82,13 @@ def params_file(name: str = 'fake_hardware.yaml') -> str:
 
 
 def executable_command(name: str) -> List[str]:
-    """Return the command that starts an executable (installed script, else the module)."""
+    """Return the command that starts an executable (installed, else its module's function)."""
     if name in EXECUTABLES:
-        try:
-            from ament_index_python.packages import get_package_prefix
-            path = os.path.join(get_package_prefix(PACKAGE), 'lib', PACKAGE, name)
-            if os.access(path, os.X_OK):
+        # As ros2 run finds it: lib/navkf_ros/<name> under the first prefix that has it.
+        for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+            path = os.path.join(prefix, 'lib', PACKAGE, name)
+            if prefix and os.path.isfile(path) and os.access(path, os.X_OK):
                 return [path]
-        except (ImportError, LookupError, ValueError, OSError):
-            pass
     target = EXECUTABLES.get(name) or MODULE_PROGRAMS.get(name)
     if target is None:
         raise NotInstalled(f'no executable {name!r} in {PACKAGE}')

@@ -15,8 +15,8 @@ import sys
 import threading
 
 from harness import ros_env, wait_until
+from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
-from navkf_ros.tools.launcher import write_params
 import pytest
 import yaml
 
@@ -97,7 +97,7 @@ def env(domain_id, scratch):
 
 def _fake_params(scratch):
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    return write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
+    return write_with_overrides(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro},
         'motor_bridge': {'port': motor},
@@ -309,7 +309,7 @@ time.sleep(60)              # a node left behind, holding the port
 @pytest.mark.timeout(30)
 def test_an_emulator_holding_its_own_pty_is_not_a_holder_but_another_process_is():
     """The device side of a pseudo-terminal is the robot's device, not a stale node."""
-    from navkf_ros.tools.bringup_helper import port_holders
+    from navkf_ros.tools.ports import port_holders
     procs = []
     try:
         procs.append(subprocess.Popen([sys.executable, '-c', _PTY_DEVICE], text=True,

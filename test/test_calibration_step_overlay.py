@@ -2,10 +2,10 @@
 
 import math
 
-from navkf_ros.core.calibration.overlay import (
-    load_params_file, OverlayError, read_parameters, write_overlay)
+from navkf_ros.core.calibration.overlay import OverlayError, write_overlay
 from navkf_ros.core.calibration.step_response import (
     smallest_moving_command, step_response)
+from navkf_ros.core.params_file import load, ParamsFileError, read_parameters
 from navkf_ros.sim.simulator import MotorModel, OdometryErrorModel, RobotSimulator
 import pytest
 import yaml
@@ -55,7 +55,7 @@ def test_the_overlay_merges_and_keeps_what_this_run_did_not_measure(tmp_path):
     write_overlay(path, {'/**': {'left_wheel_radius_multiplier': 0.9985,
                                  'wheel_separation': 0.1617},
                          'gyro_driver': {'scale': 0.995}})
-    params = load_params_file(path)
+    params = load(path)
     assert params == {'/**': {'wheel_separation': 0.1617,
                               'left_wheel_radius_multiplier': 0.9985},
                       'ekf_node': {'wheelbase_scale_std': 0.0005},
@@ -65,7 +65,7 @@ def test_the_overlay_merges_and_keeps_what_this_run_did_not_measure(tmp_path):
     assert text.startswith('# navkf_setup')
     assert list(yaml.safe_load(text))[0] == '/**'
     # The previous content is kept beside it.
-    assert load_params_file(path + '.bak')['/**']['wheel_separation'] == 0.1616
+    assert load(path + '.bak')['/**']['wheel_separation'] == 0.1616
 
 
 def test_later_params_files_win_and_a_node_block_wins_over_all_nodes(tmp_path):
@@ -87,7 +87,7 @@ def test_a_file_that_is_not_a_params_file_is_refused_and_left_alone(tmp_path, te
     """A bad overlay is an error naming the file; it is not overwritten."""
     path = tmp_path / 'calibration.yaml'
     path.write_text(text)
-    with pytest.raises(OverlayError, match='calibration.yaml'):
+    with pytest.raises(ParamsFileError, match='calibration.yaml'):
         write_overlay(str(path), {'/**': {'wheel_separation': 0.1616}})
     assert path.read_text() == text
 

@@ -11,7 +11,7 @@ import os
 import signal
 
 from harness import claim_domain_id, NodeProcess, ros_args, RosTestContext, wait_until
-from navkf_ros.core.calibration.overlay import load_params_file
+from navkf_ros.core.params_file import load
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -138,7 +138,7 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
                                             '--overlay', overlay,
                                             '--params', PARAMS], 150)
     assert code == 0, out
-    values = load_params_file(overlay)
+    values = load(overlay)
     # fake_hardware's e_b 1.01 over its radius_scale 0.998 (params/fake_hardware.yaml).
     assert values['/**']['wheel_separation'] == pytest.approx(0.16 * 1.01 / 0.998, rel=2e-3)
     assert values['ekf_node']['wheelbase_scale_std'] == 0.0005
@@ -196,7 +196,7 @@ def test_umbmark_from_an_ends_file_needs_no_robot_and_writes_the_overlay(domain_
     overlay = os.path.join(scratch, 'calibration.yaml')
     code, out = run_setup(domain_id, ['umbmark', '--ends', ends, '--overlay', overlay], 60)
     assert code == 0, out
-    values = load_params_file(overlay)['/**']
+    values = load(overlay)['/**']
     assert values['wheel_separation'] == pytest.approx(0.16 * 1.01, rel=1e-4)
     assert values['right_wheel_radius_multiplier'] / values['left_wheel_radius_multiplier'] \
         == pytest.approx(1.003, rel=1e-4)

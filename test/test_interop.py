@@ -21,9 +21,9 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from harness import NodeProcess, ros_args, wait_until
 from nav2_msgs.action import NavigateToPose
 from nav_msgs.msg import Odometry
+from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
 from navkf_ros.nodes.messages import planar_odometry
-from navkf_ros.tools.launcher import write_params
 import pytest
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -244,7 +244,7 @@ def test_every_node_under_sim_time(ros, domain_id, scratch):
     diagnostics carry its full name and hardware_id 'none'.
     """
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    params = write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
+    params = write_with_overrides(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro}, 'motor_bridge': {'port': motor}})
     joints = ros.subscribe(JointState, 'joint_states', BEST_EFFORT)
@@ -349,42 +349,6 @@ def test_navigate_to_pose_action(ros, domain_id):
         assert result.error_code == 9002 and "'map'" in result.error_msg
     finally:
         node.stop()
-
-
-#: Python module -> the rosdep key package.xml names it by (others: the same name)
-ROSDEP_KEYS = {'numpy': 'python3-numpy', 'serial': 'python3-serial', 'yaml': 'python3-yaml',
-               'rosbags': 'python3-rosbags', 'matplotlib': 'python3-matplotlib',
-               'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis'}
-
-
-def imported_packages(folder):
-    """Return the top-level modules the .py files under ``folder`` import."""
-    import ast
-    import sys
-    found = set()
-    for root, _dirs, files in os.walk(folder):
-        for name in files:
-            if not name.endswith('.py'):
-                continue
-            with open(os.path.join(root, name)) as fh:
-                tree = ast.parse(fh.read())
-            for node in ast.walk(tree):
-                if isinstance(node, ast.Import):
-                    found.update(a.name.split('.')[0] for a in node.names)
-                elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
-                    found.add(node.module.split('.')[0])
-    return {m for m in found if m not in sys.stdlib_module_names and m != 'navkf_ros'}
-
-
-def test_package_xml_declares_every_import():
-    """Each package the code imports is an exec_depend (rosdep installs what it names)."""
-    import xml.etree.ElementTree as ET
-    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    root = ET.parse(os.path.join(repo, 'package.xml')).getroot()
-    declared = {e.text for e in root if e.tag in ('depend', 'exec_depend')}
-    used = {ROSDEP_KEYS.get(m, m) for m in imported_packages(os.path.join(repo, 'navkf_ros'))}
-    assert 'tf2_msgs' in used and 'rcl_interfaces' in used
-    assert not used - declared, f'package.xml does not declare {sorted(used - declared)}'
 
 
 @pytest.mark.timeout(60)

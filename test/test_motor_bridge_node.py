@@ -11,12 +11,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from harness import (
     NodeProcess, ros_args, RosTestContext, run_to_exit, unique_domain_id, wait_until)
+from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.sim.faults import ByteCorrupter
 from navkf_ros.sim.motor_board_emulator import MotorBoardEmulator
 from navkf_ros.sim.pty_device import PtyDevice
 from navkf_ros.sim.simulator import (
     MotorModel, OdometryErrorModel, RobotGeometry, RobotSimulator)
-from navkf_ros.tools.launcher import write_params
 import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -126,7 +126,7 @@ class Rig:
                 # (a node's own section in a file beats -p, so merge into a copy)
                 params = dict({'port': self.port, 'ticks_per_rev': TPR, 'pid_rate': PID_HZ},
                               **params)
-                merged = write_params(params_file, f'{tmp_dir}/params.yaml', {
+                merged = write_with_overrides(params_file, f'{tmp_dir}/params.yaml', {
                     'motor_bridge': params,
                     '/**': {'wheel_radius': RADIUS, 'wheel_separation': SEPARATION}})
                 args = ros_args(params_file=merged)

@@ -16,8 +16,9 @@ import signal
 import time
 
 from harness import NodeProcess, ros_env, run_to_exit, wait_until
+from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
-from navkf_ros.tools.launcher import SystemLauncher, write_params
+from navkf_ros.tools.supervisor import Supervisor
 import pytest
 
 GOAL = ('0.8', '0.3', '20')
@@ -47,7 +48,7 @@ GYRO_TIMEOUT_S = 10.0
 
 def _params(scratch):
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    return write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
+    return write_with_overrides(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro}, 'motor_bridge': {'port': motor},
         'ekf_node': {'publish_comparison': True, 'gyro_timeout': GYRO_TIMEOUT_S},
@@ -64,7 +65,7 @@ def _drive_and_record(ros, domain_id, scratch):
     """Drive one goal with three recorders running; return their bags and the params."""
     params = _params(scratch)
     bags = {name: os.path.join(scratch, f'run_{name}') for name in BAGS}
-    launcher = SystemLauncher(params, os.path.join(scratch, 'logs'), env=ros_env(domain_id))
+    launcher = Supervisor(params, os.path.join(scratch, 'logs'), env=ros_env(domain_id))
     recorders = {}
     try:
         # Not goal_pose: a recorder subscribed to it lets send_goal publish before the

@@ -16,10 +16,11 @@ from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from harness import NodeProcess, ros_env, run_to_exit, wait_until
 from nav_msgs.msg import Odometry
+from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
 from navkf_ros.nodes.qos import sensor_qos
 from navkf_ros.tools.demo import sample_of
-from navkf_ros.tools.launcher import SystemLauncher, write_params
+from navkf_ros.tools.supervisor import Supervisor
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -35,7 +36,7 @@ def system_params(scratch, **fake_hardware):
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
     hw = {'gyro_port': gyro, 'motor_port': motor}
     hw.update(fake_hardware)
-    return write_params(params_file(), os.path.join(scratch, 'params.yaml'), {
+    return write_with_overrides(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': hw,
         'gyro_driver': {'port': gyro},
         'motor_bridge': {'port': motor},
@@ -81,8 +82,7 @@ def system(ros, domain_id, scratch):
 
     def start(**fake_hardware):
         params = system_params(scratch, **fake_hardware)
-        launcher = SystemLauncher(params, os.path.join(scratch, 'logs'),
-                                  env=ros_env(domain_id))
+        launcher = Supervisor(params, os.path.join(scratch, 'logs'), env=ros_env(domain_id))
         launcher_box['l'] = launcher
         launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0,
                            timeout_s=40.0)
@@ -223,8 +223,8 @@ def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system):
 @pytest.mark.timeout(120)
 def test_bringup_script_exits_non_zero_naming_the_node_that_died(domain_id, scratch):
     """A node that dies at start (an empty gyro port) stops the bring-up, named."""
-    params = write_params(system_params(scratch), os.path.join(scratch, 'bad.yaml'),
-                          {'gyro_driver': {'port': ''}})
+    params = write_with_overrides(system_params(scratch), os.path.join(scratch, 'bad.yaml'),
+                                  {'gyro_driver': {'port': ''}})
     result = subprocess.run(
         ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')],
         capture_output=True, text=True, env=ros_env(domain_id), timeout=100,

@@ -1,6 +1,7 @@
 """
-Benchmarks, one module per ``navkf_bench`` subcommand.
+The benchmarks: one module (or package) per ``navkf_bench`` subcommand, and what they share.
 
-Each module defines ``add_arguments(parser)`` and ``run(args) -> int``; ``cli`` finds
-them by module name, so adding a benchmark is adding a module.
+Each benchmark module defines ``add_arguments(parser)`` and ``run(args) -> int`` and is
+named in :data:`navkf_ros.bench.cli.BENCHMARKS`; the other modules (``fake_system``,
+``closed_loop``, ``board_wheels``, ``turning_grid``) are the benchmarks' shared parts.
 """

@@ -15,9 +15,10 @@ import shutil
 import tempfile
 from typing import Any, Dict, Mapping, Optional, Sequence
 
+from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file, SYSTEM_NODES
-from navkf_ros.tools.launcher import SystemLauncher, write_params
 from navkf_ros.tools.probe import BackgroundNode
+from navkf_ros.tools.supervisor import Supervisor
 from rclpy.node import Node
 
 
@@ -35,7 +36,7 @@ class FakeSystem:
     Parameters
     ----------
     overrides
-        Params-file overrides per node section (see ``launcher.write_params``).
+        Params-file overrides per node section (see ``navkf_ros.core.params_file.with_overrides``).
     domain_id
         ROS domain (default: a random one in 150..229, away from everyday use).
     nodes
@@ -62,12 +63,12 @@ class FakeSystem:
         }
         for section, values in (overrides or {}).items():
             sections.setdefault(section, {}).update(values)
-        self.params_file = write_params(params_file(),
-                                        os.path.join(self.dir, 'params.yaml'), sections)
+        self.params_file = write_with_overrides(
+            params_file(), os.path.join(self.dir, 'params.yaml'), sections)
         env = dict(os.environ)
         env['ROS_DOMAIN_ID'] = str(self.domain_id)
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.launcher = SystemLauncher(self.params_file, os.path.join(self.dir, 'logs'), env)
+        self.supervisor = Supervisor(self.params_file, os.path.join(self.dir, 'logs'), env)
         self.nodes = tuple(nodes)
         self.extra_args = dict(extra_args or {})
         self.node: Optional[Node] = None
@@ -78,9 +79,9 @@ class FakeSystem:
         self._probe = BackgroundNode(self.domain_id, 'navkf_bench_probe')
         self.node = self._probe.node
         try:
-            self.launcher.start_all(lambda t: self.node.count_publishers(t) > 0,
-                                    nodes=self.nodes, timeout_s=40.0,
-                                    extra_args=self.extra_args)
+            self.supervisor.start_all(lambda t: self.node.count_publishers(t) > 0,
+                                      nodes=self.nodes, timeout_s=40.0,
+                                      extra_args=self.extra_args)
         except Exception:
             self.__exit__()
             raise
@@ -88,7 +89,7 @@ class FakeSystem:
 
     def __exit__(self, *exc) -> None:
         """Stop the nodes and the probe, remove the temporary folder."""
-        self.launcher.stop_all()
+        self.supervisor.stop_all()
         if self._probe is not None:
             self._probe.close()
             self._probe = None

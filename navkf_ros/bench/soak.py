@@ -23,8 +23,8 @@ import uuid
 from action_msgs.msg import GoalStatus
 from navkf_ros.bench.fake_system import add_domain_argument, FakeSystem
 from navkf_ros.installation import SYSTEM_NODES
-from navkf_ros.tools.launcher import resident_memory_kib
 from navkf_ros.tools.send_goal import goal_message, goal_outcome
+from navkf_ros.tools.supervisor import resident_memory_kib
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     faults_done: Dict[str, int] = dict.fromkeys(FAULTS, 0)
     with FakeSystem(domain_id=args.domain_id, keep_logs=args.keep_logs) as system:
         if args.keep_logs:
-            print(f"soak: the nodes' logs go to {system.launcher.log_dir}", file=sys.stderr,
+            print(f"soak: the nodes' logs go to {system.supervisor.log_dir}", file=sys.stderr,
                   flush=True)
         node = system.node
         node.create_subscription(GoalStatus, '/quadratic_controller/goal_status',
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
                 time.sleep(0.01)
 
         time.sleep(2.0)
-        memory_start = {n: resident_memory_kib(system.launcher.pid(n)) for n in SYSTEM_NODES}
+        memory_start = {n: resident_memory_kib(system.supervisor.pid(n)) for n in SYSTEM_NODES}
         end = time.monotonic() + 60.0 * args.minutes
         index = 0
         while time.monotonic() < end:
@@ -154,13 +154,13 @@ def run(args: argparse.Namespace) -> int:
                 missed += 1
                 with lock:
                     goal_id = goal_id_of(statuses, sent_ns)
-                why = goal_end_reason(system.launcher.log_path('quadratic_controller'),
+                why = goal_end_reason(system.supervisor.log_path('quadratic_controller'),
                                       goal_id) if outcome is not None else 'no outcome'
                 result = f'MISSED ({_OUTCOMES.get(outcome, outcome)}: {why})'
             print(f'soak: goal {index}: ({x:+.2f}, {y:+.2f}, {yaw_deg:+.0f} deg), fault '
                   f'{fault}: {result} in {elapsed_s:.1f} s', file=sys.stderr, flush=True)
-        memory_end = {n: resident_memory_kib(system.launcher.pid(n)) for n in SYSTEM_NODES}
-        codes = system.launcher.exit_codes()
+        memory_end = {n: resident_memory_kib(system.supervisor.pid(n)) for n in SYSTEM_NODES}
+        codes = system.supervisor.exit_codes()
     dead = [n for n, c in codes.items() if c is not None]
     print(f'\nSoak of {args.minutes:g} min: {reached} of {reached + missed} goals reached; '
           f'faults injected: ' + ', '.join(f'{k} {v}' for k, v in faults_done.items()))

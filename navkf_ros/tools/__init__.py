@@ -1,1 +1,1 @@
-"""Command-line tools: send_goal."""
+"""Command-line programs: bring-up, supervisor, goals, record and replay, calibration."""

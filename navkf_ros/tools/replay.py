@@ -23,10 +23,11 @@ import json
 import math
 import sys
 import time
-from typing import Any, Dict, List, Mapping, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS
 from navkf_ros.core.kinematics import angle_diff, Pose2D
+from navkf_ros.core.params_file import read_parameters
 from navkf_ros.tools.bag_io import BagError, read_run
 from navkf_ros.tools.replay_run import order_streams, replay, ReplayResult
 
@@ -40,29 +41,17 @@ def ekf_parameters(path: Optional[str]) -> Tuple[EstimatorConfig, Dict[str, Any]
     """
     Read ekf_node's parameters from a ROS params file, as the node would take them.
 
-    The ``/**`` section and then the ``ekf_node`` section are applied over the node's
-    defaults and validated with its parameter specs. Returns the estimators'
+    The sections that apply to ``ekf_node`` in any namespace
+    (:mod:`navkf_ros.core.params_file`'s rule: ``/**``, ``/**/ekf_node``, ``ekf_node``,
+    ``/<ns>/ekf_node``, in the file's order) are applied over the node's defaults and
+    validated with its parameter specs. Returns the estimators'
     configuration and every parameter value. Raises ValueError naming the problem.
     """
     # The node's own parameter table: one source of truth (it needs rclpy's messages).
     from navkf_ros.nodes.ekf_parameters import estimator_config, SPECS
     from navkf_ros.nodes.parameters import validate_value
 
-    given: Dict[str, Any] = {}
-    if path:
-        import yaml
-        try:
-            with open(path, 'r') as fh:
-                doc = yaml.safe_load(fh) or {}
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f'cannot read params file {path}: {exc}') from None
-        if not isinstance(doc, Mapping):
-            raise ValueError(f'{path}: a params file is a mapping of node names')
-        for key in sorted(doc, key=lambda k: str(k).rstrip('/').split('/')[-1] != '**'):
-            node = str(key).rstrip('/').split('/')[-1]
-            section = doc[key]
-            if node in ('**', 'ekf_node') and isinstance(section, Mapping):
-                given.update(section.get('ros__parameters') or {})
+    given = read_parameters([path], 'ekf_node', namespace=None) if path else {}
     values: Dict[str, Any] = {}
     for spec in SPECS:
         values[spec.name] = validate_value(spec, given.get(spec.name, spec.default))

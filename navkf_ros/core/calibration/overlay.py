@@ -11,7 +11,8 @@ that is not a params file is an error and is left as it is. Nodes take the overl
 after ``robot.yaml`` (``--params-file robot.yaml --params-file calibration.yaml``): the
 later file wins.
 
-:func:`read_parameters` reads the values in force from params files in that order.
+:func:`navkf_ros.core.params_file.read_parameters` reads the values in force from params
+files in that order (the package's one params-file reader and section rule).
 """
 
 from __future__ import annotations
@@ -20,39 +21,16 @@ import copy
 import math
 import os
 import tempfile
-from typing import Any, Dict, Iterable, Mapping, Optional
+from typing import Any, Mapping
 
-import yaml
+from navkf_ros.core.params_file import dumps, load, Params, ParamsFileError
 
-Params = Dict[str, Dict[str, Any]]
 HEADER = ('# navkf_setup calibration overlay: pass it after robot.yaml\n'
           '#   --ros-args --params-file robot.yaml --params-file calibration.yaml\n')
 
 
-class OverlayError(ValueError):
-    """A params file that cannot be read or merged (the message names the file)."""
-
-
-def load_params_file(path: str) -> Params:
-    """Return ``{node: {parameter: value}}`` of a ROS 2 params file (empty if missing)."""
-    if not os.path.exists(path):
-        return {}
-    try:
-        with open(path, encoding='utf-8') as f:
-            data = yaml.safe_load(f)
-    except (OSError, yaml.YAMLError) as exc:
-        raise OverlayError(f'{path}: cannot read it as YAML: {exc}') from exc
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise OverlayError(f'{path}: not a ROS 2 params file (top level is not a mapping)')
-    out: Params = {}
-    for node, block in data.items():
-        params = block.get('ros__parameters') if isinstance(block, dict) else None
-        if not isinstance(params, dict):
-            raise OverlayError(f'{path}: node {node!r} has no ros__parameters mapping')
-        out[str(node)] = dict(params)
-    return out
+class OverlayError(ParamsFileError):
+    """A params file that cannot be merged (the message names the file)."""
 
 
 def merge(base: Mapping[str, Mapping[str, Any]],
@@ -70,9 +48,8 @@ def merge(base: Mapping[str, Mapping[str, Any]],
 def dump(params: Mapping[str, Mapping[str, Any]], comment: str = '') -> str:
     """Return the params-file text: ``/**`` first, then the nodes in name order."""
     nodes = sorted(params, key=lambda n: (n != '/**', n))
-    data = {n: {'ros__parameters': dict(sorted(params[n].items()))} for n in nodes}
-    lines = HEADER + ''.join(f'# {line}\n' for line in comment.splitlines())
-    return lines + yaml.safe_dump(data, sort_keys=False, default_flow_style=False)
+    header = HEADER + ''.join(f'# {line}\n' for line in comment.splitlines())
+    return dumps({n: dict(sorted(params[n].items())) for n in nodes}, header)
 
 
 def write_overlay(path: str, update: Mapping[str, Mapping[str, Any]],
@@ -81,9 +58,10 @@ def write_overlay(path: str, update: Mapping[str, Mapping[str, Any]],
     Merge ``update`` into the overlay at ``path`` (created if missing); return the result.
 
     The write is atomic (a temporary file renamed over the old one); the old file is kept
-    as ``<path>.bak``. Raises :class:`OverlayError` on a file that is not a params file.
+    as ``<path>.bak``. Raises :class:`~navkf_ros.core.params_file.ParamsFileError` on a
+    file that is not a params file, :class:`OverlayError` on a value it cannot write.
     """
-    current = load_params_file(path)
+    current = load(path)
     merged = merge(current, update)
     text = dump(merged, comment)
     folder = os.path.dirname(os.path.abspath(path))
@@ -101,21 +79,3 @@ def write_overlay(path: str, update: Mapping[str, Mapping[str, Any]],
             os.unlink(tmp)
         raise
     return merged
-
-
-def read_parameters(paths: Iterable[str], node: str,
-                    defaults: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
-    """
-    Return the values ``node`` gets from params files given in order (later files win).
-
-    ``/**`` applies to every node; the node's own block wins over ``/**`` of the same file.
-    """
-    values: Dict[str, Any] = dict(defaults or {})
-    for path in paths:
-        if not os.path.exists(path):
-            raise OverlayError(f'{path}: no such params file')
-        params = load_params_file(path)
-        values.update(params.get('/**', {}))
-        values.update(params.get(node, {}))
-        values.update(params.get('/' + node, {}))
-    return values

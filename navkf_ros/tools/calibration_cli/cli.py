@@ -19,7 +19,7 @@ import math
 import sys
 from typing import List, Optional
 
-from navkf_ros.core.calibration.overlay import OverlayError
+from navkf_ros.core.params_file import ParamsFileError
 from navkf_ros.tools.calibration_cli.client import SetupClient, SetupError
 from navkf_ros.tools.calibration_cli.commands import COMMANDS, EXIT_USAGE, live_robot, load_robot
 from navkf_ros.tools.ros_client import run_client
@@ -102,7 +102,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         robot = load_robot(args.params, args.overlay)
-    except (OverlayError, ValueError, TypeError) as exc:
+    except (ParamsFileError, ValueError, TypeError) as exc:
         print(f'navkf_setup: {exc}', file=sys.stderr)
         return EXIT_USAGE
     command = COMMANDS[args.command]

@@ -19,12 +19,12 @@ from navkf_ros.core.calibration.gyro import (
     gyro_scale_from_turn, stamps_period_s, still_gyro)
 from navkf_ros.core.calibration.motion import (
     MotionLimits, MotionScript, spin_path, square_path)
-from navkf_ros.core.calibration.overlay import (
-    load_params_file, read_parameters, write_overlay)
+from navkf_ros.core.calibration.overlay import write_overlay
 from navkf_ros.core.calibration.selftest import analyse, SelfTest, SelfTestLimits
 from navkf_ros.core.calibration.umbmark import umbmark
 from navkf_ros.core.calibration.wiring_findings import summary
 from navkf_ros.core.kinematics import ticks_to_angle
+from navkf_ros.core.params_file import load, read_parameters
 from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS, ROSArduinoBridgeProtocol
 from navkf_ros.tools.calibration_cli.report import (
     changes_text, findings_table, params_of, write_allan_plot)
@@ -106,7 +106,7 @@ def confirm(limits: List[str], args, out: Out, ask: Ask) -> bool:
 
 def finish(update: Dict[str, Dict[str, Any]], args, out: Out, comment: str) -> None:
     """Print the parameter changes and merge them into the overlay."""
-    current = load_params_file(args.overlay)
+    current = load(args.overlay)
     out('Parameters to change:')
     out(changes_text(update, current))
     if update and not args.no_write:

@@ -1,0 +1,351 @@
+"""
+The bring-up program behind ``scripts/bringup_fake.sh`` and ``scripts/bringup_robot.sh``.
+
+::
+
+    python3 -m navkf_ros.tools.bringup fake|robot --prog NAME --default-params FILE [options]
+
+Starts the nodes one after another with the params file (``fake``: fake_hardware, then
+the robot's nodes; ``robot``: the robot's nodes), waits until each one's topic has a
+publisher, writes each node's output to ``<log dir>/<node>.log``, and then watches
+them: SIGINT / SIGTERM stops everything (exit 0); a node that dies stops the rest and
+the program exits 1 naming it. A second copy on the same ROS_DOMAIN_ID is refused (a
+lock file in ``${TMPDIR:-/tmp}`` held with flock, so the kernel drops it when the holder
+dies). Before the nodes start, a serial port that another process holds is named with
+that process's PID and command line, and the program exits 1. The processes are
+started, tied to this one's life and stopped by :class:`navkf_ros.tools.supervisor.
+Supervisor`. Exit codes: 0 stopped by a signal, 1 a node died or did not come up, the
+lock or a port is held, 2 a bad argument, params file or calibration overlay.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import os
+import signal
+import sys
+import time
+from typing import Any, List, Optional, Sequence
+
+from navkf_ros.core.params_file import load, ParamsFileError, write_with_overrides
+from navkf_ros.installation import READY_TOPIC, ROBOT_NODES, SYSTEM_NODES
+from navkf_ros.tools.ports import check_ports
+from navkf_ros.tools.supervisor import (
+    LaunchError, shell_exit_code, Supervisor, tail_lines, TopicWatcher)
+
+PREFIX = 'navkf bring-up'
+EXIT_STOPPED = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+WATCH_PERIOD_S = 0.5
+#: the ports each bring-up checks before it starts a node
+PORT_KEYS = {
+    'fake': ('fake_hardware.gyro_port', 'fake_hardware.motor_port', 'gyro_driver.port',
+             'motor_bridge.port'),
+    'robot': ('gyro_driver.port', 'motor_bridge.port'),
+}
+
+
+class Stop(Exception):
+    """SIGINT or SIGTERM arrived."""
+
+
+class Failed(Exception):
+    """The bring-up cannot go on (the message says why)."""
+
+
+def say(text: str) -> None:
+    """Print a progress line."""
+    print(f'{PREFIX}: {text}', flush=True)
+
+
+def error(text: str) -> None:
+    """Print an error line (stderr)."""
+    print(f'{PREFIX}: ERROR: {text}', file=sys.stderr, flush=True)
+
+
+def build_parser(prog: str = 'bringup') -> argparse.ArgumentParser:
+    """Return the parser of both bring-ups (``robot`` adds the port overrides)."""
+    parser = argparse.ArgumentParser(prog=prog, add_help=False)
+    parser.add_argument('system', choices=('fake', 'robot'))
+    parser.add_argument('--prog', default=prog, help=argparse.SUPPRESS)
+    parser.add_argument('--default-params', required=True, help=argparse.SUPPRESS)
+    parser.add_argument('--params')
+    parser.add_argument('--calibration')
+    parser.add_argument('--no-calibration', action='store_true')
+    parser.add_argument('--gyro-port')
+    parser.add_argument('--motor-port')
+    parser.add_argument('--log-dir', default=os.environ.get('NAVKF_LOG_DIR'))
+    parser.add_argument('--timeout', type=float, default=30.0)
+    parser.add_argument('--no-controller', action='store_true')
+    return parser
+
+
+def calibration_overlay(prog: str, path: Optional[str], explicit: bool) -> Optional[str]:
+    """
+    Return the calibration overlay's absolute path, or None for none.
+
+    A missing file is fine when it is the default (a robot not calibrated yet), an error
+    (exit 2) when it was given; so is a file that is not a ROS 2 params file.
+    """
+    if not path:
+        return None
+    if not os.path.exists(path):
+        if explicit:
+            raise SystemExit(f"{prog}: calibration overlay '{path}' not found")
+        return None
+    try:
+        load(path)
+    except ParamsFileError as exc:
+        raise SystemExit(f'{prog}: bad calibration overlay: {exc}') from None
+    return os.path.abspath(path)
+
+
+class DomainLock:
+    """
+    The lock of one ROS_DOMAIN_ID: flock on ``${TMPDIR:-/tmp}/navkf_bringup_domain<id>.lock``.
+
+    The file stays open for the life of the holder, so the kernel releases the lock
+    however the holder ends; it holds the holder's PID. A file whose PID is not running
+    is the lock of a bring-up that was killed: it is taken over, with a message. After
+    flock succeeds, the path must still be the file locked (a holder that exits removes
+    it; a lock on the removed file would not count).
+    """
+
+    def __init__(self, domain_id: str) -> None:
+        folder = os.environ.get('TMPDIR') or '/tmp'
+        self.domain_id = domain_id
+        self.path = os.path.join(folder, f'navkf_bringup_domain{domain_id}.lock')
+        self.fd: Optional[int] = None
+
+    def take(self) -> None:
+        """Take the lock or raise :class:`Failed` naming its holder."""
+        for _ in range(5):
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise Failed(f'cannot open the lock file {self.path}: {exc}') from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise Failed(self._held_message()) from None
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except OSError:
+                same = False
+            if not same:
+                os.close(fd)   # locked a file that was removed meanwhile: try again
+                continue
+            other = self._holder()
+            if other and other != str(os.getpid()):
+                say(f'taking over the stale lock {self.path} of bring-up pid {other} '
+                    '(not running; it was killed)')
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f'{os.getpid()}\n'.encode(), 0)
+            self.fd = fd
+            return
+        raise Failed(f'could not take the lock {self.path}')
+
+    def _holder(self) -> str:
+        try:
+            with open(self.path, encoding='ascii', errors='replace') as f:
+                return f.readline().strip()
+        except OSError:
+            return ''
+
+    def _held_message(self) -> str:
+        # The holder writes its PID right after taking the lock: give it a moment.
+        other = self._holder()
+        for _ in range(20):
+            if other.isdigit() and os.path.exists(f'/proc/{other}'):
+                break
+            time.sleep(0.05)
+            other = self._holder()
+        try:
+            with open(f'/proc/{other or 0}/cmdline', 'rb') as f:
+                cmdline = f.read().replace(b'\0', b' ').decode('utf-8', 'replace').strip()
+        except OSError:
+            cmdline = 'starting'
+        return (f'another bring-up (pid {other or "?"}: {cmdline}) runs on '
+                f'ROS_DOMAIN_ID={self.domain_id}; stop it first (lock {self.path})')
+
+    def release(self) -> None:
+        """Remove the lock file (if it is still ours) and close it."""
+        if self.fd is None:
+            return
+        try:
+            if os.path.samestat(os.fstat(self.fd), os.stat(self.path)):
+                os.unlink(self.path)
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+
+
+class BringUp:
+    """One bring-up: its supervisor, its watcher of topics, the stop flag."""
+
+    def __init__(self, args: argparse.Namespace, params: str,
+                 overlay: Optional[str], log_dir: str) -> None:
+        self.args = args
+        self.params = params
+        self.overlay = overlay
+        self.log_dir = log_dir
+        self.supervisor = Supervisor(params, log_dir, say=say)
+        self.stop_signal: Optional[int] = None
+
+    def on_signal(self, signum: int, frame: Any) -> None:
+        """Note the stop; the loops see it at their next check."""
+        self.stop_signal = signum
+
+    def _check_stop(self) -> None:
+        if self.stop_signal is not None:
+            raise Stop()
+
+    def nodes(self) -> List[str]:
+        """Return the nodes to start, in order."""
+        nodes = list(SYSTEM_NODES if self.args.system == 'fake' else ROBOT_NODES)
+        if self.args.no_controller:
+            nodes.remove('quadratic_controller')
+        return nodes
+
+    def tail(self, name: str) -> None:
+        """Print the end of a node's log to stderr."""
+        for line in tail_lines(self.supervisor.log_path(name), 5):
+            print(f'  [{name}] {line}', file=sys.stderr, flush=True)
+
+    def start_all(self) -> None:
+        """Start the nodes in order, each waited for before the next."""
+        if self.overlay:
+            say(f'calibration overlay: {self.overlay} (after {self.params})')
+        else:
+            say('no calibration overlay')
+        watcher = TopicWatcher()
+        try:
+            for name in self.nodes():
+                self._check_stop()
+                extra = []
+                if self.overlay and name != 'fake_hardware':
+                    extra = ['--params-file', self.overlay]   # the world's truth stays
+                try:
+                    proc = self.supervisor.start(name, extra)
+                except LaunchError as exc:
+                    raise Failed(str(exc)) from None
+                say(f'started {name} (pid {proc.pid}, process group {proc.pid}), '
+                    f'log: {self.supervisor.log_path(name)}')
+                try:
+                    up = self.supervisor.wait_up(name, watcher.has_publisher,
+                                                 self.args.timeout,
+                                                 lambda: self.stop_signal is not None)
+                except LaunchError as exc:
+                    self.tail(name)
+                    raise Failed(f'node {exc}; see {self.supervisor.log_path(name)}') \
+                        from None
+                if not up:
+                    raise Stop()
+                say(f'{name} is up ({READY_TOPIC[name].lstrip("/")})')
+        finally:
+            watcher.close()
+
+    def watch(self) -> None:
+        """Watch the nodes until one dies (raise :class:`Failed`) or a signal stops us."""
+        say(f'all nodes up; Ctrl-C stops them (logs in {self.log_dir})')
+        while True:
+            for name, proc in self.supervisor.procs.items():
+                if proc.poll() is not None:
+                    self.tail(name)
+                    raise Failed(f'node {name} died (exit code '
+                                 f'{shell_exit_code(proc.returncode)}); stopping the others')
+            deadline = time.monotonic() + WATCH_PERIOD_S
+            while time.monotonic() < deadline:
+                self._check_stop()
+                time.sleep(0.05)
+
+
+def merged_ports(args: argparse.Namespace, params: str, log_dir: str) -> str:
+    """Return the params file with ``--gyro-port``/``--motor-port`` written into a copy."""
+    overrides = {}
+    if args.gyro_port:
+        overrides['gyro_driver'] = {'port': args.gyro_port}
+    if args.motor_port:
+        overrides['motor_bridge'] = {'port': args.motor_port}
+    if not overrides:
+        return params
+    # A node's own section in the params file outranks a -p override: write a copy.
+    merged = os.path.join(log_dir, 'params.yaml')
+    try:
+        return write_with_overrides(params, merged, overrides)
+    except (OSError, ParamsFileError) as exc:
+        raise Failed(f'cannot write the merged params file {merged}: {exc}') from None
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run a bring-up (see the module docstring); return the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    prog = argv[argv.index('--prog') + 1] if '--prog' in argv[:-1] else 'bringup'
+    parser = build_parser(prog)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        print(f"{prog}: unknown argument '{unknown[0]}' (see --help)", file=sys.stderr)
+        return EXIT_USAGE
+    if args.system != 'robot' and (args.gyro_port or args.motor_port):
+        print(f"{prog}: unknown argument '--gyro-port/--motor-port' (see --help)",
+              file=sys.stderr)
+        return EXIT_USAGE
+    params = args.params or args.default_params
+    if not os.path.isfile(params):
+        print(f"{prog}: params file '{params}' not found", file=sys.stderr)
+        return EXIT_USAGE
+    params = os.path.abspath(params)
+    explicit = args.calibration is not None and not args.no_calibration
+    default = None if args.no_calibration else (args.calibration or 'calibration.yaml')
+    try:
+        overlay = calibration_overlay(prog, default, explicit)
+    except SystemExit as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_USAGE
+
+    log_dir = args.log_dir or os.path.join(
+        os.environ.get('TMPDIR') or '/tmp', 'navkf_logs',
+        f'{time.strftime("%Y%m%d-%H%M%S")}-{os.getpid()}')
+    os.makedirs(log_dir, exist_ok=True)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    lock = DomainLock(os.environ.get('ROS_DOMAIN_ID') or '0')
+    try:
+        lock.take()
+    except Failed as exc:
+        error(str(exc))
+        return EXIT_FAILED
+    bringup = BringUp(args, params, overlay, log_dir)
+    previous = {sig: signal.signal(sig, bringup.on_signal)
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    code = EXIT_STOPPED
+    try:
+        if args.system == 'robot':
+            bringup.params = params = merged_ports(args, params, log_dir)
+            bringup.supervisor.params_file = params
+        say(f'params: {params}')
+        if check_ports(params, PORT_KEYS[args.system]):
+            raise Failed('a port is in use (see above)')
+        bringup.start_all()
+        bringup.watch()
+    except Stop:
+        say('stopping all nodes')
+    except Failed as exc:
+        error(str(exc))
+        code = EXIT_FAILED
+    finally:
+        # A second signal during the stop must not cut it short.
+        for sig in previous:
+            signal.signal(sig, signal.SIG_IGN)
+        bringup.supervisor.stop_all()
+        lock.release()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
