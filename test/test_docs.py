@@ -1,9 +1,11 @@
 """The manual agrees with the code: parameters documented, links alive, nothing outside."""
 
 import importlib
+import importlib.util
 import os
 import re
 import subprocess
+import sys
 
 from navkf_ros.nodes.parameters import ParamSpec
 import pytest
@@ -133,3 +135,24 @@ def test_nothing_points_outside_the_repository():
             if any(needle in line for needle in OUTSIDE):
                 offenders.append(f'{name}:{number}: {line.strip()}')
     assert not offenders, 'points outside the repository:\n' + '\n'.join(offenders)
+
+
+def test_the_module_table_of_development_md_is_current():
+    """doc/development.md's module table is what the docstrings say (regenerate: --write)."""
+    script = os.path.join(REPO, 'scripts', 'module_table.py')
+    result = subprocess.run([sys.executable, script, '--check'], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+
+
+def test_the_module_table_check_fails_when_a_docstring_changes(tmp_path):
+    """A tree whose docstrings differ from the table is reported stale."""
+    spec = importlib.util.spec_from_file_location(
+        'module_table', os.path.join(REPO, 'scripts', 'module_table.py'))
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+    tree = tmp_path / 'navkf_ros' / 'core'
+    tree.mkdir(parents=True)
+    (tree / 'thing.py').write_text('"""\nA thing that does one job.\n\nMore.\n"""\n')
+    assert '| `core.thing` | A thing that does one job. |' in table.table(str(tmp_path))
+    assert table.table(str(tmp_path)) != table.current_doc()[1]

@@ -65,14 +65,23 @@ def test_files_in_order_later_files_win(tmp_path):
         read_parameters([str(tmp_path / 'none.yaml')], 'ekf_node')
 
 
-@pytest.mark.parametrize('text', ['- a list\n', 'node: 3\n', 'node:\n  params: {}\n',
-                                  '{unclosed'])
-def test_a_file_that_is_not_a_params_file_is_an_error_naming_it(tmp_path, text):
+@pytest.mark.parametrize('text, problem', [
+    ('- a list\n', 'top level is not a mapping'),
+    ('node: 3\n', "node 'node' has no ros__parameters"),
+    ('/**:\n  params: {}\n', "node '/**' has no ros__parameters"),
+    ('{unclosed', 'cannot read it as YAML'),
+])
+def test_a_file_that_is_not_a_params_file_is_an_error_naming_it_and_why(tmp_path, text,
+                                                                        problem):
     """Not YAML, not a mapping, no ros__parameters: an error with the file's name."""
     path = tmp_path / 'bad.yaml'
     path.write_text(text)
-    with pytest.raises(ParamsFileError, match='bad.yaml'):
+    with pytest.raises(ParamsFileError) as info:
         load(str(path))
+    assert str(path) in str(info.value) and problem in str(info.value)
+    assert load(str(tmp_path / 'missing.yaml')) == {}
+    (tmp_path / 'empty.yaml').write_text('')
+    assert load(str(tmp_path / 'empty.yaml')) == {}
 
 
 def test_overrides_are_written_into_a_copy(tmp_path):

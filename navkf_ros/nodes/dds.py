@@ -1,13 +1,14 @@
 """
 The DDS transports of the nodes: Fast DDS without its shared-memory transport.
 
-Why (measured, doc/benchmarks.md#latency): when a Fast DDS 2.x participant first sends
-to another participant over shared memory (a new participant, a new endpoint matched),
-it opens that participant's port and checks it; while the port's listener looks idle
-the check sleeps a third of the port's ``healthy_check_timeout_ms`` (333 ms by default),
-inside ``StatefulWriter::matched_reader_add`` or an initial ACKNACK, with the writer's
-or the participant's mutex held. A node's ``publish()`` then waits up to 333 ms: the
-stalls of ekf_node's odometry. Over UDP no port is opened and nothing sleeps.
+Why (the figures: doc/dds.md and doc/benchmarks.md#latency): when a Fast DDS 2.x
+participant first sends to another participant over shared memory (a new participant,
+a new endpoint matched), it opens that participant's port and checks it; while the
+port's listener looks idle the check sleeps a third of the port's
+``healthy_check_timeout_ms``, inside ``StatefulWriter::matched_reader_add`` or an
+initial ACKNACK, with the writer's or the participant's mutex held. A node's
+``publish()`` then waits that long: the stalls of ekf_node's odometry. Over UDP no port
+is opened and nothing sleeps.
 
 :func:`transport_environment` is the rule, applied by :func:`~navkf_ros.nodes.runner.
 run_node` to the process's environment before ``rclpy.init``, so every node gets it

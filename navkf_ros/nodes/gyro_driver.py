@@ -202,7 +202,7 @@ class GyroDriver(WatchedNode):
         # A sample is stamped a little before its arrival; under use_sim_time before the
         # first /clock the ROS clock reads 0, and a stamp cannot go below it.
         # imu/data first: ekf_node's default input (gyro_input 'angle') does not wait for
-        # the imu/data_raw publish (0.05 ms at the median, 0.2 ms at the p99; benchmarks.md).
+        # the imu/data_raw publish (its cost: doc/benchmarks.md, latency).
         stamp = Time(nanoseconds=max(0, sample.stamp_ns)).to_msg()
         data = Imu()
         data.header.stamp = stamp

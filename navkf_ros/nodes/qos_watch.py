@@ -5,9 +5,9 @@ By default rclpy gives every publisher and subscription two QoS event handlers
 (incompatible QoS, incompatible type) that log a warning when a mismatched peer appears.
 Each handler is a waitable that the executor re-adds to its wait set, in Python, at every
 wake-up: 14 of them in ``ekf_node`` (its 4 publishers, ``/parameter_events`` included,
-and 3 subscriptions), about 60 of the 170 us of CPU one ``spin_once`` of such a node
-costs, and the gyro chain wakes the driver and ``ekf_node`` at least once per packet,
-100 times a second (doc/benchmarks.md, latency). The package's nodes therefore create
+and 3 subscriptions), a large share of the CPU one ``spin_once`` of such a node costs,
+and the gyro chain wakes the driver and ``ekf_node`` at least once per packet (the
+figures: doc/dds.md#qos-mismatches and doc/benchmarks.md, latency). The package's nodes therefore create
 their endpoints without them (:class:`WatchedNode`) and :class:`QosWatch` does what the
 handlers did, from the graph, every ``period_s`` (2 s): for each endpoint of the node,
 each peer on its topic (a subscription for a publisher, a publisher for a
