@@ -52,43 +52,26 @@ def scratch(tmp_path):
     return str(tmp_path)
 
 
-#: Test files that take longest (real processes waiting on real time), measured with
-#: ``--durations=0`` and summed per file, longest first. They are collected first so that
-#: ``pytest-xdist --dist loadfile`` (scripts/run_tests.sh) starts them at once on separate
-#: workers instead of leaving one of them for the end. A file not named here keeps its
-#: place after these; a stale list only costs time, never a result.
-#: With SYSTEM_FILES limited to SYSTEM_SLOTS at once, a system file follows work that
-#: needs no slot on each worker where it can.
-SLOW_FILES_FIRST = (
-    'test_bench_system.py',
-    'test_calibration_system.py',
-    'test_motor_bridge_node.py',
-    'test_table2_paper.py',
-    'test_system.py',
-    'test_gyro_driver_node.py',
-    'test_record_replay_system.py',
-    'test_estimators_bench.py',
-    'test_bringup.py',
-    'test_quadratic_controller_node.py',
-    'test_lint.py',
-)
-
-#: Test files that run whole systems in real time (fake_hardware and the robot's nodes,
-#: about one core each on this package's rates). Three at once on a 2-core machine starve
-#: each other's nodes: measured, three bring-ups and a busy core, 8 of 18 goals ABORTED
-#: at the 0.29 deg tolerance (the final heading pulses need their timing); two at once
-#: with a busy core: 18 of 18 (two bring-ups, 12 goals) reached. So at most
-#: NAVKF_TEST_SYSTEMS (default 2) of these files run at once on the machine, across
-#: pytest workers and runs (a lock file per slot in the temporary folder, like the
-#: domain ids); a worker waits for a slot before the file's first test, outside that
-#: test's timeout.
-SYSTEM_FILES = (
-    'test_bench_system.py',
-    'test_bringup.py',
-    'test_calibration_system.py',
-    'test_record_replay_system.py',
-    'test_system.py',
-)
+# The scheduling reads the test files' markers (registered in setup.cfg), not lists of
+# file names here:
+#
+# - ``slow(seconds=S)``: a file among the suite's longest (real processes waiting on real
+#   time), ``S`` its measured total (``--durations=0`` summed per file; the date is in
+#   doc/development.md). Slow files are collected first, longest first, so that
+#   ``pytest-xdist --dist loadfile`` (scripts/run_tests.sh) starts them at once on
+#   separate workers instead of leaving one of them for the end. A file without the
+#   marker keeps its place after them; a stale figure only costs time, never a result.
+#   With the system files limited to a few at once, a system file follows work that
+#   needs no slot on each worker where it can.
+# - ``system``: a file that runs a whole system in real time (fake_hardware and the
+#   robot's nodes, about one core each on this package's rates). Three at once on a
+#   2-core machine starve each other's nodes (the measurement: doc/development.md#tests),
+#   so at most NAVKF_TEST_SYSTEMS (default 2) of these files run at once on the
+#   machine, across pytest workers and runs (a lock file per slot in the temporary
+#   folder, like the domain ids); a worker waits for a slot before the file's first
+#   test, outside that test's timeout.
+# - ``process``: starts processes, opens ports or spins nodes over real DDS (not used
+#   for scheduling; ``-m "not process"`` runs the pure tests alone).
 SYSTEM_SLOT_WAIT_S = 1800.0
 _slot = {'file': None, 'lock': None}
 
@@ -132,18 +115,59 @@ def _free_system_slot() -> None:
 
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)
 def pytest_runtest_protocol(item, nextitem):
-    """Hold a system slot from a system file's first test to its last (see SYSTEM_FILES)."""
-    name = os.path.basename(str(item.path))
-    if name in SYSTEM_FILES and _slot['file'] != name:
+    """Hold a system slot from a ``system`` file's first test to its last."""
+    name = str(item.path)
+    if item.get_closest_marker('system') is not None and _slot['file'] != name:
         _free_system_slot()
         _take_system_slot(name)
     yield
-    if _slot['file'] is not None and (
-            nextitem is None or os.path.basename(str(nextitem.path)) != _slot['file']):
+    if _slot['file'] is not None and (nextitem is None or str(nextitem.path) != _slot['file']):
         _free_system_slot()
 
 
+def slow_seconds(item) -> float:
+    """Return the measured seconds of a ``slow`` item's file (0 for a file not marked)."""
+    marker = item.get_closest_marker('slow')
+    if marker is None:
+        return 0.0
+    return float(marker.kwargs.get('seconds', 0.0))
+
+
+def start_order(files, workers: int, slots: int):
+    """
+    Return ``files`` (``(name, seconds, is_system)``) in the order they should start.
+
+    Longest first, on ``workers`` workers each taking the next file when it is free
+    (pytest-xdist ``--dist loadfile``), except that a system file waits while ``slots``
+    of them run: the worker takes the longest file that needs no slot instead.
+    """
+    pending = sorted(files, key=lambda f: -f[1])
+    free_at = [0.0] * max(1, workers)
+    running = []   # end times of the system files started
+    order = []
+    while pending:
+        k = min(range(len(free_at)), key=free_at.__getitem__)
+        now = free_at[k]
+        busy = sum(1 for end in running if end > now)
+        pick = next((f for f in pending if not f[2] or busy < slots), None)
+        if pick is None:   # only system files left and no slot: wait for one to end
+            free_at[k] = min(end for end in running if end > now)
+            continue
+        pending.remove(pick)
+        order.append(pick)
+        free_at[k] = now + pick[1]
+        if pick[2]:
+            running.append(now + pick[1])
+    return order
+
+
 def pytest_collection_modifyitems(session, config, items):
-    """Put the slowest files first (a stable sort: the order inside a file is kept)."""
-    rank = {name: k for k, name in enumerate(SLOW_FILES_FIRST)}
-    items.sort(key=lambda item: rank.get(os.path.basename(str(item.path)), len(rank)))
+    """Put the slow files first, in :func:`start_order` (the order inside a file is kept)."""
+    files = {}
+    for item in items:
+        files.setdefault(str(item.path), (str(item.path), slow_seconds(item),
+                                          item.get_closest_marker('system') is not None))
+    slow = [f for f in files.values() if f[1] > 0.0]
+    workers = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
+    rank = {f[0]: k for k, f in enumerate(start_order(slow, workers, _system_slots()))}
+    items.sort(key=lambda item: rank.get(str(item.path), len(rank)))

@@ -6,6 +6,8 @@ from harness import run_to_exit
 from navkf_ros.bench.latency import match_latencies, packet_writes
 import pytest
 
+pytestmark = [pytest.mark.slow(seconds=142), pytest.mark.system, pytest.mark.process]
+
 
 @pytest.mark.timeout(150)
 def test_soak_command_runs_and_reports(domain_id):

@@ -20,6 +20,8 @@ from navkf_ros.installation import params_file
 import pytest
 import yaml
 
+pytestmark = [pytest.mark.slow(seconds=26), pytest.mark.system, pytest.mark.process]
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FAKE = os.path.join(REPO, 'scripts', 'bringup_fake.sh')
 ROBOT = os.path.join(REPO, 'scripts', 'bringup_robot.sh')

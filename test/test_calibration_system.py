@@ -17,6 +17,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import yaml
 
+pytestmark = [pytest.mark.slow(seconds=110), pytest.mark.system, pytest.mark.process]
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(REPO, 'params', 'fake_hardware.yaml')
 CORRECT = {'wiring_swap_motors': False, 'wiring_swap_encoders': False,

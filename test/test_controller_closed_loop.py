@@ -3,7 +3,8 @@
 from dataclasses import replace
 import math
 
-from navkf_ros.bench.tracking import ClosedLoop, run_scenario, scenarios
+from navkf_ros.bench.closed_loop import ClosedLoop
+from navkf_ros.bench.tracking import run_scenario, scenarios
 from navkf_ros.core.controller import PathTracker, Phase, TrackerConfig, TrackerStatus
 from navkf_ros.core.kinematics import angle_diff, Pose2D
 import pytest

@@ -3,7 +3,7 @@
 from dataclasses import replace
 import math
 
-from navkf_ros.bench.tracking import ClosedLoop
+from navkf_ros.bench.closed_loop import ClosedLoop
 from navkf_ros.core.controller import PathTracker, TrackerConfig, TrackerStatus
 from navkf_ros.core.kinematics import Pose2D
 import pytest

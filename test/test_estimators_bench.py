@@ -11,6 +11,8 @@ from navkf_ros.sim.error_models import ErrorModel
 from navkf_ros.sim.simulator import OdometryErrorModel, RobotGeometry
 import pytest
 
+pytestmark = [pytest.mark.slow(seconds=41)]
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_YAML = os.path.join(REPO, 'params', 'error_model_default.yaml')
 HARSH_YAML = os.path.join(REPO, 'params', 'error_model_harsh.yaml')

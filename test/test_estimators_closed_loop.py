@@ -13,7 +13,8 @@ the same.
 
 import math
 
-from navkf_ros.bench.tracking import ClosedLoop, EstimatedPose, scenarios
+from navkf_ros.bench.closed_loop import ClosedLoop, EstimatedPose
+from navkf_ros.bench.tracking import scenarios
 from navkf_ros.core.controller import PathTracker, TrackerConfig, TrackerStatus
 from navkf_ros.core.kinematics import angle_diff, inverse_kinematics
 from navkf_ros.sim.simulator import RobotGeometry, RobotSimulator

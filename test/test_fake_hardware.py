@@ -12,6 +12,8 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import serial
 
+pytestmark = [pytest.mark.slow(seconds=12), pytest.mark.process]
+
 
 def start(domain_id, scratch, **params):
     """Start fake_hardware with links in ``scratch``; return (process, gyro, motor)."""

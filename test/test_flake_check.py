@@ -8,6 +8,8 @@ import time
 
 import pytest
 
+pytestmark = [pytest.mark.process]
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCRIPT = os.path.join(REPO, 'scripts', 'flake_check.sh')
 

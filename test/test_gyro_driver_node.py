@@ -21,6 +21,8 @@ import pytest
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
+pytestmark = [pytest.mark.slow(seconds=37), pytest.mark.process]
+
 DEG = math.pi / 180.0
 
 

@@ -264,3 +264,45 @@ def test_nothing_in_the_repository_points_outside_it():
                 if any(needle in line for needle in OUTSIDE_PATHS):
                     hits.append(f'{os.path.relpath(path, REPO)}:{lineno}')
     assert not hits, f'files that point outside the repository: {hits}'
+
+
+#: what shows that a test file starts processes, opens ports or spins nodes
+PROCESS_CALLS = ('NodeProcess', 'Popen', 'Supervisor', 'FakeSystem', 'BringUp', 'openpty',
+                 'RosTestContext', 'BackgroundNode')
+PROCESS_FIXTURES = ('ros', 'domain_id')
+
+
+def file_marks(tree):
+    """Return the marker names of a test module's ``pytestmark`` list."""
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], 'id', '') == 'pytestmark':
+            return {n.attr for n in ast.walk(node.value) if isinstance(n, ast.Attribute)
+                    and n.attr not in ('mark',)}
+    return set()
+
+
+def starts_processes(tree):
+    """Tell whether a test module calls what starts processes or uses a ROS fixture."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            func = node.func
+            name = func.attr if isinstance(func, ast.Attribute) else getattr(func, 'id', '')
+            if name in PROCESS_CALLS:
+                return True
+        if isinstance(node, ast.FunctionDef) and node.name.startswith('test_') and any(
+                a.arg in PROCESS_FIXTURES for a in node.args.args):
+            return True
+    return False
+
+
+def test_test_files_that_start_processes_carry_the_process_marker():
+    """A file that starts processes or spins nodes says so (pytestmark, marker process)."""
+    unmarked = []
+    test_dir = os.path.join(REPO, 'test')
+    for f in sorted(os.listdir(test_dir)):
+        if f.startswith('test_') and f.endswith('.py'):
+            with open(os.path.join(test_dir, f), encoding='utf-8') as fh:
+                tree = ast.parse(fh.read())
+            if starts_processes(tree) and 'process' not in file_marks(tree):
+                unmarked.append(f)
+    assert not unmarked, f'test files that start processes without the process marker: {unmarked}'

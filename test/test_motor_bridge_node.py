@@ -21,6 +21,8 @@ import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+pytestmark = [pytest.mark.slow(seconds=59), pytest.mark.process]
+
 # deliberately not the defaults, so that a bridge ignoring its parameters is caught
 TPR = 2000
 PID_HZ = 25.0

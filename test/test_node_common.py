@@ -15,6 +15,8 @@ import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+pytestmark = [pytest.mark.process]
+
 SPECS = [
     ParamSpec('rate_hz', 100, 'Output rate', 'Hz', choices=[25, 50, 100]),
     ParamSpec('gain', 1.5, 'A gain', min_value=0.0, max_value=10.0),

@@ -8,6 +8,8 @@ from navkf_ros.nodes.dds import (
     apply_transport_environment, describe, OPT_OUT, profile_file, transport_environment)
 import pytest
 
+pytestmark = [pytest.mark.process]
+
 PROFILE = '/share/navkf_ros/params/fastdds_localhost_udp.xml'
 LOCALHOST_CHANGES = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT',
                      'ROS_LOCALHOST_ONLY': None, 'FASTRTPS_DEFAULT_PROFILES_FILE': PROFILE}

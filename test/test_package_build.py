@@ -8,6 +8,8 @@ import sys
 from navkf_ros.installation import console_scripts
 import pytest
 
+pytestmark = [pytest.mark.process]
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 

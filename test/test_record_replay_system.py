@@ -21,6 +21,8 @@ from navkf_ros.installation import params_file
 from navkf_ros.tools.supervisor import Supervisor
 import pytest
 
+pytestmark = [pytest.mark.slow(seconds=38), pytest.mark.system, pytest.mark.process]
+
 GOAL = ('0.8', '0.3', '20')
 TOPICS = ['joint_states', 'imu/data', 'imu/data_raw', 'odom', 'odom/*', 'ground_truth/odom']
 #: Live and replayed estimates fuse the samples alike (the stamp-order buffer: a wheel

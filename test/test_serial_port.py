@@ -6,6 +6,8 @@ import tty
 from navkf_ros.devices.serial_port import Backoff, PortFailed, PortUnavailable, SerialPort
 import pytest
 
+pytestmark = [pytest.mark.process]
+
 
 @pytest.fixture
 def pty_pair():

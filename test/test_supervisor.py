@@ -48,7 +48,7 @@ def _alive(pid):
     (['SIGINT', 'SIGTERM'], signal.SIGKILL, STOP_KILL_AFTER_S),
 ])
 def test_stop_policy_int_then_term_then_kill(tmp_path, monkeypatch, ignores,
-                                            signal_that_ends_it, after_s):
+                                             signal_that_ends_it, after_s):
     """SIGINT at once, SIGTERM after 2 s, SIGKILL after 6 s (named), by process group."""
     prefix, pid_file = _stub(tmp_path, ignores)
     monkeypatch.setenv('AMENT_PREFIX_PATH', prefix + os.pathsep

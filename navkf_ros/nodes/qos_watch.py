@@ -3,15 +3,15 @@ Peers with an incompatible QoS or type, found from the ROS graph instead of rmw 
 
 By default rclpy gives every publisher and subscription two QoS event handlers
 (incompatible QoS, incompatible type) that log a warning when a mismatched peer appears.
-Each handler is a waitable that the executor re-adds to its wait set, in Python, at every
-wake-up: 14 of them in ``ekf_node`` (its 4 publishers, ``/parameter_events`` included,
-and 3 subscriptions), a large share of the CPU one ``spin_once`` of such a node costs,
-and the gyro chain wakes the driver and ``ekf_node`` at least once per packet (the
-figures: doc/dds.md#qos-mismatches and doc/benchmarks.md, latency). The package's nodes therefore create
-their endpoints without them (:class:`WatchedNode`) and :class:`QosWatch` does what the
-handlers did, from the graph, every ``period_s`` (2 s): for each endpoint of the node,
-each peer on its topic (a subscription for a publisher, a publisher for a
-subscription) whose type differs or whose QoS cannot match
+Each handler is a waitable that the executor re-adds to its wait set, in Python, at
+every wake-up: 14 of them in ``ekf_node`` (its 4 publishers, ``/parameter_events``
+included, and 3 subscriptions), a large share of the CPU one ``spin_once`` of such a
+node costs, and the gyro chain wakes the driver and ``ekf_node`` at least once per
+packet (the figures: doc/dds.md#qos-mismatches and doc/benchmarks.md, latency). The
+package's nodes therefore create their endpoints without them (:class:`WatchedNode`) and
+:class:`QosWatch` does what the handlers did, from the graph, every ``period_s`` (2 s):
+for each endpoint of the node, each peer on its topic (a subscription for a publisher, a
+publisher for a subscription) whose type differs or whose QoS cannot match
 (``rclpy.qos.qos_check_compatible`` says ERROR) is logged once, as a warning naming the
 peer's node and the policy. A peer that appears again (a new endpoint) is logged again.
 rclpy logs within milliseconds of discovery, this within ``period_s``; a user-supplied

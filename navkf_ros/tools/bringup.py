@@ -299,8 +299,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"{prog}: params file '{params}' not found", file=sys.stderr)
         return EXIT_USAGE
     params = os.path.abspath(params)
-    explicit = args.calibration is not None and not args.no_calibration
-    default = None if args.no_calibration else (args.calibration or 'calibration.yaml')
+    # --calibration FILE and --no-calibration: the later one on the command line wins
+    last = {flag: max((k for k, a in enumerate(argv) if a == flag), default=-1)
+            for flag in ('--calibration', '--no-calibration')}
+    no_overlay = last['--no-calibration'] > last['--calibration']
+    explicit = args.calibration is not None and not no_overlay
+    default = None if no_overlay else (args.calibration or 'calibration.yaml')
     try:
         overlay = calibration_overlay(prog, default, explicit)
     except SystemExit as exc:
