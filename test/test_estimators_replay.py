@@ -6,8 +6,6 @@ from navkf_ros.sim.robustness_scenarios import SCENARIOS_BY_KEY, simulate_world
 from navkf_ros.sim.sensor_feed import replay
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=6.6)]
-
 CONFIG = EstimatorConfig()
 
 

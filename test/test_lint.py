@@ -4,8 +4,6 @@ import os
 
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=7)]
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PATHS = [os.path.join(REPO, p) for p in ('navkf_ros', 'test', 'setup.py')]
 

@@ -10,8 +10,6 @@ from navkf_ros.sim.robustness_scenarios import RobustnessScenario, SCENARIOS_BY_
 from navkf_ros.sim.sensor_feed import replay
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=5.4)]
-
 CONFIG = EstimatorConfig()
 
 

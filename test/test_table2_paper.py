@@ -13,8 +13,6 @@ from navkf_ros.bench.table2 import (
 from navkf_ros.sim.error_models import ErrorModel
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=7.5)]
-
 PARAMS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'params')
 
 
