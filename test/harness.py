@@ -194,6 +194,15 @@ def run_to_exit(name: str, args: Sequence[str] = (), domain_id: int = 0,
     return proc
 
 
+def process_alive(pid: int) -> bool:
+    """Tell whether ``pid`` runs (a zombie, dead but not reaped, does not count)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.01) -> bool:
     """Poll ``predicate`` until it is true or ``timeout`` seconds passed."""
     deadline = time.monotonic() + timeout

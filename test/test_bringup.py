@@ -14,7 +14,7 @@ import subprocess
 import sys
 import threading
 
-from harness import ros_env, wait_until
+from harness import process_alive, ros_env, wait_until
 from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
 import pytest
@@ -82,15 +82,6 @@ def _killpg(pgid):
         pass
 
 
-def _alive(pid):
-    """Tell whether ``pid`` runs (a zombie, dead but not reaped, does not count)."""
-    try:
-        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
-            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except OSError:
-        return False
-
-
 @pytest.fixture
 def env(domain_id, scratch):
     """Return the environment of the scripts: own domain, own TMPDIR (the lock's folder)."""
@@ -140,8 +131,8 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
         assert all(os.getpgid(pid) == pid for pid in pids.values())  # own groups
         os.kill(first.proc.pid, signal.SIGKILL)
         first.wait_exit(10)
-        assert wait_until(lambda: not any(_alive(p) for p in pids.values()), 30.0), \
-            {name: _alive(pid) for name, pid in pids.items()}
+        assert wait_until(lambda: not any(process_alive(p) for p in pids.values()), 30.0), \
+            {name: process_alive(pid) for name, pid in pids.items()}
 
         overlay = os.path.join(scratch, 'calibration.yaml')
         with open(overlay, 'w', encoding='utf-8') as f:
@@ -161,7 +152,7 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
         pids2 = second.node_pids()
         second.proc.send_signal(signal.SIGINT)
         assert second.wait_exit(60) == 0, second.text()
-        assert not any(_alive(p) for p in pids2.values())
+        assert not any(process_alive(p) for p in pids2.values())
         assert not os.path.exists(os.path.join(scratch, f'navkf_bringup_domain'
                                                f'{env["ROS_DOMAIN_ID"]}.lock'))
     finally:
@@ -211,7 +202,7 @@ def test_two_simultaneous_starts_exactly_one_wins(env, scratch):
             pids = winner.node_pids()
             winner.proc.send_signal(signal.SIGINT)  # a stop during the start
             assert winner.wait_exit(60) == 0, winner.text()
-            assert not any(_alive(p) for p in pids.values())
+            assert not any(process_alive(p) for p in pids.values())
         finally:
             for b in pair:
                 b.kill_everything()
@@ -287,7 +278,7 @@ def test_a_node_that_ignores_int_and_term_is_killed_with_its_whole_group(env, sc
         assert bringup.wait_exit(60) == 0, bringup.text()
         assert f'fake_hardware did not stop in 6 s: killing its process group {pids[0]}' \
             in bringup.text()
-        assert wait_until(lambda: not any(_alive(p) for p in pids), 10.0)
+        assert wait_until(lambda: not any(process_alive(p) for p in pids), 10.0)
     finally:
         bringup.kill_everything()
         for pid in pids:

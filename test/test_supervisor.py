@@ -6,7 +6,7 @@ import subprocess
 import sys
 import time
 
-from harness import wait_until
+from harness import process_alive, wait_until
 from navkf_ros.tools.supervisor import STOP_KILL_AFTER_S, STOP_TERM_AFTER_S, Supervisor
 import pytest
 
@@ -31,14 +31,6 @@ def _stub(tmp_path, ignores):
     exe.write_text(STUB.format(python=sys.executable, ignores=list(ignores)))
     exe.chmod(0o755)
     return str(tmp_path / 'prefix'), str(lib / 'pid')
-
-
-def _alive(pid):
-    try:
-        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
-            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except OSError:
-        return False
 
 
 @pytest.mark.timeout(60)
@@ -94,13 +86,13 @@ def test_a_supervisor_killed_by_sigkill_takes_its_children_with_it(tmp_path):
     try:
         child = int(parent.stdout.readline())
         assert wait_until(lambda: os.path.exists(pid_file), 20.0)
-        assert _alive(child)
+        assert process_alive(child)
         parent.kill()
         parent.wait(timeout=10)
-        assert wait_until(lambda: not _alive(child), 10.0)
+        assert wait_until(lambda: not process_alive(child), 10.0)
     finally:
         if parent.poll() is None:
             parent.kill()
             parent.wait(timeout=10)
-        if child is not None and _alive(child):
+        if child is not None and process_alive(child):
             os.killpg(child, signal.SIGKILL)
