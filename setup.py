@@ -1,24 +1,20 @@
 """Build script of the navkf_ros ament_python package."""
 
 from glob import glob
+import os
+import runpy
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'navkf_ros'
+HERE = os.path.dirname(os.path.abspath(__file__))
 
-# One entry per executable; `ros2 run navkf_ros <name>` finds them under lib/navkf_ros.
-CONSOLE_SCRIPTS = [
-    'gyro_driver = navkf_ros.nodes.gyro_driver:main',
-    'motor_bridge = navkf_ros.nodes.motor_bridge:main',
-    'ekf_node = navkf_ros.nodes.ekf_node:main',
-    'quadratic_controller = navkf_ros.nodes.quadratic_controller:main',
-    'fake_hardware = navkf_ros.nodes.fake_hardware:main',
-    'send_goal = navkf_ros.tools.send_goal:main',
-    'navkf_bench = navkf_ros.bench.cli:main',
-    'navkf_record = navkf_ros.tools.record:main',
-    'navkf_replay = navkf_ros.tools.replay:main',
-    'navkf_setup = navkf_ros.tools.setup.cli:main',
-]
+# The executables' one table (navkf_ros/installation.py), read without importing the package.
+CONSOLE_SCRIPTS = runpy.run_path(
+    os.path.join(HERE, PACKAGE, 'installation.py'))['console_scripts']()
+
+#: the scripts installed to share/navkf_ros/scripts
+RUNTIME_SCRIPTS = ['scripts/bringup_fake.sh', 'scripts/bringup_robot.sh']
 
 setup(
     name=PACKAGE,
@@ -28,7 +24,9 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/params', glob('params/*.yaml') + glob('params/*.xml')),
-        ('share/' + PACKAGE + '/scripts', glob('scripts/*.sh')),
+        # Only what runs on a robot: the bring-ups (the test, environment and demo
+        # scripts are the repository's, for development).
+        ('share/' + PACKAGE + '/scripts', RUNTIME_SCRIPTS),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

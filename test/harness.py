@@ -19,7 +19,7 @@ import threading
 import time
 from typing import Any, Callable, Dict, IO, List, Optional, Sequence, Tuple
 
-from navkf_ros.tools.launcher import executable_command
+from navkf_ros.installation import executable_command
 from navkf_ros.tools.probe import BackgroundNode
 from rclpy.qos import QoSProfile
 
@@ -192,6 +192,15 @@ def run_to_exit(name: str, args: Sequence[str] = (), domain_id: int = 0,
         executable_command(name) + list(args), capture_output=True, text=True,
         timeout=timeout, env=ros_env(domain_id), stdin=subprocess.DEVNULL)
     return proc
+
+
+def process_alive(pid: int) -> bool:
+    """Tell whether ``pid`` runs (a zombie, dead but not reaped, does not count)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.01) -> bool:

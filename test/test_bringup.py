@@ -14,10 +14,13 @@ import subprocess
 import sys
 import threading
 
-from harness import ros_env, wait_until
-from navkf_ros.tools.launcher import default_params_file, write_params
+from harness import process_alive, ros_env, wait_until
+from navkf_ros.core.params_file import write_with_overrides
+from navkf_ros.installation import params_file
 import pytest
 import yaml
+
+pytestmark = [pytest.mark.slow(seconds=26), pytest.mark.system, pytest.mark.process]
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FAKE = os.path.join(REPO, 'scripts', 'bringup_fake.sh')
@@ -79,15 +82,6 @@ def _killpg(pgid):
         pass
 
 
-def _alive(pid):
-    """Tell whether ``pid`` runs (a zombie, dead but not reaped, does not count)."""
-    try:
-        with open(f'/proc/{pid}/stat', encoding='ascii') as f:
-            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except OSError:
-        return False
-
-
 @pytest.fixture
 def env(domain_id, scratch):
     """Return the environment of the scripts: own domain, own TMPDIR (the lock's folder)."""
@@ -96,7 +90,7 @@ def env(domain_id, scratch):
 
 def _fake_params(scratch):
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
-    return write_params(default_params_file(), os.path.join(scratch, 'params.yaml'), {
+    return write_with_overrides(params_file(), os.path.join(scratch, 'params.yaml'), {
         'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
         'gyro_driver': {'port': gyro},
         'motor_bridge': {'port': motor},
@@ -137,8 +131,8 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
         assert all(os.getpgid(pid) == pid for pid in pids.values())  # own groups
         os.kill(first.proc.pid, signal.SIGKILL)
         first.wait_exit(10)
-        assert wait_until(lambda: not any(_alive(p) for p in pids.values()), 30.0), \
-            {name: _alive(pid) for name, pid in pids.items()}
+        assert wait_until(lambda: not any(process_alive(p) for p in pids.values()), 30.0), \
+            {name: process_alive(pid) for name, pid in pids.items()}
 
         overlay = os.path.join(scratch, 'calibration.yaml')
         with open(overlay, 'w', encoding='utf-8') as f:
@@ -158,7 +152,7 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
         pids2 = second.node_pids()
         second.proc.send_signal(signal.SIGINT)
         assert second.wait_exit(60) == 0, second.text()
-        assert not any(_alive(p) for p in pids2.values())
+        assert not any(process_alive(p) for p in pids2.values())
         assert not os.path.exists(os.path.join(scratch, f'navkf_bringup_domain'
                                                f'{env["ROS_DOMAIN_ID"]}.lock'))
     finally:
@@ -208,7 +202,7 @@ def test_two_simultaneous_starts_exactly_one_wins(env, scratch):
             pids = winner.node_pids()
             winner.proc.send_signal(signal.SIGINT)  # a stop during the start
             assert winner.wait_exit(60) == 0, winner.text()
-            assert not any(_alive(p) for p in pids.values())
+            assert not any(process_alive(p) for p in pids.values())
         finally:
             for b in pair:
                 b.kill_everything()
@@ -284,7 +278,7 @@ def test_a_node_that_ignores_int_and_term_is_killed_with_its_whole_group(env, sc
         assert bringup.wait_exit(60) == 0, bringup.text()
         assert f'fake_hardware did not stop in 6 s: killing its process group {pids[0]}' \
             in bringup.text()
-        assert wait_until(lambda: not any(_alive(p) for p in pids), 10.0)
+        assert wait_until(lambda: not any(process_alive(p) for p in pids), 10.0)
     finally:
         bringup.kill_everything()
         for pid in pids:
@@ -308,7 +302,7 @@ time.sleep(60)              # a node left behind, holding the port
 @pytest.mark.timeout(30)
 def test_an_emulator_holding_its_own_pty_is_not_a_holder_but_another_process_is():
     """The device side of a pseudo-terminal is the robot's device, not a stale node."""
-    from navkf_ros.tools.bringup_helper import port_holders
+    from navkf_ros.tools.ports import port_holders
     procs = []
     try:
         procs.append(subprocess.Popen([sys.executable, '-c', _PTY_DEVICE], text=True,

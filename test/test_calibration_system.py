@@ -4,18 +4,20 @@ navkf_setup on fake_hardware: real processes, real ptys, real DDS (issue 14).
 One simulated robot (fake_hardware, motor_bridge, gyro_driver) serves the whole module
 on a ROS domain of its own: each test rewires it at run time (fake_hardware's
 ``wiring_*`` parameters, set by a parameter service call: the counts and the heading
-carry on, see ``navkf_ros.sim.wiring.WiredPlant.rewire``) and wires it back after.
+carry on, see ``navkf_ros.sim.wiring_faults.WiredPlant.rewire``) and wires it back after.
 """
 
 import os
 import signal
 
 from harness import claim_domain_id, NodeProcess, ros_args, RosTestContext, wait_until
-from navkf_ros.core.calibration.overlay import load_params_file
+from navkf_ros.core.params_file import load
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import yaml
+
+pytestmark = [pytest.mark.slow(seconds=110), pytest.mark.system, pytest.mark.process]
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(REPO, 'params', 'fake_hardware.yaml')
@@ -138,7 +140,7 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
                                             '--overlay', overlay,
                                             '--params', PARAMS], 150)
     assert code == 0, out
-    values = load_params_file(overlay)
+    values = load(overlay)
     # fake_hardware's e_b 1.01 over its radius_scale 0.998 (params/fake_hardware.yaml).
     assert values['/**']['wheel_separation'] == pytest.approx(0.16 * 1.01 / 0.998, rel=2e-3)
     assert values['ekf_node']['wheelbase_scale_std'] == 0.0005
@@ -167,7 +169,7 @@ def test_each_wiring_fault_fails_the_selftest_and_is_named(wired, wiring, fragme
 def test_ctrl_c_stops_the_wheels_and_exits_130(wired):
     """SIGINT in the middle of a spin test: the wheels are stopped, the exit code is 130."""
     from nav_msgs.msg import Odometry
-    from navkf_ros.nodes.common import sensor_qos
+    from navkf_ros.nodes.qos import sensor_qos
     truth = wired.ros.subscribe(Odometry, 'ground_truth/odom', sensor_qos())
     tool = NodeProcess('navkf_setup', ['spin', '--yes', '--oracle', '--still', '1',
                                        '--no-write'], domain_id=wired.domain_id)
@@ -196,7 +198,7 @@ def test_umbmark_from_an_ends_file_needs_no_robot_and_writes_the_overlay(domain_
     overlay = os.path.join(scratch, 'calibration.yaml')
     code, out = run_setup(domain_id, ['umbmark', '--ends', ends, '--overlay', overlay], 60)
     assert code == 0, out
-    values = load_params_file(overlay)['/**']
+    values = load(overlay)['/**']
     assert values['wheel_separation'] == pytest.approx(0.16 * 1.01, rel=1e-4)
     assert values['right_wheel_radius_multiplier'] / values['left_wheel_radius_multiplier'] \
         == pytest.approx(1.003, rel=1e-4)

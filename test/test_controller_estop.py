@@ -11,6 +11,8 @@ from std_srvs.srv import Trigger
 from test_interop import Navigator
 from test_quadratic_controller_node import goal_msg, KinematicRobot, PARAMS, Rig
 
+pytestmark = [pytest.mark.process]
+
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

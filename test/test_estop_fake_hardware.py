@@ -14,13 +14,15 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from harness import NodeProcess, ros_args, RosTestContext, unique_domain_id, wait_until
 from nav_msgs.msg import Odometry
-from navkf_ros.tools.launcher import write_params
+from navkf_ros.core.params_file import write_with_overrides
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 import yaml
+
+pytestmark = [pytest.mark.slow(seconds=24), pytest.mark.process]
 
 PARAMS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                       'params', 'fake_hardware.yaml')
@@ -49,7 +51,7 @@ class Robot:
     def __init__(self, tmp_dir):
         self.domain = unique_domain_id()
         motor = os.path.join(tmp_dir, 'motor')
-        self.params = write_params(PARAMS, os.path.join(tmp_dir, 'params.yaml'), {
+        self.params = write_with_overrides(PARAMS, os.path.join(tmp_dir, 'params.yaml'), {
             'motor_bridge': {'port': motor},
             'fake_hardware': {'motor_port': motor,
                               'gyro_port': os.path.join(tmp_dir, 'gyro')}})

@@ -18,6 +18,8 @@ from std_msgs.msg import Bool, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 from test_motor_bridge_node import BoardOnPty, bridge_params
 
+pytestmark = [pytest.mark.slow(seconds=30), pytest.mark.process]
+
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

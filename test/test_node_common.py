@@ -7,12 +7,15 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from harness import ros_env, wait_until
-from navkf_ros.nodes.common import (
-    declare_parameters, DiagnosticsPublisher, ERROR, geometry_specs, OK, ParameterError,
-    ParamSpec, validate_value)
+from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, ERROR, OK
+from navkf_ros.nodes.parameters import (
+    declare_parameters, ParameterError, ParamSpec, validate_value)
+from navkf_ros.nodes.shared_parameters import geometry_specs
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+pytestmark = [pytest.mark.process]
 
 SPECS = [
     ParamSpec('rate_hz', 100, 'Output rate', 'Hz', choices=[25, 50, 100]),
@@ -93,10 +96,10 @@ def test_diagnostics_publisher_publishes_each_task(ros):
 
 
 STUCK_NODE = """
+from navkf_ros.nodes.runner import run_node
+from rclpy.node import Node
 import sys
 import time
-from rclpy.node import Node
-from navkf_ros.nodes.common import run_node
 
 
 class Stuck(Node):

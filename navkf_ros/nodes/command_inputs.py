@@ -20,7 +20,7 @@ from __future__ import annotations
 from typing import Any, Dict, List, Sequence
 
 from navkf_ros.devices.command_mux import MAX_PRIORITY, MuxInput
-from navkf_ros.nodes.common import ParamSpec
+from navkf_ros.nodes.parameters import ParamSpec
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
