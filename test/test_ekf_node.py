@@ -113,10 +113,35 @@ class Robot:
                 time.sleep(0.005)
 
 
+#: with a single odometry at a stamp, the node is taken as done with it after this long
+#: without any odometry [s]
+QUIET_S = 1.0
+
+
 def odom_at(collector, t, timeout=10.0):
-    """Return the odometry message stamped ``t`` (None on timeout)."""
+    """
+    Return the node's final odometry stamped ``t`` (None on timeout).
+
+    With publish_on_gyro the node publishes at a gyro sample's stamp first and, once the
+    wheel reading of the same stamp is fused, again at that stamp (the better pose; at
+    most these two). A node behind the stream (a busy machine) publishes the first of
+    the two while its wheels are still stamps behind, so the second is waited for: until
+    it arrives, or for QUIET_S without any odometry (a stamp that gets only one).
+    """
     target = stamp(t)
-    return collector.wait_for(lambda m: m.header.stamp == target, timeout)
+    if collector.wait_for(lambda m: m.header.stamp == target, timeout) is None:
+        return None
+
+    def at_t():
+        return [m for m in collector.messages if m.header.stamp == target]
+
+    deadline = time.monotonic() + timeout
+    while len(at_t()) < 2 and time.monotonic() < deadline:
+        arrivals = collector.arrival_times
+        if time.monotonic() - arrivals[-1] >= QUIET_S:
+            break
+        time.sleep(0.02)
+    return at_t()[-1]
 
 
 def yaw_of(msg):

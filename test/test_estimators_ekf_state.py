@@ -39,3 +39,32 @@ def test_pose_and_stats_are_the_named_states():
         math.sqrt(p[ekf.STATE_GYRO_SCALE, ekf.STATE_GYRO_SCALE]))
     # The encoders and the gyro disagree on this turn: the comparison moved the wheel states.
     assert x[ekf.STATE_WHEELBASE_SCALE] != 0.0 or x[ekf.STATE_WHEEL_DIAMETER_RATIO] != 0.0
+
+
+@pytest.mark.parametrize('skid_s', [0.3, 1.0])
+def test_a_set_pose_inside_a_skid_window_keeps_the_covariance_given(skid_s):
+    """The open window's slip variance is the old pose's: none added after set_pose."""
+    radius = 0.05
+    est = make_estimator('ekf')
+    est.reset(Pose2D(0.0, 0.0, 0.0), 0.0)
+    clock = {'t': 0.0, 'yaw': 0.0, 'wheel': 0.0}
+
+    def drive(v, rate, seconds):
+        for _ in range(int(round(seconds / 0.02))):
+            for _half in range(2):
+                clock['t'] += 0.01
+                clock['yaw'] += rate * 0.01
+                est.update_gyro(clock['t'], yaw_rad=clock['yaw'])
+            clock['wheel'] += v / radius * 0.02
+            est.update_wheels(clock['t'], clock['wheel'], clock['wheel'])
+
+    drive(0.0, 0.0, 1.0)
+    drive(0.25, 0.0, 2.0)
+    drive(0.25, 0.2, skid_s)          # the gyro turns, the wheels roll straight: a skid
+    assert est.stats['slip_intervals'] >= 1
+    cov = [[0.04, 0.0, 0.0], [0.0, 0.04, 0.0], [0.0, 0.0, 0.01]]
+    est.set_pose(Pose2D(2.0, 3.0, 1.0), cov)
+    drive(0.0, 0.0, 0.2)
+    p = est.pose_covariance
+    assert tuple(est.pose) == (2.0, 3.0, 1.0)
+    assert p[0][0] == pytest.approx(0.04, abs=1e-12) and p[1][1] == pytest.approx(0.04, abs=1e-12)

@@ -1,7 +1,10 @@
 """Issue 13: rewind and replay, every message fused at once and still in stamp order."""
 
+import math
+
 from navkf_ros.core.estimators import EstimatorConfig, ESTIMATORS, make_estimator
 from navkf_ros.core.estimators.reorder import EstimatorSet, GYRO, RewindReplay, WHEELS
+from navkf_ros.core.kinematics import Pose2D
 from navkf_ros.sim.robustness_scenarios import SCENARIOS_BY_KEY, simulate_world
 from navkf_ros.sim.sensor_feed import replay
 import pytest
@@ -117,6 +120,38 @@ def test_late_and_duplicate_messages_are_dropped_and_counted():
         f.rr.push(GYRO, float('nan'), 0.0, 0.0)
     with pytest.raises(ValueError):
         RewindReplay(f.set.apply, f.set.snapshot, f.set.restore, history_s=-1.0)
+
+
+def test_a_set_pose_is_not_undone_by_a_late_message():
+    """After barrier() a message older than the newest fused one is dropped, not replayed."""
+    w = world('nominal')
+    messages = [m for m in w.arrivals(0, 0.0) if m.t_s < w.start_t_s + 8.0]
+    last = messages[-1]
+    late = next(m for m in reversed(messages[:-1]) if m.kind is not last.kind)
+    ends = {}
+    for barrier in (False, True):
+        f = Fusion(w, modes=('ekf',))
+        for m in messages:
+            if m is not late:
+                f.rr.push(m.kind, m.t_s, m.a, m.b)
+        est = f.ests['ekf']
+        est.set_pose(Pose2D(2.0, 3.0, 1.0))
+        if barrier:
+            f.rr.barrier()
+        entry = f.rr.push(late.kind, late.t_s, late.a, late.b)
+        ends[barrier] = (est.pose, entry, f.rr.late)
+    undone, _entry, _late = ends[False]
+    assert math.hypot(undone.x - 2.0, undone.y - 3.0) > 1.0   # the rewind lost the pose
+    kept, entry, late_count = ends[True]
+    assert (kept.x, kept.y, kept.yaw) == (2.0, 3.0, 1.0)
+    assert entry is None and late_count == 1
+    # the messages after it are fused as before, on from the pose set
+    after = [m for m in w.arrivals(0, 0.0) if last.t_s < m.t_s < last.t_s + 1.0]
+    for m in after:
+        f.rr.push(m.kind, m.t_s, m.a, m.b)
+    f.rr.release()
+    assert est.t_s == max(m.t_s for m in after if m.kind is WHEELS)
+    assert math.hypot(est.pose.x - 2.0, est.pose.y - 3.0) < 1.0
 
 
 def test_snapshot_and_restore_give_back_the_whole_state():

@@ -393,6 +393,7 @@ class EkfNode(WatchedNode):
             self._counts['set_pose_rejected'] += 1
             self.get_logger().warning(f'set_pose ignored: {exc}')
             return
+        self._history.barrier()   # a late message must not rewind to before the new pose
         self.get_logger().info(
             f'pose set to x={pose.x:.3f} m, y={pose.y:.3f} m, yaw={pose.yaw:.4f} rad')
 

@@ -121,6 +121,9 @@ class ExtendedKalmanFilter(ComparisonUpdates, Estimator):
         self._P[:3, :] = 0.0
         self._P[:, :3] = 0.0
         self._P[:3, :3] = cov
+        # The open comparison window's wheel roll and turning are the old pose's: closed
+        # after the jump it would add its slip variance to the covariance just set.
+        self._new_window()
 
     @property
     def pose(self) -> Pose2D:

@@ -268,6 +268,19 @@ class RewindReplay:
         self._newest = None
         self._newest_gyro = -math.inf
 
+    def barrier(self) -> None:
+        """
+        Start the history at the estimators' present state (after the caller changed it).
+
+        For a change that is no message (``set_pose``): a rewind to a snapshot from
+        before it would undo it. The fused history is forgotten, so a message that sorts
+        before the newest one fused is dropped as late (counted in :attr:`late`) instead
+        of replayed over the change. Held wheel readings stay held.
+        """
+        if self._entries:
+            self._floor = self._entries[-1].key()
+            self._entries.clear()
+
     def push(self, kind: StreamKind, t_s: float, a: Optional[float], b: Optional[float],
              tag: Any = None, hold: bool = True) -> Optional[Entry]:
         """
