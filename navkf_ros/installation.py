@@ -23,6 +23,7 @@ EXECUTABLES: Dict[str, str] = {
     'ekf_node': 'navkf_ros.nodes.ekf_node:main',
     'quadratic_controller': 'navkf_ros.nodes.quadratic_controller:main',
     'fake_hardware': 'navkf_ros.nodes.fake_hardware:main',
+    'navkf_robot': 'navkf_ros.nodes.robot:main',
     'send_goal': 'navkf_ros.tools.send_goal:main',
     'navkf_bench': 'navkf_ros.bench.cli:main',
     'navkf_record': 'navkf_ros.tools.record:main',
@@ -49,6 +50,8 @@ SYSTEM_NODES: Tuple[str, ...] = tuple(name for name, _ in NODES)
 ROBOT_NODES: Tuple[str, ...] = SYSTEM_NODES[1:]
 #: a topic per node whose publisher shows the node is up
 READY_TOPIC: Dict[str, str] = dict(NODES)
+#: the executable that runs the robot's nodes in one process (``--single-process``)
+ONE_PROCESS = 'navkf_robot'
 
 
 class NotInstalled(LookupError):

@@ -5,6 +5,7 @@
 #
 #   bash scripts/bringup_fake.sh [--params FILE] [--calibration FILE | --no-calibration]
 #                                [--log-dir DIR] [--timeout S] [--no-controller]
+#                                [--single-process]
 #
 #   --params FILE    params file for every node (default: params/fake_hardware.yaml)
 #   --calibration FILE  navkf_setup's overlay, given to the robot's nodes (not to
@@ -15,6 +16,10 @@
 #   --log-dir DIR    where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
 #   --timeout S      how long each node may take to come up (default 30)
 #   --no-controller  do not start quadratic_controller
+#   --single-process the robot's nodes in one process (navkf_robot): less CPU
+#                    and memory, but one crash stops them all
+#                    (the board's command timeout then stops the motors); default:
+#                    separate processes, each node isolated (doc/tools.md)
 #
 # Needs the package built and sourced (source .ws/activate.sh, or install/setup.bash).
 # Then send a goal from another shell: send_goal 2.0 1.0 45 --wait

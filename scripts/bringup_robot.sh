@@ -6,6 +6,7 @@
 #   bash scripts/bringup_robot.sh [--params FILE] [--calibration FILE | --no-calibration]
 #                                 [--gyro-port DEV] [--motor-port DEV]
 #                                 [--log-dir DIR] [--timeout S] [--no-controller]
+#                                 [--single-process]
 #
 #   --params FILE      params file for every node (default: params/robot.yaml)
 #   --calibration FILE navkf_setup's overlay, given to every node after the params file
@@ -17,6 +18,10 @@
 #   --log-dir DIR      where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
 #   --timeout S        how long each node may take to come up (default 30)
 #   --no-controller    do not start quadratic_controller
+#   --single-process   the robot's nodes in one process (navkf_robot): less CPU
+#                      and memory, but one crash stops them all
+#                      (the board's command timeout then stops the motors); default:
+#                      separate processes, each node isolated (doc/tools.md)
 #
 # Then click "2D Goal Pose" in RViz (fixed frame odom), or: send_goal 1.0 0.0 0 --wait
 # The work is navkf_ros.tools.bringup's (doc/tools.md#bring-up-scripts).

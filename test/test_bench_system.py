@@ -57,6 +57,29 @@ def test_latency_command_runs_and_reports(domain_id):
     assert 1 <= matched <= written and written >= 200, text
 
 
+@pytest.mark.timeout(200)
+def test_cpu_command_measures_both_modes_and_prints_the_tables(domain_id):
+    """A short cpu run: each mode's table (standing, driving, memory) and its latency."""
+    result = run_to_exit('navkf_bench', ['cpu', '--seconds', '1', '--warmup', '0.5',
+                                         '--latency-packets', '100',
+                                         '--domain-id', str(domain_id)],
+                         domain_id=domain_id, timeout=190)
+    text = result.stdout + result.stderr
+    assert result.returncode == 0, text
+    assert '| | gyro_driver | motor_bridge | ekf_node | quadratic_controller | the four |' \
+        in text, text
+    assert '| | navkf_robot (gyro_driver, motor_bridge, ekf_node, quadratic_controller) | ' \
+        'the four |' in text, text
+    for label in ('standing still', 'driving a goal'):
+        rows = re.findall(rf'\| {label} \|.*\*\*([\d.]+) % of one core\*\*', text)
+        assert len(rows) == 2 and all(float(v) > 0.0 for v in rows), text
+    memory = re.findall(r'\| memory \|.*\*\*([\d.]+) MB\*\*', text)
+    assert len(memory) == 2 and all(float(v) > 20.0 for v in memory), text
+    assert len(re.findall(r'latency \(navkf_bench latency, \d+ packets\): p99 [\d.]+ ms',
+                          text)) == 2, text
+    assert re.search(r'\d+ goals driven', text), text
+
+
 def test_bunched_gyro_messages_are_bounded_not_matched_to_a_wheel_odom():
     """Gyro messages queued behind a newer wheel reading get the next gyro odom as a bound."""
     ms = 1_000_000

@@ -7,7 +7,9 @@ import sys
 import time
 
 from harness import process_alive, wait_until
-from navkf_ros.tools.supervisor import STOP_KILL_AFTER_S, STOP_TERM_AFTER_S, Supervisor
+from navkf_ros.installation import ROBOT_NODES, SYSTEM_NODES
+from navkf_ros.tools.supervisor import (
+    merged_args, process_plan, STOP_KILL_AFTER_S, STOP_TERM_AFTER_S, Supervisor)
 import pytest
 
 pytestmark = [pytest.mark.process]
@@ -96,3 +98,30 @@ def test_a_supervisor_killed_by_sigkill_takes_its_children_with_it(tmp_path):
             parent.wait(timeout=10)
         if child is not None and process_alive(child):
             os.killpg(child, signal.SIGKILL)
+
+
+def test_process_plan_one_process_per_node_or_the_robot_in_one():
+    """Separate: a process per node; single: fake_hardware, then navkf_robot for the rest."""
+    plan = process_plan(SYSTEM_NODES)
+    assert [p.name for p in plan] == list(SYSTEM_NODES)
+    assert all(p.options == [] and p.nodes == (p.name,) for p in plan)
+    single = process_plan(SYSTEM_NODES, single_process=True)
+    assert [p.name for p in single] == ['fake_hardware', 'navkf_robot']
+    robot = single[1]
+    assert robot.nodes == ROBOT_NODES
+    assert robot.options == ['--nodes', ','.join(ROBOT_NODES)]
+    # up when every one of its nodes' topics has a publisher
+    assert robot.topics == ('/imu/data', '/joint_states', '/odom', '/wheel_commands')
+    # the robot's nodes without the controller (--no-controller)
+    plan = process_plan(['gyro_driver', 'motor_bridge', 'ekf_node'], single_process=True)
+    assert [(p.name, p.nodes) for p in plan] == [
+        ('navkf_robot', ('gyro_driver', 'motor_bridge', 'ekf_node'))]
+
+
+def test_merged_args_give_each_distinct_argument_list_once():
+    """The calibration overlay given to three nodes goes once to their one process."""
+    overlay = ['--params-file', '/x/calibration.yaml']
+    extra = {'gyro_driver': overlay, 'motor_bridge': overlay, 'ekf_node': ['-p', 'a:=1']}
+    assert merged_args(extra, ['gyro_driver', 'motor_bridge', 'ekf_node']) == \
+        overlay + ['-p', 'a:=1']
+    assert merged_args({}, ROBOT_NODES) == []

@@ -4,6 +4,12 @@ System tests: the five executables as processes over DDS, the drivers on ptys.
 Each test brings up the fake-hardware system on its own ROS domain with its own device
 links, sends a goal on ``goal_pose`` and checks the robot against ``ground_truth/odom``.
 Every process and link is removed at the end, pass or fail.
+
+Both modes, one per test so that the suite does not run twice as long: the robot's nodes
+as separate processes (the bring-up script's goal, the kills of one node, the failures
+at start) or in one ``navkf_robot`` process (``--single-process``: the goal under
+corrupted bytes, the robot bring-up script, and the crash of the one process, which
+must stop the wheels as a dead motor_bridge does).
 """
 
 import math
@@ -82,12 +88,12 @@ def system(ros, domain_id, scratch):
     """Start the five nodes from Python (so a test can kill one); stop all afterwards."""
     launcher_box = {}
 
-    def start(**fake_hardware):
+    def start(single_process=False, **fake_hardware):
         params = system_params(scratch, **fake_hardware)
         launcher = Supervisor(params, os.path.join(scratch, 'logs'), env=ros_env(domain_id))
         launcher_box['l'] = launcher
         launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0,
-                           timeout_s=40.0)
+                           timeout_s=40.0, single_process=single_process)
         time.sleep(STAND_S)
         return launcher
     try:
@@ -139,7 +145,7 @@ def test_goal_reached_with_one_percent_corrupted_bytes(ros, domain_id, system):
     """1 % of the bytes on both ports corrupted: still SUCCEEDED, within 5 cm and 2 deg."""
     truth = ros.subscribe(Odometry, 'ground_truth/odom')
     statuses = ros.subscribe(GoalStatus, 'quadratic_controller/goal_status')
-    launcher = system(gyro_corrupt_rate=0.01, motor_corrupt_rate=0.01)
+    launcher = system(single_process=True, gyro_corrupt_rate=0.01, motor_corrupt_rate=0.01)
     result = send_goal(domain_id)
     assert result.returncode == 0, result.stdout + result.stderr + launcher.tail('ekf_node')
     assert wait_until(lambda: succeeded(statuses), 5.0)
@@ -200,15 +206,23 @@ def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, sys
 
 
 @pytest.mark.timeout(180)
-def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system):
-    """A dead bridge sends nothing; the firmware's 2 s auto-stop halts the wheels."""
+@pytest.mark.parametrize('single_process, process', [(False, 'motor_bridge'),
+                                                     (True, 'navkf_robot')],
+                         ids=['separate', 'single-process'])
+def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system,
+                                                      single_process, process):
+    """
+    A dead bridge sends nothing; the firmware's 2 s auto-stop halts the wheels.
+
+    In one process a crash takes every robot node with it: the same auto-stop halts them.
+    """
     truth = ros.subscribe(Odometry, 'ground_truth/odom')
-    launcher = system()
+    launcher = system(single_process=single_process)
     result = send_goal(domain_id, goal=(5.0, 0.0, 0.0), wait=False, timeout=10)
     assert result.returncode == 0, result.stdout + result.stderr
     assert truth.wait_for(lambda m: m.twist.twist.linear.x > 0.1, 30.0) is not None
     killed = time.time()   # the wall clock fake_hardware stamps ground truth with
-    launcher.kill('motor_bridge', signal.SIGKILL)
+    launcher.kill(process, signal.SIGKILL)
     truth.clear()
     stopped = truth.wait_for(lambda m: abs(m.twist.twist.linear.x) < 1e-3, 10.0)
     assert stopped is not None, 'the wheels never stopped'
@@ -218,7 +232,7 @@ def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system):
     assert stop_delay < 2.0 + 0.6, stop_delay
     time.sleep(1.0)
     codes = launcher.exit_codes()
-    assert codes.pop('motor_bridge') is not None
+    assert codes.pop(process) is not None
     assert all(code is None for code in codes.values()), codes
 
 
@@ -263,7 +277,7 @@ def test_bringup_script_refuses_a_second_copy(domain_id, scratch):
 
 @pytest.mark.timeout(120)
 def test_robot_bringup_script_with_port_overrides(domain_id, scratch):
-    """bringup_robot.sh with robot.yaml and --gyro-port/--motor-port runs on the fake."""
+    """bringup_robot.sh --single-process with --gyro-port/--motor-port runs on the fake."""
     hw = NodeProcess('fake_hardware', ['--ros-args', '-p', 'gyro_port:=' + os.path.join(
         scratch, 'g'), '-p', 'motor_port:=' + os.path.join(scratch, 'm')],
         domain_id=domain_id)
@@ -275,11 +289,14 @@ def test_robot_bringup_script_with_port_overrides(domain_id, scratch):
             ['bash', script, '--params', os.path.join(REPO, 'params', 'robot.yaml'),
              '--gyro-port', os.path.join(scratch, 'g'),
              '--motor-port', os.path.join(scratch, 'm'), '--no-controller',
-             '--log-dir', os.path.join(scratch, 'logs')],
+             '--single-process', '--log-dir', os.path.join(scratch, 'logs')],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env=ros_env(domain_id), start_new_session=True)
         lines = read_until_line(bringup, 'all nodes up', 80)
-        assert any('motor_bridge is up' in line for line in lines)
+        # one process of the three robot nodes (no controller), up when each one is
+        up = [line for line in lines if 'navkf_robot is up' in line]
+        assert up and all(t in up[0] for t in ('imu/data', 'joint_states', 'odom')), lines
+        assert not any('quadratic_controller' in line for line in lines), lines
         bringup.send_signal(signal.SIGINT)
         assert bringup.wait(timeout=30) == 0
     finally:

@@ -16,6 +16,7 @@ from typing import List, Optional
 #: subcommand -> module of navkf_ros.bench (each has ``add_arguments`` and ``run``)
 BENCHMARKS = {
     'calibration': 'calibration',
+    'cpu': 'cpu',
     'estop': 'estop',
     'filter_cost': 'filter_cost',
     'latency': 'latency',

@@ -45,13 +45,16 @@ class FakeSystem:
         Keep the temporary folder with the logs (its path is printed by the caller).
     extra_args
         More ``--ros-args`` per node, after the params file (e.g. a second params file).
+    single_process
+        The robot's nodes in one ``navkf_robot`` process (the supervisor's ``process_plan``).
 
     """
 
     def __init__(self, overrides: Optional[Mapping[str, Mapping[str, Any]]] = None,
                  domain_id: Optional[int] = None, nodes: Sequence[str] = SYSTEM_NODES,
                  keep_logs: bool = False,
-                 extra_args: Optional[Mapping[str, Sequence[str]]] = None) -> None:
+                 extra_args: Optional[Mapping[str, Sequence[str]]] = None,
+                 single_process: bool = False) -> None:
         self.domain_id = random.randint(150, 229) if domain_id is None else domain_id
         self.dir = tempfile.mkdtemp(prefix='navkf_bench_')
         self.keep_logs = keep_logs
@@ -71,6 +74,7 @@ class FakeSystem:
         self.supervisor = Supervisor(self.params_file, os.path.join(self.dir, 'logs'), env)
         self.nodes = tuple(nodes)
         self.extra_args = dict(extra_args or {})
+        self.single_process = single_process
         self.node: Optional[Node] = None
         self._probe: Optional[BackgroundNode] = None
 
@@ -81,7 +85,8 @@ class FakeSystem:
         try:
             self.supervisor.start_all(lambda t: self.node.count_publishers(t) > 0,
                                       nodes=self.nodes, timeout_s=40.0,
-                                      extra_args=self.extra_args)
+                                      extra_args=self.extra_args,
+                                      single_process=self.single_process)
         except Exception:
             self.__exit__()
             raise

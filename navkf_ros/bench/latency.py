@@ -201,17 +201,19 @@ def print_breakdown(times: List[Tuple[int, ...]]) -> None:
     print(f'\nSlowest packets (time into the recording): {slowest}')
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the benchmark's options."""
-    parser.add_argument('--packets', type=int, default=1500,
-                        help='gyro packets to measure (default 1500, at 100 Hz)')
-    parser.add_argument('--warmup', type=float, default=2.0,
-                        help='seconds to skip after the system is up (default 2)')
-    add_domain_argument(parser)
+class Measured(NamedTuple):
+    """One latency recording: the matches, the per-stage times, and the machine's load."""
+
+    matches: Matches
+    times: List[Tuple[int, ...]]
+    packets: int
+    load_start: float
+    load_end: float
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the benchmark and print p50/p99/max and the per-stage breakdown."""
+def measure(packets_wanted: int, warmup_s: float, domain_id: Optional[int] = None,
+            single_process: bool = False) -> Measured:
+    """Bring the system up (the robot's nodes in one process or not) and record."""
     lock = threading.Lock()
     packets: List[int] = []
     odoms: List[Tuple[int, int, int]] = []
@@ -239,19 +241,22 @@ def run(args: argparse.Namespace) -> int:
     overrides = {'fake_hardware': {'publish_packet_times': True},
                  'ekf_node': {'publish_comparison': False, 'publish_timing': True}}
     nodes = ('fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node')
-    print(f'latency: bringing up {", ".join(nodes)}', file=sys.stderr, flush=True)
-    with FakeSystem(overrides, domain_id=args.domain_id, nodes=nodes) as system:
+    print(f'latency: bringing up {", ".join(nodes)}'
+          + (" (the robot's in one process)" if single_process else ''),
+          file=sys.stderr, flush=True)
+    with FakeSystem(overrides, domain_id=domain_id, nodes=nodes,
+                    single_process=single_process) as system:
         node = system.node
         node.create_subscription(Header, '/fake_hardware/gyro_packet_times', on_packet, 1000)
         node.create_subscription(Int64MultiArray, '/ekf_node/timing', on_timing, 1000)
         node.create_subscription(Odometry, '/odom', on_odom, 1000)
-        time.sleep(args.warmup)
+        time.sleep(warmup_s)
         load_start = os.getloadavg()[0]
         recording.set()
-        deadline = time.monotonic() + args.packets / 100.0 * 2.0 + 10.0
+        deadline = time.monotonic() + packets_wanted / 100.0 * 2.0 + 10.0
         while time.monotonic() < deadline:
             with lock:
-                done = len(packets) >= args.packets and any(
+                done = len(packets) >= packets_wanted and any(
                     stamp in timings for stamp, _, _ in odoms[-50:])
             if done:
                 break
@@ -265,10 +270,28 @@ def run(args: argparse.Namespace) -> int:
                                   [(stamp, received) for stamp, received, _ in odoms],
                                   GYRO_PERIOD_NS)
         times = stage_times(packet_ns, timings, odoms, GYRO_PERIOD_NS)
+    return Measured(matches, times, len(packet_ns), load_start, load_end)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the benchmark's options."""
+    parser.add_argument('--packets', type=int, default=1500,
+                        help='gyro packets to measure (default 1500, at 100 Hz)')
+    parser.add_argument('--warmup', type=float, default=2.0,
+                        help='seconds to skip after the system is up (default 2)')
+    parser.add_argument('--single-process', action='store_true',
+                        help="the robot's nodes in one process (navkf_robot)")
+    add_domain_argument(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the benchmark and print p50/p99/max and the per-stage breakdown."""
+    measured = measure(args.packets, args.warmup, args.domain_id, args.single_process)
+    matches, times = measured.matches, measured.times
     latencies = sorted(matches.exact)
     print(f'\nGyro packet written on the pty -> odom received ({len(latencies)} packets '
-          f'matched of {len(packets)} written; load average {load_start:.2f} '
-          f'at the start, {load_end:.2f} at the end):\n')
+          f'matched of {measured.packets} written; load average {measured.load_start:.2f} '
+          f'at the start, {measured.load_end:.2f} at the end):\n')
     print('| p50 [ms] | p99 [ms] | max [ms] | target p99 / max [ms] |')
     print('|---|---|---|---|')
     if not latencies:
@@ -281,7 +304,8 @@ def run(args: argparse.Namespace) -> int:
     print_breakdown(times)
     if matches.bounded:
         bounds = sorted(matches.bounded)
-        print(f'\n{len(bounds)} more packets came in a bunch behind a newer wheel reading '
-              f'(a busy machine): no odom at their stamp; the next one arrived after '
+        print(f'\n{len(bounds)} more packets had no odom at their stamp (publish_rate '
+              f'publishes the first input of each slot; on a busy machine, also those that '
+              f'came in a bunch behind a newer wheel reading); the next odom arrived after '
               f'{percentile(bounds, 0.5):.2f} ms (p50), {bounds[-1]:.2f} ms (max).')
     return 0

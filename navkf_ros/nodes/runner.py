@@ -1,6 +1,10 @@
 """
 How an executable runs its node: :func:`run_node` (the body of every ``main()``).
 
+:func:`run_nodes` runs several nodes in one process, one context and one executor
+(``navkf_robot``, :mod:`navkf_ros.nodes.robot`: ROS 2's composition done by hand, since
+rclpy has no component container); :func:`run_node` is its case of one node.
+
 Shutdown: :func:`run_node` handles SIGINT and SIGTERM itself, so that a node's
 ``close()`` (stop the motors, publish a last zero command) runs while the context is
 still up and its messages still go out; past :data:`SHUTDOWN_DEADLINE_S` the kernel ends
@@ -12,7 +16,7 @@ from __future__ import annotations
 import math
 import signal
 import sys
-from typing import Any, Callable, List, Optional
+from typing import Any, Callable, List, Optional, Sequence
 
 from navkf_ros.nodes.dds import apply_transport_environment, describe as describe_dds
 from navkf_ros.nodes.parameters import ParameterError
@@ -56,6 +60,19 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None,
     and the message on stderr and in the log. Before ``rclpy.init`` the environment gets
     the DDS transports of :mod:`navkf_ros.nodes.dds` (no shared memory).
     """
+    return run_nodes([node_factory], args, shutdown_deadline_s)
+
+
+def run_nodes(node_factories: Sequence[Callable[[], Node]],
+              args: Optional[List[str]] = None,
+              shutdown_deadline_s: float = SHUTDOWN_DEADLINE_S) -> int:
+    """
+    Run nodes in one process, one context and one executor, as :func:`run_node` runs one.
+
+    The nodes are made in order and closed (``close()``) and destroyed in the reverse
+    order: the controller's stop goes out before the motor bridge stops the motors and
+    closes its port. A :class:`ParameterError` in any constructor ends them all (exit 2).
+    """
     dds_changes = apply_transport_environment()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     if dds_changes:
@@ -66,18 +83,19 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None,
         stop['signal'] = signum
 
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node: Optional[Node] = None
+    nodes: List[Node] = []
     code = EXIT_OK
     try:
-        node = node_factory()
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        for factory in node_factories:
+            nodes.append(factory())
+            executor.add_node(nodes[-1])
         # The wait returns at least every SPIN_PERIOD_S, so a signal is seen that soon.
         while stop['signal'] is None and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except ParameterError as exc:
         code = EXIT_BAD_PARAMETER
-        _report_fatal(node, f'bad parameter: {exc}')
+        _report_fatal(nodes[-1] if nodes else None, f'bad parameter: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
@@ -87,10 +105,11 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None,
             raise
     finally:
         _arm_shutdown_deadline(shutdown_deadline_s)
-        if node is not None:
+        for node in reversed(nodes):
             close = getattr(node, 'close', None)
             if callable(close):
                 close()
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():

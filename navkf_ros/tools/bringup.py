@@ -29,10 +29,11 @@ import time
 from typing import Any, List, Optional, Sequence
 
 from navkf_ros.core.params_file import load, ParamsFileError, write_with_overrides
-from navkf_ros.installation import READY_TOPIC, ROBOT_NODES, SYSTEM_NODES
+from navkf_ros.installation import ROBOT_NODES, SYSTEM_NODES
 from navkf_ros.tools.ports import check_ports
 from navkf_ros.tools.supervisor import (
-    LaunchError, shell_exit_code, Supervisor, tail_lines, TopicWatcher)
+    LaunchError, merged_args, process_plan, shell_exit_code, Supervisor, tail_lines,
+    TopicWatcher)
 
 PREFIX = 'navkf bring-up'
 EXIT_STOPPED = 0
@@ -79,6 +80,7 @@ def build_parser(prog: str = 'bringup') -> argparse.ArgumentParser:
     parser.add_argument('--log-dir', default=os.environ.get('NAVKF_LOG_DIR'))
     parser.add_argument('--timeout', type=float, default=30.0)
     parser.add_argument('--no-controller', action='store_true')
+    parser.add_argument('--single-process', action='store_true')
     return parser
 
 
@@ -224,13 +226,14 @@ class BringUp:
             say('no calibration overlay')
         watcher = TopicWatcher()
         try:
-            for name in self.nodes():
+            overlay = {name: ['--params-file', self.overlay] for name in self.nodes()
+                       if self.overlay and name != 'fake_hardware'}   # the world's truth stays
+            for process in process_plan(self.nodes(), self.args.single_process):
                 self._check_stop()
-                extra = []
-                if self.overlay and name != 'fake_hardware':
-                    extra = ['--params-file', self.overlay]   # the world's truth stays
+                name = process.name
                 try:
-                    proc = self.supervisor.start(name, extra)
+                    proc = self.supervisor.start(name, merged_args(overlay, process.nodes),
+                                                 process.options)
                 except LaunchError as exc:
                     raise Failed(str(exc)) from None
                 say(f'started {name} (pid {proc.pid}, process group {proc.pid}), '
@@ -238,14 +241,15 @@ class BringUp:
                 try:
                     up = self.supervisor.wait_up(name, watcher.has_publisher,
                                                  self.args.timeout,
-                                                 lambda: self.stop_signal is not None)
+                                                 lambda: self.stop_signal is not None,
+                                                 topics=process.topics)
                 except LaunchError as exc:
                     self.tail(name)
                     raise Failed(f'node {exc}; see {self.supervisor.log_path(name)}') \
                         from None
                 if not up:
                     raise Stop()
-                say(f'{name} is up ({READY_TOPIC[name].lstrip("/")})')
+                say(f'{name} is up ({", ".join(t.lstrip("/") for t in process.topics)})')
         finally:
             watcher.close()
 

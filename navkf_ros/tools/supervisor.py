@@ -19,6 +19,8 @@ benchmarks and the system tests. Its rules, in one place:
   (named: ``<node> did not stop in 6 s: killing its process group <pgid>``).
 - **Ready**: a node is up when its topic of :data:`navkf_ros.installation.READY_TOPIC`
   has a publisher; :class:`TopicWatcher` asks the ROS graph (a private context).
+- **One process** (``single_process``): the robot's nodes run in one ``navkf_robot``
+  process (:func:`process_plan`), up when every one of its nodes' topics has a publisher.
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ import subprocess
 import time
 from typing import Any, Callable, Dict, IO, List, Mapping, Optional, Sequence
 
-from navkf_ros.installation import executable_command, READY_TOPIC, SYSTEM_NODES
+from navkf_ros.installation import (
+    executable_command, ONE_PROCESS, READY_TOPIC, ROBOT_NODES, SYSTEM_NODES)
 
 PR_SET_PDEATHSIG = 1
 #: the stop policy: SIGINT at once, SIGTERM after this long, SIGKILL after STOP_KILL_AFTER_S
@@ -94,6 +97,47 @@ def shell_exit_code(returncode: Optional[int]) -> Optional[int]:
     return returncode
 
 
+class Process:
+    """One process to start: its name (the executable), options, ready topics, nodes."""
+
+    def __init__(self, name: str, nodes: Sequence[str]) -> None:
+        self.name = name
+        self.nodes = tuple(nodes)
+        self.options: List[str] = [] if name == nodes[0] and len(nodes) == 1 \
+            else ['--nodes', ','.join(nodes)]
+        self.topics = tuple(READY_TOPIC[n] for n in nodes)
+
+
+def process_plan(nodes: Sequence[str], single_process: bool = False) -> List[Process]:
+    """
+    Return the processes that run ``nodes``, in start order.
+
+    One per node; with ``single_process`` the robot's nodes among them
+    (:data:`navkf_ros.installation.ROBOT_NODES`) are one ``navkf_robot`` process, where
+    the first of them would start.
+    """
+    robot = [n for n in nodes if n in ROBOT_NODES] if single_process else []
+    plan: List[Process] = []
+    for name in nodes:
+        if name not in robot:
+            plan.append(Process(name, [name]))
+        elif name == robot[0]:
+            plan.append(Process(ONE_PROCESS, robot))
+    return plan
+
+
+def merged_args(extra_args: Mapping[str, Sequence[str]], nodes: Sequence[str]) -> List[str]:
+    """Return the nodes' extra ``--ros-args`` for their one process (each distinct once)."""
+    out: List[str] = []
+    seen = []
+    for name in nodes:
+        args = list(extra_args.get(name, ()))
+        if args and args not in seen:
+            seen.append(args)
+            out += args
+    return out
+
+
 class Supervisor:
     """
     Processes of the system, started with one params file and stopped together.
@@ -128,11 +172,17 @@ class Supervisor:
         """Return the log file of a node."""
         return os.path.join(self.log_dir, f'{name}.log')
 
-    def start(self, name: str, extra_args: Sequence[str] = ()) -> subprocess.Popen:
-        """Start one node (``extra_args`` go after the params file in --ros-args)."""
+    def start(self, name: str, extra_args: Sequence[str] = (),
+              options: Sequence[str] = ()) -> subprocess.Popen:
+        """
+        Start one node (``extra_args`` go after the params file in --ros-args).
+
+        ``options`` go before ``--ros-args`` (``navkf_robot``'s ``--nodes``).
+        """
         if name in self.procs and self.procs[name].poll() is None:
             raise LaunchError(f'{name} is already running')
-        cmd = executable_command(name) + ['--ros-args', '--params-file', self.params_file]
+        cmd = executable_command(name) + list(options) + \
+            ['--ros-args', '--params-file', self.params_file]
         cmd += list(extra_args)
         log = open(self.log_path(name), 'ab')
         self._logs[name] = log
@@ -146,13 +196,17 @@ class Supervisor:
 
     def wait_up(self, name: str, has_publisher: Callable[[str], bool],
                 timeout_s: float = 30.0,
-                stop_requested: Callable[[], bool] = lambda: False) -> bool:
+                stop_requested: Callable[[], bool] = lambda: False,
+                topics: Optional[Sequence[str]] = None) -> bool:
         """
         Wait until the node's ready topic has a publisher; raise if it dies or hangs.
 
-        Returns False at once when ``stop_requested()`` turns true meanwhile.
+        ``topics``: the ready topics to wait for (default the node's); a process of
+        several nodes is up when each has a publisher. Returns False at once when
+        ``stop_requested()`` turns true meanwhile.
         """
         proc = self.procs[name]
+        topics = list(topics or [READY_TOPIC[name]])
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if stop_requested():
@@ -160,20 +214,27 @@ class Supervisor:
             if proc.poll() is not None:
                 raise LaunchError(f'{name} died at start (exit code '
                                   f'{shell_exit_code(proc.returncode)})')
-            if has_publisher(READY_TOPIC[name]):
+            topics = [t for t in topics if not has_publisher(t)]
+            if not topics:
                 return True
             time.sleep(0.05)
         raise LaunchError(f'{name} did not come up within {timeout_s:g}s '
-                          f'(no publisher on {READY_TOPIC[name]})')
+                          f'(no publisher on {", ".join(topics)})')
 
     def start_all(self, has_publisher: Callable[[str], bool],
                   nodes: Sequence[str] = SYSTEM_NODES, timeout_s: float = 30.0,
-                  extra_args: Optional[Mapping[str, Sequence[str]]] = None) -> None:
-        """Start the nodes in order, each after the previous one is up (see :meth:`start`)."""
-        for name in nodes:
-            self.start(name, (extra_args or {}).get(name, ()))
+                  extra_args: Optional[Mapping[str, Sequence[str]]] = None,
+                  single_process: bool = False) -> None:
+        """
+        Start the nodes in order, each after the previous one is up (see :meth:`start`).
+
+        ``single_process``: the robot's nodes in one process (:func:`process_plan`).
+        """
+        for process in process_plan(nodes, single_process):
+            name = process.name
+            self.start(name, merged_args(extra_args or {}, process.nodes), process.options)
             try:
-                self.wait_up(name, has_publisher, timeout_s)
+                self.wait_up(name, has_publisher, timeout_s, topics=process.topics)
             except LaunchError as exc:
                 raise LaunchError(f'{exc}:\n{self.tail(name)}') from None
 
