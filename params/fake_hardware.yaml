@@ -74,6 +74,7 @@ ekf_node:
     publish_tf: true             # odom -> base_link (needs tf2_ros; logged once if missing)
     publish_comparison: true     # every other estimator on odom/<mode>, side by side
     publish_on_gyro: true        # also odom at every gyro sample (pose carried to its time)
+    publish_rate: 50.0           # [Hz] at most this many odom + TF a second (0: every input)
     publish_timing: false        # debug: ~/timing for navkf_bench latency
     wheel_speed_limit: 30.0      # [rad/s] readings implying a faster wheel are dropped
     gyro_timeout: 0.2            # [s] gyro silent this long (stamps): encoder heading

@@ -26,7 +26,8 @@ RADIUS = 0.05
 SEPARATION = 0.3
 BASE = {'wheel_radius': RADIUS, 'wheel_separation': SEPARATION,
         'left_wheel_joint': 'wl', 'right_wheel_joint': 'wr', 'odom_frame': 'odom_t',
-        'base_frame': 'base_t', 'diagnostics_period': 0.2, 'publish_tf': False}
+        'base_frame': 'base_t', 'diagnostics_period': 0.2, 'publish_tf': False,
+        'publish_rate': 0.0}   # odom at every input: the tests look for it at given stamps
 PARAMS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'params')
 DT = 0.02
 T0 = 100.0   # stamps are synthetic: the node must go by them, not by the wall clock
@@ -470,6 +471,37 @@ def test_odometry_at_gyro_samples_never_goes_back_in_time(ros, on_gyro):
             assert all(b >= a - 1e-9 for a, b in zip(x, x[1:]))   # carried forward
         else:
             assert 45 <= distinct <= 52, distinct   # one per wheel reading
+    finally:
+        node.stop()
+
+
+@pytest.mark.timeout(90)
+def test_publish_rate_publishes_the_first_input_of_each_slot(ros):
+    """publish_rate 25: one odom per 40 ms of stamps, however many inputs; all fused."""
+    odom = ros.subscribe(Odometry, 'odom', 500)
+    node = start(ros, mode='ekf', publish_rate=25.0)
+    try:
+        robot = Robot(ros)
+        robot.wait_connected()
+        robot.drive(0.2, 0.0, 0.4)
+        first = robot.t
+        robot.drive(0.2, 0.0, 2.0)   # 100 wheel readings and 200 gyro samples
+        assert wait_until(lambda: odom.last() is not None and odom.last().header.stamp.sec
+                          + 1e-9 * odom.last().header.stamp.nanosec > robot.t - 0.045,
+                          10.0), node.output()
+        recent = [m for m in odom.messages
+                  if m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec > first + 1e-4]
+        slots = [math.floor((m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec) * 25.0)
+                 for m in recent]
+        assert len(slots) == len(set(slots)), slots   # at most one per slot
+        assert 45 <= len(slots) <= 51, len(slots)      # and one in (nearly) every slot
+        # The inputs between are fused: from the first to the last odom, the distance
+        # driven between their stamps.
+        a, b = recent[0], recent[-1]
+        dx = b.pose.pose.position.x - a.pose.pose.position.x
+        dt = (b.header.stamp.sec - a.header.stamp.sec) + 1e-9 * (
+            b.header.stamp.nanosec - a.header.stamp.nanosec)
+        assert abs(dx - 0.2 * dt) < 0.005, (dx, dt)
     finally:
         node.stop()
 

@@ -7,7 +7,9 @@ Inputs: ``joint_states`` (sensor_msgs/JointState, the wheel joints named by
 or ``imu/data_raw``'s ``angular_velocity.z`` (``auto``: either, logged), REP 103 signs.
 
 Outputs: ``odom`` (nav_msgs/Odometry in ``odom_frame``, child ``base_frame``, pose and
-twist covariances from the estimator) at every accepted wheel message, stamped with it;
+twist covariances from the estimator) at every accepted wheel message (and gyro sample,
+``publish_on_gyro``), stamped with it, at most ``publish_rate`` a second (the first input
+of each slot of 1/``publish_rate`` s of stamp time; the others are fused, not published);
 with ``publish_comparison`` every other estimator on ``odom/<mode>`` from the same
 inputs; the TF ``odom_frame -> base_frame`` on ``/tf`` (tf2_msgs/TFMessage, the same
 stamp as ``odom``; no tf2_ros needed) when ``publish_tf`` is true and tf2_msgs is
@@ -126,6 +128,7 @@ class EkfNode(WatchedNode):
         self._primary = self._estimators[self._mode]
         # Stamp of the newest odom published, per mode (odom stamps never go back).
         self._last_pub_s = {m: -math.inf for m in modes}
+        self._publish_rate = p['publish_rate']
         # The guards see the newest stamp of each stream (time jumps); stamp order is the
         # rewind-and-replay history's (core.estimators.reorder).
         self._wheel_guard = StampGuard(p['time_jump_threshold'])
@@ -345,7 +348,7 @@ class EkfNode(WatchedNode):
     def _publish_at_gyro(self, t_s: float, stamp: Any) -> bool:
         if self._params['publish_on_gyro'] and self._primary.uses_gyro \
                 and self._primary.t_s is not None and t_s >= self._primary.t_s \
-                and t_s > self._last_pub_s[self._mode]:
+                and t_s > self._last_pub_s[self._mode] and self._due(self._mode, t_s):
             # Odometry at the gyro's time, so the heading reaches the controller without
             # waiting up to a whole wheel poll period (only the primary estimator: the
             # comparison topics stay at the wheel rate). A gyro sample older than the
@@ -417,10 +420,17 @@ class EkfNode(WatchedNode):
 
     # ------------------------------------------------------------------ outputs
 
+    def _due(self, mode: str, t_s: float) -> bool:
+        """Tell whether an odom at ``t_s`` is the first of its publish_rate slot."""
+        rate, last = self._publish_rate, self._last_pub_s[mode]
+        if rate <= 0.0 or not math.isfinite(last):
+            return True
+        return math.floor(t_s * rate) != math.floor(last * rate)
+
     def _publish(self, stamp: Any, advanced: Dict[str, bool], t_s: float) -> None:
         for mode, est in self._estimators.items():
-            if not advanced[mode]:
-                continue   # latched (first message) or dropped: nothing new
+            if not advanced[mode] or not self._due(mode, t_s):
+                continue   # latched (first message), dropped, or not due: nothing new
             if t_s < self._last_pub_s[mode] or est.t_s != t_s:
                 # Already published at a newer stamp (a gyro sample's, or a late wheel
                 # reading fused into the history): odom stamps never go back. The next

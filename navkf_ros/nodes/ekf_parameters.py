@@ -152,6 +152,11 @@ SPECS: List[ParamSpec] = frame_specs() + [
     ParamSpec('publish_on_gyro', True,
               'Also publish odom at every gyro sample (pose extrapolated from the last '
               'wheel reading to the sample time), not only at every wheel reading'),
+    ParamSpec('publish_rate', 50.0,
+              'Most odom (and TF) messages a second: the first input of each 1/rate slot '
+              '(stamp time) is published, the others only fused; 0: at every input. The '
+              "default is 2.5 x the controller's 20 Hz control_rate, so each control step "
+              'has odometry at most 20 ms old', 'Hz', min_value=0.0, max_value=1000.0),
     ParamSpec('publish_timing', False,
               'Debug: publish ~/timing (std_msgs/Int64MultiArray) for every imu message '
               'fused: its stamp, published by the driver and received (DDS times), callback '

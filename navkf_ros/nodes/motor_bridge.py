@@ -49,7 +49,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-#: period of the serial I/O timer: how often received bytes are looked at [s]
+#: period of the serial I/O timer: how often received bytes are looked at [s], while a
+#: reply is awaited or the link is not up; between a control step's exchanges (most of
+#: each step) the timer is cancelled: nothing is due until the next control step
 IO_PERIOD_S = 0.005
 #: how long the graph is asked again for a ~/estop caller it did not know at the call [s]
 CALLER_LOOKUP_S = 2.0
@@ -178,7 +180,7 @@ class MotorBridge(WatchedNode):
         self._publish_state()
         # Serial I/O on a steady clock: with use_sim_time and no /clock it must not stall.
         steady = steady_clock()
-        self.create_timer(IO_PERIOD_S, self._io_step, clock=steady)
+        self._io_timer = self.create_timer(IO_PERIOD_S, self._io_tick, clock=steady)
         self.create_timer(1.0 / p['poll_rate'], self._control_step, clock=steady)
         if estop.latched:
             self.get_logger().error(
@@ -245,6 +247,7 @@ class MotorBridge(WatchedNode):
         self._publish_state()
         if self.logic.link.ready:
             self._io_step()
+        self._poll_while_needed()
 
     # -- the emergency stop --------------------------------------------------------
 
@@ -254,6 +257,7 @@ class MotorBridge(WatchedNode):
         self._publish_state()
         if self.logic.link.ready:
             self._io_step()
+        self._poll_while_needed()
 
     def _on_estop_topic(self, msg: Bool) -> None:
         # rclpy names no publisher per message: the graph does (looked up on a change)
@@ -313,6 +317,20 @@ class MotorBridge(WatchedNode):
         self._published_state = state
 
     # -- serial I/O ----------------------------------------------------------------
+
+    def _io_tick(self) -> None:
+        self._io_step()
+        self._poll_while_needed()
+
+    def _poll_while_needed(self) -> None:
+        """Run the I/O timer while a reply is awaited or the link is not up, else not."""
+        link = self.logic.link
+        wanted = not self._port.is_open or not link.ready or link.busy
+        if wanted == self._io_timer.is_canceled():
+            if wanted:
+                self._io_timer.reset()
+            else:
+                self._io_timer.cancel()
 
     def _io_step(self) -> None:
         now = time.monotonic()

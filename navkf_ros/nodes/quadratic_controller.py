@@ -130,7 +130,10 @@ class QuadraticController(WatchedNode):
         self._nav_server = NavigateToPoseServer.create(
             self, p['navigate_to_pose_action'], self._start_action_goal) \
             if p['navigate_to_pose_action'] else None
-        self.create_timer(1.0 / p['control_rate'], self._control)
+        # Runs while a goal is active and for the stop repeats after it; cancelled when
+        # idle (nothing to do between goals), reset by a goal (_accept).
+        self._control_timer = self.create_timer(1.0 / p['control_rate'], self._control)
+        self._control_timer.cancel()
         self._diag = DiagnosticsPublisher(self)
         self._diag.add('controller', self._diag_status)
 
@@ -307,6 +310,8 @@ class QuadraticController(WatchedNode):
         self._goal = goal
         self._stop_repeats = 0
         self._paused = False
+        if self._control_timer.is_canceled():
+            self._control_timer.reset()
         self._publish_status(goal, GoalStatus.STATUS_EXECUTING)
         return True
 
@@ -338,6 +343,8 @@ class QuadraticController(WatchedNode):
         if send_stop:   # (a stopped bridge refuses it: not sent after an emergency stop)
             self._stop_repeats = STOP_REPEATS
             self._send(0.0, 0.0)
+            if self._control_timer.is_canceled():
+                self._control_timer.reset()   # (the repeats go out from the timer)
 
     # --- the control loop --------------------------------------------------------------
 
@@ -351,6 +358,8 @@ class QuadraticController(WatchedNode):
             if self._stop_repeats > 0:
                 self._stop_repeats -= 1
                 self._send(0.0, 0.0)
+            else:
+                self._control_timer.cancel()   # idle: no wake-ups until the next goal
             return
         now_ns = self.get_clock().now().nanoseconds
         if goal.action is not None and goal.action.is_cancel_requested:
