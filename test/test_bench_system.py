@@ -6,7 +6,7 @@ from harness import run_to_exit
 from navkf_ros.bench.latency import match_latencies, packet_writes
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=142), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=177), pytest.mark.system, pytest.mark.process]
 
 
 @pytest.mark.timeout(150)

@@ -29,7 +29,7 @@ from navkf_ros.tools.demo import sample_of
 from navkf_ros.tools.supervisor import Supervisor
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=92), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=107), pytest.mark.system, pytest.mark.process]
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BRINGUP = os.path.join(REPO, 'scripts', 'bringup_fake.sh')
