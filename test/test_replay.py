@@ -203,6 +203,7 @@ def test_bags_that_cannot_be_replayed_exit_3_with_a_message(tmp_path, store, ite
                                                             case, capsys):
     """Each unusable bag: exit code 3 and one line saying why, no traceback."""
     path = tmp_path / 'bag'
+    argv = []
     if case == 'no_joint_states':
         write_bag(path, [m for m in items if m[0] != '/joint_states'])
         expect = 'no sensor_msgs/msg/JointState on joint_states'
@@ -210,9 +211,13 @@ def test_bags_that_cannot_be_replayed_exit_3_with_a_message(tmp_path, store, ite
         text = store.types['std_msgs/msg/String'](data='hello')
         write_bag(path, [('/joint_states', 'std_msgs/msg/String', EPOCH_S, text)])
         expect = 'joint_states carries std_msgs/msg/String'
-    elif case == 'wrong_joint_names':
+    elif case == 'wrong_joint_names':   # named in the params: not looked for in the bag
         write_bag(path, messages(store, drive, joints=('wheel_l', 'wheel_r')))
         expect = "names seen: ['wheel_l', 'wheel_r']"
+        params = tmp_path / 'p.yaml'
+        params.write_text('/**:\n  ros__parameters:\n    left_wheel_joint: left_wheel_joint\n'
+                          '    right_wheel_joint: right_wheel_joint\n')
+        argv = ['--params', str(params)]
     elif case == 'not_a_bag':
         path = tmp_path / 'notes.bag'
         path.write_text('not a bag')
@@ -222,7 +227,7 @@ def test_bags_that_cannot_be_replayed_exit_3_with_a_message(tmp_path, store, ite
         expect = 'not a readable rosbag2'
     else:
         expect = 'no such file or directory'
-    code, out, err = _run_main([str(path)], capsys)
+    code, out, err = _run_main([str(path)] + argv, capsys)
     assert code == 3
     assert expect in err and 'Traceback' not in err, err
 

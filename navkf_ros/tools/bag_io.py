@@ -3,11 +3,20 @@ Recorded runs read from a bag, without rclpy: rosbag2 (MCAP or sqlite3) and ROS 
 
 :func:`read_run` opens a bag with the ``rosbags`` library and returns a
 :class:`RecordedRun`: the wheel angles of ``joint_states``, the gyro of ``imu/data`` or
-``imu/data_raw``, ``ground_truth/odom`` and the ``odom`` / ``odom/<mode>`` estimates, each
-in the order the bag holds them (receive time), with what was odd about the bag in
-``notes``. A bag that cannot be used raises :class:`BagError` with a message for the user
-(no traceback): not a bag, no ``joint_states``, another message type on it, no usable
-sample. Topics match by name with or without a leading slash or a namespace.
+``imu/data_raw``, ``ground_truth/odom``, the ``odom`` / ``odom/<mode>`` estimates (with
+their frames) and, when asked for, a position reference track, each in the order the
+bag holds them (receive time), with what was odd about the bag in ``notes``. A bag that
+cannot be used raises :class:`BagError` with a message for the user (no traceback): not
+a bag, no ``joint_states``, another message type on it, no usable sample. Topics match by
+name with or without a leading slash or a namespace.
+
+Anyone's robot: the wheel and IMU topics may be named (``wheel_topic``, ``imu_topic``);
+without a name, the only JointState (or Imu) topic of the bag is taken when the usual
+names are absent. The wheel joints may be found from the bag (``find_joints``): the
+``continuous`` wheel joints of ``/robot_description`` (:mod:`navkf_ros.core.urdf_wheels`),
+else the message's names when there are two, or one with ``left`` and one with ``right``.
+A topic named that is not in the bag, or a choice the bag leaves open, raises
+:class:`BagTopicError` listing the candidates.
 
 A rosbag2 directory whose recorder was killed (no ``metadata.yaml``, or an MCAP file
 without its summary) is read through a repaired copy (:func:`recover_bag`): the
@@ -24,10 +33,18 @@ import tempfile
 from typing import Any, Dict, List, Optional, Tuple
 
 from navkf_ros.core.estimators.gyro_input import has_orientation
+from navkf_ros.core.track_score import geodetic_to_local
+from navkf_ros.core.urdf_wheels import UrdfWheels, wheels_from_urdf
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 IMU = 'sensor_msgs/msg/Imu'
 ODOMETRY = 'nav_msgs/msg/Odometry'
+STRING = 'std_msgs/msg/String'
+NAVSATFIX = 'sensor_msgs/msg/NavSatFix'
+#: The message types a position reference may have (``--reference TOPIC``).
+REFERENCE_TYPES = (ODOMETRY, 'geometry_msgs/msg/PoseStamped',
+                   'geometry_msgs/msg/PoseWithCovarianceStamped',
+                   'geometry_msgs/msg/PointStamped', NAVSATFIX)
 
 #: The topics a replay reads, by role (names relative; ``odom/*`` by prefix).
 WHEEL_TOPIC = 'joint_states'
@@ -35,10 +52,15 @@ ANGLE_TOPIC = 'imu/data'
 RATE_TOPIC = 'imu/data_raw'
 TRUTH_TOPIC = 'ground_truth/odom'
 ODOM_TOPIC = 'odom'
+DESCRIPTION_TOPIC = 'robot_description'
 
 
 class BagError(Exception):
     """A bag that cannot be replayed; the text says why, for the user."""
+
+
+class BagTopicError(BagError):
+    """A topic or joint named that the bag does not have, or an open choice (candidates)."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +107,21 @@ class RecordedRun:
     truth: List[PoseSample] = field(default_factory=list)
     odometry: Dict[str, List[PoseSample]] = field(default_factory=dict)
     notes: List[str] = field(default_factory=list)
+    wheel_topic: str = WHEEL_TOPIC
+    joints: Tuple[str, str] = ('left_wheel_joint', 'right_wheel_joint')
+    #: Where the joint names came from (``'params'``, ``'/robot_description'``, ...).
+    joints_source: str = 'params'
+    #: The URDF's wheels when the bag holds ``/robot_description``, else None.
+    urdf: Optional[UrdfWheels] = None
+    #: ``(frame_id, child_frame_id)`` of each odometry key's first message.
+    odom_frames: Dict[str, Tuple[str, str]] = field(default_factory=dict)
+    #: The position reference ``(t_s, x_m, y_m)`` read from ``reference_topic``.
+    reference: List[Tuple[float, float, float]] = field(default_factory=list)
+    reference_topic: Optional[str] = None
+    #: Reference messages that gave no position (NavSatFix without a fix, NaN).
+    reference_rejected: int = 0
+    #: The joint names of the first wheel message without the wheel joints.
+    seen_names: List[str] = field(default_factory=list)
 
 
 def _relative(topic: str) -> str:
@@ -134,19 +171,26 @@ def _open_reader(path: Path, scratch: Path) -> Tuple[Any, str, Optional[str]]:
 
 
 def read_run(path: str, left_joint: str = 'left_wheel_joint',
-             right_joint: str = 'right_wheel_joint', gyro_input: str = 'angle'
+             right_joint: str = 'right_wheel_joint', gyro_input: str = 'angle',
+             wheel_topic: Optional[str] = None, imu_topic: Optional[str] = None,
+             find_joints: bool = False, reference_topic: Optional[str] = None
              ) -> RecordedRun:
     """
     Read the wheels, the gyro, the ground truth and the live odometry of a bag.
 
     ``gyro_input`` chooses the gyro topic as ekf_node does (``'angle'``: ``imu/data``,
     ``'rate'``: ``imu/data_raw``); when that topic is missing the other one is used, with
-    a note. Raises :class:`BagError` when the bag cannot be replayed.
+    a note, and when neither is there the bag's only Imu topic. ``imu_topic`` and
+    ``wheel_topic`` name the topics instead; ``find_joints`` lets the bag name the
+    joints when ``left_joint`` / ``right_joint`` are not in it; ``reference_topic``
+    reads a position reference (:data:`REFERENCE_TYPES`). Raises :class:`BagError` when
+    the bag cannot be replayed, :class:`BagTopicError` for a name it does not have.
     """
     with tempfile.TemporaryDirectory(prefix='navkf_bag_') as scratch:
         reader, storage, note = _open_reader(Path(path), Path(scratch))
         try:
-            run = _read(reader, path, storage, left_joint, right_joint, gyro_input)
+            run = _read(reader, path, storage, (left_joint, right_joint), gyro_input,
+                        wheel_topic, imu_topic, find_joints, reference_topic)
         finally:
             reader.close()
     if note:
@@ -154,8 +198,33 @@ def read_run(path: str, left_joint: str = 'left_wheel_joint',
     return run
 
 
-def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: str,
-          gyro_input: str) -> RecordedRun:
+def _listing(topics: Dict[str, Tuple[str, int]], types: Tuple[str, ...] = ()) -> str:
+    found = [f'{t} ({ty}, {n} msg)' for t, (ty, n) in sorted(topics.items())
+             if not types or ty in types]
+    return ', '.join(found) or 'none'
+
+
+def choose_joints(names: List[str], urdf: Optional[UrdfWheels]
+                  ) -> Optional[Tuple[str, str, str]]:
+    """
+    Return ``(left, right, source)``: the wheel joints a JointState's names leave no doubt on.
+
+    The URDF's wheel joints when both are in the message; else the one name with
+    ``left`` and the one with ``right``; else None (two names alone do not say which
+    side is which: a swap would mirror every turn).
+    """
+    if urdf is not None and urdf.left_joint in names and urdf.right_joint in names:
+        return urdf.left_joint, urdf.right_joint, '/robot_description (continuous joints)'
+    left = [n for n in names if 'left' in n.lower()]
+    right = [n for n in names if 'right' in n.lower()]
+    if len(left) == 1 and len(right) == 1 and left[0] != right[0]:
+        return left[0], right[0], 'the joint_states names (left / right)'
+    return None
+
+
+def _read(reader: Any, path: str, storage: str, joints: Tuple[str, str], gyro_input: str,
+          wheel_topic: Optional[str], imu_topic: Optional[str], find_joints: bool,
+          reference_topic: Optional[str]) -> RecordedRun:
     topics: Dict[str, Tuple[str, int]] = {}
     for conn in reader.connections:
         old = topics.get(conn.topic)
@@ -179,26 +248,70 @@ def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: st
             raise BagError(f'{path}: {what}: nothing to replay (the bag has {found})')
         return good
 
-    wheel_conns = typed(WHEEL_TOPIC, JOINT_STATE, required=True)
-    # 'auto' as ekf_node: imu/data when the bag holds it (gyro_input.GyroInputChooser).
-    first, second = (RATE_TOPIC, ANGLE_TOPIC) if gyro_input == 'rate' else \
-        (ANGLE_TOPIC, RATE_TOPIC)
-    gyro_conns = typed(first, IMU, required=False)
-    if gyro_conns:
-        run.gyro_topic = first
+    def named(name: str, msgtypes: Tuple[str, ...], option: str) -> List[Any]:
+        """Return the connections of a topic the user named: exactly, else by suffix."""
+        exact = [c for c in reader.connections
+                 if _relative(c.topic) == _relative(name)]
+        conns = exact or [c for c in reader.connections if _matches(c.topic, name)]
+        if len({c.topic for c in conns}) > 1:
+            raise BagTopicError(f'{path}: {option} {name} matches several topics: '
+                                f'{sorted({c.topic for c in conns})}; give the full name')
+        good = [c for c in conns if c.msgtype in msgtypes]
+        if not good:
+            what = 'is not in the bag' if not conns else \
+                f'carries {conns[0].msgtype}, not {" or ".join(msgtypes)}'
+            raise BagTopicError(f'{path}: {option} {name} {what}; candidates: '
+                                f'{_listing(topics, msgtypes)}')
+        return good
+
+    def only(msgtype: str, option: str, usual: str) -> List[Any]:
+        """Return the bag's one topic of a type when the usual name is absent (else [])."""
+        conns = [c for c in reader.connections if c.msgtype == msgtype]
+        found = sorted({c.topic for c in conns})
+        if len(found) > 1:
+            raise BagTopicError(f'{path}: no {usual}, and several {msgtype} topics: '
+                                f'{_listing(topics, (msgtype,))}; choose one with {option}')
+        return conns
+
+    if wheel_topic:
+        wheel_conns = named(wheel_topic, (JOINT_STATE,), '--joint-states')
+    elif not any(_matches(c.topic, WHEEL_TOPIC) for c in reader.connections) \
+            and only(JOINT_STATE, '--joint-states', WHEEL_TOPIC):
+        wheel_conns = only(JOINT_STATE, '--joint-states', WHEEL_TOPIC)
+        run.notes.append(f'no {WHEEL_TOPIC} in the bag: the wheels are read from '
+                         f'{wheel_conns[0].topic}, its only JointState topic')
     else:
-        gyro_conns = typed(second, IMU, required=False)
-        if gyro_conns:
-            run.gyro_topic = second
-            run.notes.append(f'no {first} in the bag: the gyro is read from {second}')
-        else:
-            run.notes.append(f'no IMU on {ANGLE_TOPIC} or {RATE_TOPIC}: the gyro-aided '
-                             'estimators run on the encoders alone')
+        wheel_conns = typed(WHEEL_TOPIC, JOINT_STATE, required=True)
+    run.wheel_topic = _relative(wheel_conns[0].topic)
+
+    if imu_topic:
+        gyro_conns = named(imu_topic, (IMU,), '--imu')
+        run.gyro_topic = _relative(gyro_conns[0].topic)
+    else:
+        gyro_conns = _usual_imu(run, typed, gyro_input)
+        if not gyro_conns:
+            gyro_conns = only(IMU, '--imu', f'{ANGLE_TOPIC} or {RATE_TOPIC}')
+            if gyro_conns:
+                run.gyro_topic = _relative(gyro_conns[0].topic)
+                run.notes.append(f'no {ANGLE_TOPIC} or {RATE_TOPIC} in the bag: the gyro is '
+                                 f'read from {gyro_conns[0].topic}, its only Imu topic '
+                                 '(--imu to choose another)')
+            else:
+                run.notes.append(f'no IMU on {ANGLE_TOPIC} or {RATE_TOPIC}: the gyro-aided '
+                                 'estimators run on the encoders alone')
+    ref_conns = named(reference_topic, REFERENCE_TYPES, '--reference') \
+        if reference_topic else []
+    run.reference_topic = ref_conns[0].topic if ref_conns else None
     truth_conns = typed(TRUTH_TOPIC, ODOMETRY, required=False)
     odom_conns = [c for c in reader.connections
                   if c.msgtype == ODOMETRY and (_matches(c.topic, ODOM_TOPIC)
                                                 or '/odom/' in '/' + _relative(c.topic))
-                  and not _matches(c.topic, TRUTH_TOPIC)]
+                  and not _matches(c.topic, TRUTH_TOPIC) and c not in ref_conns]
+    _describe_robot(reader, run)
+    if find_joints:
+        run.joints, run.joints_source = _find_joints(reader, run, wheel_conns, joints)
+    else:
+        run.joints = joints
 
     role: Dict[int, str] = {}
     for c in wheel_conns:
@@ -209,9 +322,95 @@ def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: st
         role[c.id] = 'truth'
     for c in odom_conns:
         role[c.id] = 'odom:' + _odom_key(c.topic)
+    for c in ref_conns:
+        role[c.id] = 'reference'
+    _read_messages(reader, run, role)
+    left_joint, right_joint = run.joints
+    if not run.wheels:
+        raise BagError(f"{path}: no {run.wheel_topic} message with positions of "
+                       f"'{left_joint}' and '{right_joint}' (names seen: "
+                       f'{run.seen_names}); set left_wheel_joint / right_wheel_joint in '
+                       '--params')
+    return run
 
+
+def _usual_imu(run: RecordedRun, typed: Any, gyro_input: str) -> List[Any]:
+    # 'auto' as ekf_node: imu/data when the bag holds it (gyro_input.GyroInputChooser).
+    first, second = (RATE_TOPIC, ANGLE_TOPIC) if gyro_input == 'rate' else \
+        (ANGLE_TOPIC, RATE_TOPIC)
+    gyro_conns = typed(first, IMU, required=False)
+    if gyro_conns:
+        run.gyro_topic = first
+        return gyro_conns
+    gyro_conns = typed(second, IMU, required=False)
+    if gyro_conns:
+        run.gyro_topic = second
+        run.notes.append(f'no {first} in the bag: the gyro is read from {second}')
+    return gyro_conns
+
+
+def _describe_robot(reader: Any, run: RecordedRun) -> None:
+    """Read the last ``robot_description`` String of the bag into ``run.urdf``."""
+    conns = [c for c in reader.connections
+             if _matches(c.topic, DESCRIPTION_TOPIC) and c.msgtype == STRING]
+    text = None
+    for conn, _, raw in reader.messages(connections=conns):
+        try:
+            text = reader.deserialize(raw, conn.msgtype).data
+        except Exception:   # noqa: B902 - rosbags raises several types for bad bytes
+            continue
+    if text is not None:
+        run.urdf = wheels_from_urdf(text)
+
+
+def _find_joints(reader: Any, run: RecordedRun, wheel_conns: List[Any],
+                 joints: Tuple[str, str]) -> Tuple[Tuple[str, str], str]:
+    """Return the wheel joints: the given ones when the bag has them, else the bag's."""
+    names: List[str] = []
+    for conn, _, raw in reader.messages(connections=wheel_conns):
+        try:
+            names = list(reader.deserialize(raw, conn.msgtype).name)
+        except Exception:   # noqa: B902 - rosbags raises several types for bad bytes
+            continue
+        if names:
+            break
+    if all(j in names for j in joints):
+        return joints, 'params'
+    chosen = choose_joints(names, run.urdf)
+    if chosen is None:
+        urdf = '' if run.urdf is None else '; /robot_description: ' + (
+            '; '.join(run.urdf.problems) or 'its joints are not in the message')
+        raise BagTopicError(
+            f"{run.path}: which joints are the wheels? {run.wheel_topic} names {names}, "
+            f"not '{joints[0]}' / '{joints[1]}'{urdf}; set left_wheel_joint / "
+            'right_wheel_joint in --params')
+    left, right, source = chosen
+    run.notes.append(f"wheel joints '{left}' (left) and '{right}' (right), from {source}")
+    return (left, right), source
+
+
+def _reference_xy(msg: Any, msgtype: str) -> Optional[Tuple[float, float]]:
+    if msgtype == NAVSATFIX:
+        if msg.status.status < 0 or not (math.isfinite(msg.latitude)
+                                         and math.isfinite(msg.longitude)):
+            return None
+        return msg.latitude, msg.longitude
+    if msgtype == 'geometry_msgs/msg/PointStamped':
+        p = msg.point
+    elif msgtype == 'geometry_msgs/msg/PoseStamped':
+        p = msg.pose.position
+    else:   # Odometry, PoseWithCovarianceStamped
+        p = msg.pose.pose.position
+    if not (math.isfinite(p.x) and math.isfinite(p.y)):
+        return None
+    return p.x, p.y
+
+
+def _read_messages(reader: Any, run: RecordedRun, role: Dict[int, str]) -> None:
+    left_joint, right_joint = run.joints
     counts = {'missing_joints': 0, 'undecodable': 0, 'not_finite': 0}
-    seen_names: List[str] = []
+    run.seen_names = []
+    fix0: Optional[Tuple[float, float]] = None
     wanted = [c for c in reader.connections if c.id in role]
     for conn, t_ns, raw in reader.messages(connections=wanted):
         kind = role[conn.id]
@@ -228,8 +427,8 @@ def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: st
                 right = float(msg.position[names.index(right_joint)])
             except (ValueError, IndexError):
                 counts['missing_joints'] += 1
-                if not seen_names:
-                    seen_names = names
+                if not run.seen_names:
+                    run.seen_names = names
                 continue
             run.wheels.append(WheelSample(_stamp_s(msg.header), recv_s, left, right))
         elif kind == 'gyro':
@@ -239,6 +438,15 @@ def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: st
                 yaw = _yaw(o)
             run.gyro.append(GyroSample(_stamp_s(msg.header), recv_s, yaw,
                                        float(msg.angular_velocity.z)))
+        elif kind == 'reference':
+            xy = _reference_xy(msg, conn.msgtype)
+            if xy is None:
+                run.reference_rejected += 1
+                continue
+            if conn.msgtype == NAVSATFIX:
+                fix0 = fix0 or xy
+                xy = geodetic_to_local(xy[0], xy[1], fix0[0], fix0[1])
+            run.reference.append((_stamp_s(msg.header), xy[0], xy[1]))
         else:
             pose = msg.pose.pose
             sample = PoseSample(_stamp_s(msg.header), recv_s, pose.position.x,
@@ -246,19 +454,17 @@ def _read(reader: Any, path: str, storage: str, left_joint: str, right_joint: st
             if kind == 'truth':
                 run.truth.append(sample)
             else:
+                run.odom_frames.setdefault(kind[5:], (msg.header.frame_id,
+                                                      msg.child_frame_id))
                 run.odometry.setdefault(kind[5:], []).append(sample)
     if counts['undecodable']:
         run.notes.append(f"{counts['undecodable']} message(s) could not be decoded "
                          '(damaged bytes?): skipped')
     if counts['missing_joints']:
-        run.notes.append(f"{counts['missing_joints']} joint_states message(s) without "
+        run.notes.append(f"{counts['missing_joints']} {run.wheel_topic} message(s) without "
                          f"positions of '{left_joint}' and '{right_joint}' (names seen: "
-                         f'{seen_names}): skipped')
-    if not run.wheels:
-        raise BagError(f"{path}: no joint_states message with positions of '{left_joint}' "
-                       f"and '{right_joint}' (names seen: {seen_names}); set "
-                       'left_wheel_joint / right_wheel_joint in --params')
-    return run
+                         f'{run.seen_names}): skipped')
+    run.reference.sort(key=lambda p: p[0])
 
 
 def _odom_key(topic: str) -> str:

@@ -22,6 +22,7 @@ from navkf_ros.core.estimators import (
     EstimatorConfig, EstimatorError, ESTIMATORS, make_estimator)
 from navkf_ros.core.estimators.reorder import GYRO, Released, StampOrderBuffer
 from navkf_ros.core.kinematics import angle_diff, Pose2D, wrap_angle
+from navkf_ros.core.track_score import score_track, TrackScore
 from navkf_ros.tools.bag_io import GyroSample, PoseSample, RecordedRun, WheelSample
 
 S = TypeVar('S', WheelSample, GyroSample, PoseSample)
@@ -31,6 +32,8 @@ GAP_PERIODS = 5.0
 GAP_MIN_S = 0.2
 #: At most this many gaps are listed per stream.
 GAPS_LISTED = 3
+#: A wheel turned this far from its first angle [rad] has started the motion.
+MOTION_START_RAD = 0.02
 
 
 @dataclass
@@ -82,6 +85,21 @@ class ReplayResult:
     estimator_wall_s: float
     rates_hz: Dict[str, float]
     notes: List[str]
+    #: Samples each stream fed (``'wheels'``, ``'gyro'``) and how many were rejected.
+    fed: Dict[str, int] = field(default_factory=dict)
+    rejected: Dict[str, int] = field(default_factory=dict)
+    #: The stamp the wheels first turn (the start of the motion), None when they never do.
+    motion_start_s: Optional[float] = None
+    #: Per estimator, its score against ``--reference`` (:func:`score_reference`).
+    scores: Dict[str, TrackScore] = field(default_factory=dict)
+    reference: List[Tuple[float, float, float]] = field(default_factory=list)
+    reference_source: str = ''
+
+    def unusable(self) -> List[str]:
+        """The streams of which every sample was rejected (warning lines)."""
+        return [f'every {kind} sample ({n}) was rejected by the estimators: that stream '
+                'was unusable' for kind, n in self.fed.items()
+                if n and self.rejected.get(kind, 0) >= n]
 
     @property
     def speed_x(self) -> float:
@@ -262,7 +280,7 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
     tracks: Dict[str, List[Tuple[float, float, float, float]]] = {m: [] for m in modes}
     events = [(s.t_s, 0, s) for s in streams.gyro] + [(s.t_s, 1, s) for s in streams.wheels]
     events.sort(key=lambda e: (e[0], e[1]))
-    rejected = 0
+    rejected = {'wheels': 0, 'gyro': 0}
     wheel_updates = gyro_updates = 0
     items = list(estimators.items())
     gyro_users = [est for est in estimators.values() if est.uses_gyro]
@@ -270,21 +288,22 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
     started = time.perf_counter()
 
     def take(released: List[Released]) -> None:
-        nonlocal rejected, wheel_updates, gyro_updates
+        nonlocal wheel_updates, gyro_updates
         for r in released:
+            kind = 'gyro' if r.kind == GYRO else 'wheels'
             try:
                 if r.kind == GYRO:
+                    gyro_updates += 1
                     for est in gyro_users:
                         est.update_gyro(r.t_s, yaw_rad=r.a, yaw_rate_rad_s=r.b)
-                    gyro_updates += 1
                     continue
+                wheel_updates += 1
                 for name, est in items:
                     if est.update_wheels(r.t_s, r.a, r.b):
                         p = est.pose
                         tracks[name].append((r.t_s, p.x, p.y, p.yaw))
-                wheel_updates += 1
             except EstimatorError:
-                rejected += 1
+                rejected[kind] += 1
 
     for t_s, kind, sample in events:
         if kind == 0:
@@ -294,8 +313,9 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
             take(buffer.push_wheels(t_s, sample.left_rad, sample.right_rad))
     take(buffer.flush())
     wall_s = time.perf_counter() - started
-    if rejected:
-        notes.append(f'{rejected} sample(s) rejected by the estimators')
+    for kind, n in rejected.items():
+        if n:
+            notes.append(f'{n} {kind} sample(s) rejected by the estimators')
     t_first, t_last = streams.wheels[0].t_s, streams.wheels[-1].t_s
     source = 'none'
     truth_track: List[Tuple[float, float]] = []
@@ -323,5 +343,75 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
         estimates[name] = EstimateResult(p.x, p.y, p.yaw, path_m, err_m, err_deg, track,
                                          live, replayed, dict(est.stats))
         notes += [f'{name} warned at {e.t_s:.2f} s: {e.kind}: {e.text}' for e in est.events]
+    first = streams.wheels[0]
+    moving = next((w.t_s for w in streams.wheels
+                   if max(abs(w.left_rad - first.left_rad),
+                          abs(w.right_rad - first.right_rad)) > MOTION_START_RAD), None)
     return ReplayResult(estimates, truth, source, truth_track, t_last - t_first,
-                        wheel_updates, gyro_updates, wall_s, streams.rates_hz, notes)
+                        wheel_updates, gyro_updates, wall_s, streams.rates_hz, notes,
+                        fed={'wheels': wheel_updates, 'gyro': gyro_updates if gyro_users
+                             else 0},
+                        rejected=rejected, motion_start_s=moving)
+
+
+def score_reference(result: ReplayResult, reference: Sequence[Tuple[float, float, float]],
+                    source: str, align_s: Optional[float]) -> None:
+    """
+    Score every estimator of ``result`` against a position reference ``(t, x, y)``.
+
+    :func:`navkf_ros.core.track_score.score_track` per estimator, aligned from the start
+    of the motion (the first stamp a wheel turned); fills ``result.scores``. Raises
+    ValueError when no reference stamp falls within the replayed run.
+    """
+    result.reference = list(reference)
+    result.reference_source = source
+    start = result.motion_start_s
+    if start is None:
+        start = next(iter(result.estimates.values())).track[0][0]
+        result.notes.append('the wheels never turned: the alignment uses the whole run')
+    for name, e in result.estimates.items():
+        result.scores[name] = score_track([(t, x, y) for t, x, y, _ in e.track],
+                                          reference, start, align_s)
+
+
+def write_tracks_csv(result: ReplayResult, path: str) -> None:
+    """
+    Write every estimator's track at the wheel stamps as CSV.
+
+    Columns ``t`` (the stamp [s]) then ``<estimator>_x``, ``_y``, ``_yaw`` [m, m, rad] in
+    the frame the robot started in; a row per wheel stamp any estimator stepped at (an
+    empty cell where an estimator did not step, e.g. a rejected sample).
+    """
+    names = list(result.estimates)
+    by_t: Dict[float, Dict[str, Tuple[float, float, float]]] = {}
+    for name in names:
+        for t, x, y, yaw in result.estimates[name].track:
+            by_t.setdefault(t, {})[name] = (x, y, yaw)
+    with open(path, 'w') as fh:
+        fh.write(','.join(['t'] + [f'{n}_{c}' for n in names for c in ('x', 'y', 'yaw')])
+                 + '\n')
+        for t in sorted(by_t):
+            row = [f'{t:.9f}']
+            for name in names:
+                p = by_t[t].get(name)
+                row += ['', '', ''] if p is None else [f'{v:.6f}' for v in p]
+            fh.write(','.join(row) + '\n')
+
+
+def own_odometry(run: RecordedRun, odom_frame: str = 'odom', base_frame: str = 'base_link'
+                 ) -> Optional[str]:
+    """
+    Tell whether the bag's ``odom`` is ekf_node's; return a note when it is not (else None).
+
+    ekf_node's (the only odometry ``live - replay`` may compare with) is recognised by
+    what the recording holds: ``odom/<mode>`` siblings (``publish_comparison``), or
+    ``odom`` in the frames ekf_node stamps (``odom_frame`` -> ``base_frame`` of the
+    params). Any other ``odom`` (a robot's own driver, another filter) is foreign: the
+    note says so and the caller leaves it out of the comparison.
+    """
+    frames = run.odom_frames.get('odom')
+    if frames is None or len(run.odometry) > 1 or frames == (odom_frame, base_frame):
+        return None
+    return (f"odom in the bag is not ekf_node's ({frames[0]} -> {frames[1]}, no odom/<mode> "
+            f'siblings; ekf_node publishes {odom_frame} -> {base_frame}): a foreign odometry '
+            '(the robot\'s own driver?), left out of the live - replay column')
