@@ -5,6 +5,12 @@ Bags for the replay tests: a simulated drive written with rosbags, in every stor
 (the loop table2 uses) and keeps every sample it fed; :func:`write_bag` writes such
 samples as ``joint_states`` / ``imu/data`` / ``ground_truth/odom`` messages into a
 rosbag2 (MCAP or sqlite3) or a ROS 1 bag. Tests change the sample lists to make bad bags.
+
+Other robots' bags: :func:`messages` takes the topic and joint names and the way the IMU
+leaves out its orientation; :func:`robot_description` (a URDF such as
+:data:`TURTLEBOT3_URDF`), :func:`foreign_odometry` (a robot driver's own ``odom``) and
+:func:`reference_messages` (a position reference of any of the types navkf_replay
+scores against) add the rest.
 """
 
 from __future__ import annotations
@@ -123,8 +129,17 @@ def _time(store, t_s: float):
 
 def messages(store, drive: Drive, joints: Sequence[str] = ('left_wheel_joint',
                                                            'right_wheel_joint'),
-             orientation: bool = True):
-    """Yield ``(topic, msgtype, recv_ns, message)`` of a drive, in receive order."""
+             orientation='yes', wheel_topic: str = '/joint_states',
+             imu_topic: str = '/imu/data', truth: bool = True):
+    """
+    Return ``(topic, msgtype, recv_s, message)`` of a drive, in receive order.
+
+    ``orientation``: ``'yes'`` (the gyro's yaw), ``'cov-1'`` (``orientation_covariance[0]``
+    -1, REP 145), ``'zero'`` (an all-zero quaternion and a zero covariance: a driver that
+    does not fill it), ``'nan'`` (NaN quaternions: every sample unusable); False is
+    ``'cov-1'``, True ``'yes'``.
+    """
+    orientation = {True: 'yes', False: 'cov-1'}.get(orientation, orientation)
     import numpy as np
     T = store.types
     header = T['std_msgs/msg/Header']
@@ -135,20 +150,24 @@ def messages(store, drive: Drive, joints: Sequence[str] = ('left_wheel_joint',
             header=header(stamp=_time(store, t), frame_id=''), name=list(joints),
             position=np.array([left, right], dtype=np.float64),
             velocity=np.array([0.0, 0.0]), effort=np.array([], dtype=np.float64))
-        out.append(('/joint_states', 'sensor_msgs/msg/JointState', t, msg))
+        out.append((wheel_topic, 'sensor_msgs/msg/JointState', t, msg))
     for t, yaw, rate in drive.gyro:
         x, y, z, w = _quat(yaw)
         cov = np.zeros(9)
-        if not orientation:
+        if orientation == 'cov-1':
             cov[0] = -1.0
+        elif orientation == 'zero':
+            x = y = z = w = 0.0
+        elif orientation == 'nan':
+            x = y = z = w = math.nan
         msg = T['sensor_msgs/msg/Imu'](
             header=header(stamp=_time(store, t), frame_id='imu_link'),
             orientation=q_t(x=x, y=y, z=z, w=w), orientation_covariance=cov,
             angular_velocity=v_t(x=0.0, y=0.0, z=rate), angular_velocity_covariance=np.zeros(9),
             linear_acceleration=v_t(x=0.0, y=0.0, z=0.0),
             linear_acceleration_covariance=np.array([-1.0] + [0.0] * 8))
-        out.append(('/imu/data', 'sensor_msgs/msg/Imu', t, msg))
-    for t, px, py, yaw in drive.truth:
+        out.append((imu_topic, 'sensor_msgs/msg/Imu', t, msg))
+    for t, px, py, yaw in (drive.truth if truth else []):
         msg = odometry(store, t, px, py, yaw)
         out.append(('/ground_truth/odom', 'nav_msgs/msg/Odometry', t, msg))
     out.sort(key=lambda m: m[2])
@@ -223,3 +242,112 @@ def write_bag(path: Path, items, storage: str = 'mcap', crash_after: Optional[in
         writer.write(conns[key], int(round(t * 1e9)), data)
     writer.close()
     return path
+
+
+#: A TurtleBot3 Burger's URDF as robot_state_publisher publishes it (the parts that
+#: matter: continuous wheel joints at y = +-0.08 m, wheel cylinders of radius 0.033 m).
+TURTLEBOT3_URDF = """<?xml version="1.0" ?>
+<robot name="turtlebot3_burger">
+  <link name="base_footprint"/>
+  <joint name="base_joint" type="fixed">
+    <parent link="base_footprint"/><child link="base_link"/>
+    <origin xyz="0.0 0.0 0.010" rpy="0 0 0"/>
+  </joint>
+  <link name="base_link">
+    <collision><origin xyz="-0.032 0 0.070"/><geometry><box size="0.140 0.140 0.143"/></geometry></collision>
+  </link>
+  <joint name="wheel_left_joint" type="continuous">
+    <parent link="base_link"/><child link="wheel_left_link"/>
+    <origin xyz="0.0 0.08 0.023" rpy="-1.57 0 0"/><axis xyz="0 0 1"/>
+  </joint>
+  <link name="wheel_left_link">
+    <visual><geometry><mesh filename="package://turtlebot3_description/meshes/wheels/left_tire.stl"/></geometry></visual>
+    <collision><geometry><cylinder length="0.018" radius="0.033"/></geometry></collision>
+  </link>
+  <joint name="wheel_right_joint" type="continuous">
+    <parent link="base_link"/><child link="wheel_right_link"/>
+    <origin xyz="0.0 -0.080 0.023" rpy="-1.57 0 0"/><axis xyz="0 0 1"/>
+  </joint>
+  <link name="wheel_right_link">
+    <collision><geometry><cylinder length="0.018" radius="0.033"/></geometry></collision>
+  </link>
+  <joint name="caster_back_joint" type="fixed">
+    <parent link="base_link"/><child link="caster_back_link"/>
+    <origin xyz="-0.081 0 -0.004" rpy="-1.57 0 0"/>
+  </joint>
+  <link name="caster_back_link"/>
+  <joint name="imu_joint" type="fixed">
+    <parent link="base_link"/><child link="imu_link"/><origin xyz="-0.032 0 0.068"/>
+  </joint>
+  <link name="imu_link"/>
+</robot>
+"""
+
+
+def robot_description(store, text: str, t_s: float, topic: str = '/robot_description'):
+    """Return the ``(topic, type, recv_s, message)`` of a latched URDF String."""
+    return (topic, 'std_msgs/msg/String', t_s, store.types['std_msgs/msg/String'](data=text))
+
+
+def foreign_odometry(store, drive: Drive, topic: str = '/odom', child: str = 'base_footprint',
+                     scale: float = 1.3):
+    """
+    Return a robot driver's own ``odom``: stamped like the wheels, its poses its own.
+
+    A different child frame than ekf_node's, and poses off the truth by ``scale``: what
+    a comparison with the package's estimate must not use.
+    """
+    out = []
+    for (t, _, _), (_, x, y, yaw) in zip(drive.wheels, drive.truth):
+        msg = odometry(store, t, scale * x, scale * y, scale * yaw)
+        msg.child_frame_id = child
+        out.append((topic, 'nav_msgs/msg/Odometry', t, msg))
+    return out
+
+
+def transformed(drive: Drive, theta: float, tx: float, ty: float, every: int = 10):
+    """Return the drive's true positions ``(t, x, y)`` in a frame rotated and moved."""
+    c, s = math.cos(theta), math.sin(theta)
+    return [(t, c * x - s * y + tx, s * x + c * y + ty) for t, x, y, _ in drive.truth[::every]]
+
+
+#: The origin of the NavSatFix references (a field near Zurich).
+FIX0 = (47.3769, 8.5417)
+
+
+def local_to_geodetic(east: float, north: float):
+    """Invert navkf_ros.core.track_score.geodetic_to_local around :data:`FIX0`."""
+    from navkf_ros.core.track_score import geodetic_to_local
+    e1, n1 = geodetic_to_local(FIX0[0] + 1e-3, FIX0[1] + 1e-3, *FIX0)
+    return FIX0[0] + north / n1 * 1e-3, FIX0[1] + east / e1 * 1e-3
+
+
+def reference_messages(store, points, msgtype: str, topic: str = '/uwb',
+                       no_fix: bool = False):
+    """Return position-only reference messages of ``msgtype`` at ``points`` (t, x, y)."""
+    import numpy as np
+    T = store.types
+    out = []
+    for t, x, y in points:
+        header = T['std_msgs/msg/Header'](stamp=_time(store, t), frame_id='map')
+        point = T['geometry_msgs/msg/Point'](x=x, y=y, z=0.0)
+        pose = T['geometry_msgs/msg/Pose'](
+            position=point, orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0,
+                                                                          z=0.0, w=1.0))
+        if msgtype == 'nav_msgs/msg/Odometry':
+            msg = odometry(store, t, x, y, 0.0)
+        elif msgtype == 'geometry_msgs/msg/PoseStamped':
+            msg = T[msgtype](header=header, pose=pose)
+        elif msgtype == 'geometry_msgs/msg/PoseWithCovarianceStamped':
+            msg = T[msgtype](header=header, pose=T['geometry_msgs/msg/PoseWithCovariance'](
+                pose=pose, covariance=np.zeros(36)))
+        elif msgtype == 'geometry_msgs/msg/PointStamped':
+            msg = T[msgtype](header=header, point=point)
+        else:
+            lat, lon = local_to_geodetic(x, y)
+            status = T['sensor_msgs/msg/NavSatStatus'](status=-1 if no_fix else 0, service=1)
+            msg = T['sensor_msgs/msg/NavSatFix'](
+                header=header, status=status, latitude=lat, longitude=lon, altitude=400.0,
+                position_covariance=np.zeros(9), position_covariance_type=0)
+        out.append((topic, msgtype, t, msg))
+    return out

@@ -20,6 +20,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple, TypeVar
 
 from navkf_ros.core.estimators import (
     EstimatorConfig, EstimatorError, ESTIMATORS, make_estimator)
+from navkf_ros.core.estimators.gyro_input import GyroInputChooser
 from navkf_ros.core.estimators.reorder import GYRO, Released, StampOrderBuffer
 from navkf_ros.core.kinematics import angle_diff, Pose2D, wrap_angle
 from navkf_ros.core.track_score import score_track, TrackScore
@@ -46,6 +47,7 @@ class Streams:
     odometry: Dict[str, List[PoseSample]]
     rates_hz: Dict[str, float]
     notes: List[str] = field(default_factory=list)
+    gyro_topic: str = 'imu'
 
 
 @dataclass
@@ -217,7 +219,7 @@ def order_streams(run: RecordedRun, jump_back_s: float = 1.0) -> Streams:
                      'another clock?): the gyro-aided estimators run on the encoders')
     ordered_truth = sorted(truth, key=lambda s: s.t_s)
     ordered_odom = {k: sorted(v, key=lambda s: s.t_s) for k, v in odometry.items()}
-    return Streams(wheels, gyro, ordered_truth, ordered_odom, rates, notes)
+    return Streams(wheels, gyro, ordered_truth, ordered_odom, rates, notes, gyro_name)
 
 
 def _nearest(samples: Sequence[PoseSample], t_s: float) -> PoseSample:
@@ -305,10 +307,16 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
             except EstimatorError:
                 rejected[kind] += 1
 
+    # Each message as ekf_node takes it (gyro_input's one rule), on the bag's IMU topic.
+    chooser = GyroInputChooser(config.gyro_input if use_angle else 'rate',
+                               topic=streams.gyro_topic)
     for t_s, kind, sample in events:
         if kind == 0:
-            take(buffer.push_gyro(t_s, sample.yaw_rad if use_angle else None,
-                                  None if use_angle else sample.rate_rad_s))
+            how = chooser.take(streams.gyro_topic, sample.yaw_rad is not None)
+            if how is None:
+                continue
+            take(buffer.push_gyro(t_s, sample.yaw_rad if how == 'angle' else None,
+                                  None if how == 'angle' else sample.rate_rad_s))
         else:
             take(buffer.push_wheels(t_s, sample.left_rad, sample.right_rad))
     take(buffer.flush())

@@ -59,11 +59,13 @@ class GyroInputChooser:
     graph check; a log: once, with the message counts), then :meth:`take` for every
     message: it returns ``'angle'``, ``'rate'`` or None (ignore the message).
     :attr:`decision` is the current ``(topic, kind)``; :attr:`changed` turns True when it
-    changes (the caller logs it and clears the flag with :meth:`acknowledge`).
+    changes (the caller logs it and clears the flag with :meth:`acknowledge`). ``topic``
+    names the one IMU topic instead of the setting's (a renamed one: navkf_replay
+    ``--imu``); each of its messages is then taken as the setting says.
     """
 
-    def __init__(self, setting: str) -> None:
-        self._topics = topics_for(setting)
+    def __init__(self, setting: str, topic: Optional[str] = None) -> None:
+        self._topics = topics_for(setting) if topic is None else (topic,)
         self.setting = setting
         self._publishers = dict.fromkeys(IMU_TOPICS, 0)
         self._known = False
