@@ -254,14 +254,17 @@ TURTLEBOT3_URDF = """<?xml version="1.0" ?>
     <origin xyz="0.0 0.0 0.010" rpy="0 0 0"/>
   </joint>
   <link name="base_link">
-    <collision><origin xyz="-0.032 0 0.070"/><geometry><box size="0.140 0.140 0.143"/></geometry></collision>
+    <collision><origin xyz="-0.032 0 0.070"/>
+      <geometry><box size="0.140 0.140 0.143"/></geometry></collision>
   </link>
   <joint name="wheel_left_joint" type="continuous">
     <parent link="base_link"/><child link="wheel_left_link"/>
     <origin xyz="0.0 0.08 0.023" rpy="-1.57 0 0"/><axis xyz="0 0 1"/>
   </joint>
   <link name="wheel_left_link">
-    <visual><geometry><mesh filename="package://turtlebot3_description/meshes/wheels/left_tire.stl"/></geometry></visual>
+    <visual><geometry>
+      <mesh filename="package://turtlebot3_description/meshes/wheels/left_tire.stl"/>
+    </geometry></visual>
     <collision><geometry><cylinder length="0.018" radius="0.033"/></geometry></collision>
   </link>
   <joint name="wheel_right_joint" type="continuous">

@@ -108,8 +108,9 @@ def test_bad_configuration():
     """A codec with impossible conversion constants is refused, naming the value."""
     with pytest.raises(ValueError, match='ticks_per_rev'):
         ROSArduinoBridgeProtocol(ticks_per_rev=0)
-    with pytest.raises(ValueError, match='ticks_per_rev'):
-        ROSArduinoBridgeProtocol(ticks_per_rev=12.5)
+    for bad in (-3.0, math.nan, math.inf, True, '1320'):
+        with pytest.raises(ValueError, match='ticks_per_rev'):
+            ROSArduinoBridgeProtocol(ticks_per_rev=bad)
     with pytest.raises(ValueError, match='pid_rate'):
         ROSArduinoBridgeProtocol(ticks_per_rev=100, pid_rate_hz=0.0)
 
@@ -118,6 +119,14 @@ def test_counts_to_angle(proto):
     """Counts -> angle = counts * 2 pi / ticks_per_rev."""
     assert proto.counts_to_angle_rad(1320) == pytest.approx(2 * math.pi)
     assert proto.counts_to_angle_rad(-330) == pytest.approx(-0.5 * math.pi)
+
+
+def test_fractional_ticks_per_rev():
+    """253.3 counts a turn (a gear ratio that is not whole): exact angles and commands."""
+    proto = ROSArduinoBridgeProtocol(ticks_per_rev=253.3, pid_rate_hz=30.0)
+    assert proto.counts_to_angle_rad(2533) == pytest.approx(20 * math.pi)
+    # One turn per second: 253.3 counts/s x 33 ms = 8.36 counts per frame, rounded.
+    assert proto.command_counts(2 * math.pi, -2 * math.pi) == (8, -8)
 
 
 def test_parse_replies(proto):

@@ -98,3 +98,15 @@ def test_overrides_are_written_into_a_copy(tmp_path):
     original = {'n': {'v': [1]}}
     changed = with_overrides(original, {'n': {'w': 2}})
     assert original == {'n': {'v': [1]}} and changed == {'n': {'v': [1], 'w': 2}}
+
+
+def test_ticks_per_rev_may_be_fractional():
+    """ticks_per_rev 253.3 (a gear ratio that is not whole) is taken; 0 and -1 are not."""
+    from navkf_ros.nodes.parameters import ParameterError, validate_value
+    from navkf_ros.nodes.shared_parameters import encoder_specs
+    spec = next(s for s in encoder_specs() if s.name == 'ticks_per_rev')
+    assert validate_value(spec, 253.3) == 253.3
+    assert validate_value(spec, 1320) == 1320.0   # an integer in a params file still works
+    for bad in (0, -1.0, True):
+        with pytest.raises(ParameterError, match='ticks_per_rev'):
+            validate_value(spec, bad)

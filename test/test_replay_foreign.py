@@ -86,8 +86,8 @@ def test_turtlebot3_shaped_bag_replays_with_nothing_given(tmp_path, store, drive
         > 1e-4
 
 
-def test_urdf_geometry_reaches_the_estimators_unless_the_params_give_it(tmp_path, store,
-                                                                       drive, capsys):
+def test_urdf_geometry_reaches_the_estimators_unless_the_params_give_it(
+        tmp_path, store, drive, capsys):
     """A URDF with the wheels 0.2 m apart scales the encoder turn; --params wins."""
     wide = TURTLEBOT3_URDF.replace('0.0 0.08 0.023', '0.0 0.1 0.023').replace(
         '0.0 -0.080 0.023', '0.0 -0.1 0.023')
@@ -167,7 +167,7 @@ def test_imu_with_a_zero_quaternion_and_zero_covariance_uses_the_rate(tmp_path, 
 
 
 def test_every_gyro_sample_rejected_is_exit_4_with_a_warning(tmp_path, store, drive, capsys):
-    """NaN orientations: replayed on the encoders, but said loudly and exit 4."""
+    """Orientations of NaN: replayed on the encoders, but said loudly and exit 4."""
     bag = write_bag(tmp_path / 'bag', messages(store, drive, orientation='nan'))
     code, out, err = _run([bag], capsys)
     assert code == 4, (out, err)

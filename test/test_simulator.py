@@ -345,7 +345,7 @@ def test_initial_state():
     ({'wheel_radius_m': math.nan}, 'wheel_radius_m'),
     ({'wheel_separation_m': -0.1}, 'wheel_separation_m'),
     ({'ticks_per_rev': 0}, 'ticks_per_rev'),
-    ({'ticks_per_rev': 1320.5}, 'ticks_per_rev'),
+    ({'ticks_per_rev': -1320.5}, 'ticks_per_rev'),
     ({'ticks_per_rev': True}, 'ticks_per_rev'),
 ])
 def test_bad_geometry(kwargs, name):
@@ -413,3 +413,14 @@ def test_bad_simulator_types_and_calls():
         sim.advance_steps(-1)
     with pytest.raises(ValueError, match='n must'):
         sim.advance_steps(2.0)
+
+
+def test_fractional_ticks_per_rev_counts_whole_counts():
+    """A wheel of 253.3 counts a turn: ten turns are 2533 counts, floored as an encoder."""
+    sim = RobotSimulator(RobotGeometry(ticks_per_rev=253.3), seed=0)
+    sim._angle_left = 20 * math.pi + 1e-9   # ten true turns and a hair
+    sim._angle_right = -math.pi             # half a turn back: -126.65 counts, floored
+    assert sim.encoder_counts == (2533, -127)
+    assert ticks_to_angle(2533, 253.3) == pytest.approx(20 * math.pi)
+    with pytest.raises(ValueError, match='ticks_per_rev'):
+        RobotGeometry(ticks_per_rev=0.0)

@@ -226,6 +226,18 @@ def _check_ticks(ticks_per_rev: float) -> None:
         raise ValueError(f'ticks_per_rev must be positive, got {ticks_per_rev!r}')
 
 
+def checked_ticks_per_rev(ticks_per_rev: object, name: str = 'ticks_per_rev') -> float:
+    """
+    Return ``ticks_per_rev`` as a float, or raise ValueError: a finite number > 0.
+
+    Fractional counts per turn are allowed (a gear ratio that is not whole: 253.3).
+    """
+    if isinstance(ticks_per_rev, bool) or not isinstance(ticks_per_rev, (int, float)) \
+            or not (math.isfinite(ticks_per_rev) and ticks_per_rev > 0):
+        raise ValueError(f'{name} must be a finite number > 0, got {ticks_per_rev!r}')
+    return float(ticks_per_rev)
+
+
 def ticks_to_angle(counts: float, ticks_per_rev: float) -> float:
     """Convert encoder counts to wheel angle [rad]."""
     _check_ticks(ticks_per_rev)

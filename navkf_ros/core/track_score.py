@@ -203,4 +203,3 @@ def read_reference_csv(text: str) -> List[Tuple[float, float, float]]:
         raise ValueError('no t,x,y row')
     out.sort(key=lambda p: p[0])
     return out
-

@@ -19,7 +19,7 @@ import re
 from typing import List, Optional, Tuple
 
 from navkf_ros.core.kinematics import (
-    counts_per_pid_frame_to_wheel_speed, pid_frame_s, ticks_to_angle,
+    checked_ticks_per_rev, counts_per_pid_frame_to_wheel_speed, pid_frame_s, ticks_to_angle,
     wheel_speed_to_counts_per_pid_frame)
 
 #: the ROSArduinoBridge firmware's default PID gains Kp, Kd, Ki, Ko (``diff_controller.h``)
@@ -258,7 +258,7 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
     ----------
     ticks_per_rev
         Encoder counts per wheel revolution (CPR x quadrature x gear ratio); must match
-        the board and the wheels.
+        the board and the wheels. May be fractional (a gear ratio that is not whole).
     pid_rate_hz
         The firmware's ``PID_RATE``: ``m`` arguments are counts per PID frame, and the
         firmware's frame is ``1000 // PID_RATE`` integer milliseconds
@@ -272,11 +272,9 @@ class ROSArduinoBridgeProtocol(MotorBoardProtocol):
     INVALID_COMMAND = b'Invalid Command'
     OK = b'OK'
 
-    def __init__(self, ticks_per_rev: int, pid_rate_hz: float = 30.0,
+    def __init__(self, ticks_per_rev: float, pid_rate_hz: float = 30.0,
                  min_counts: int = 0) -> None:
-        if isinstance(ticks_per_rev, bool) or not isinstance(ticks_per_rev, int) \
-                or ticks_per_rev <= 0:
-            raise ValueError(f'ticks_per_rev must be a positive integer, got {ticks_per_rev!r}')
+        checked_ticks_per_rev(ticks_per_rev)
         if not (math.isfinite(pid_rate_hz) and pid_rate_hz > 0.0):
             raise ValueError(f'pid_rate must be a positive number [Hz], got {pid_rate_hz!r}')
         self.ticks_per_rev = ticks_per_rev

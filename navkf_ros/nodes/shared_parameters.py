@@ -51,8 +51,8 @@ def encoder_specs() -> List[ParamSpec]:
     return [
         ParamSpec('ticks_per_rev', ENCODER_DEFAULTS.ticks_per_rev,
                   'Encoder counts per wheel revolution (CPR x 4 x gear ratio); must match '
-                  'the wheels and the firmware', 'counts', min_value=1,
-                  max_value=10_000_000),
+                  'the wheels and the firmware; may be fractional (253.3)', 'counts',
+                  min_value=0.0, max_value=10_000_000.0, exclusive_min=True),
         ParamSpec('wheel_speed_limit', ENCODER_DEFAULTS.wheel_speed_limit_rad_s,
                   'An encoder reading implying a faster wheel is dropped as damaged '
                   '(must exceed max_wheel_speed)', 'rad/s', min_value=0.0,

@@ -48,7 +48,8 @@ import random
 import re
 from typing import Deque, List, Optional, Tuple
 
-from navkf_ros.core.kinematics import counts_per_pid_frame_to_wheel_speed, pid_frame_s
+from navkf_ros.core.kinematics import (
+    checked_ticks_per_rev, counts_per_pid_frame_to_wheel_speed, pid_frame_s)
 from navkf_ros.devices.motor_board import wrap_counter
 from navkf_ros.sim.firmware_pid import DEFAULT_GAINS, PidWheelDrive
 
@@ -97,14 +98,12 @@ class MotorBoardEmulator:
 
     """
 
-    def __init__(self, plant, ticks_per_rev: int, pid_rate_hz: float = 30.0,
+    def __init__(self, plant, ticks_per_rev: float, pid_rate_hz: float = 30.0,
                  auto_stop_s: float = 2.0, reply_latency_s: float = 0.0, baud: int = 57600,
                  seed: int | None = 0, boot_s: float = 1.0, firmware_pid: bool = True,
                  pid_gains=DEFAULT_GAINS, full_pwm_speed_rad_s: float = 20.0,
                  static_pwm: int = 0) -> None:
-        if isinstance(ticks_per_rev, bool) or not isinstance(ticks_per_rev, int) \
-                or ticks_per_rev <= 0:
-            raise ValueError(f'ticks_per_rev must be a positive integer, got {ticks_per_rev!r}')
+        checked_ticks_per_rev(ticks_per_rev)
         for name, value in (('pid_rate_hz', pid_rate_hz), ('auto_stop_s', auto_stop_s)):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be positive and finite, got {value!r}')

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 import math
-from numbers import Integral
 from typing import Mapping, Tuple
+
+from navkf_ros.core.kinematics import checked_ticks_per_rev
 
 
 def require_positive(name: str, value: float, allow_inf: bool = False) -> None:
@@ -41,22 +42,19 @@ class RobotGeometry:
         Nominal distance between the wheel contact points [m]; default 0.16.
     ticks_per_rev
         Encoder counts per wheel revolution (CPR x quadrature x gear ratio); default 1320
-        (a common 11 CPR motor, x4 quadrature, 30:1 gearbox).
+        (a common 11 CPR motor, x4 quadrature, 30:1 gearbox); may be fractional.
 
     """
 
     wheel_radius_m: float = 0.033
     wheel_separation_m: float = 0.16
-    ticks_per_rev: int = 1320
+    ticks_per_rev: float = 1320
 
     def __post_init__(self) -> None:
         """Validate the geometry; raise ValueError naming the bad value."""
         require_positive('wheel_radius_m', self.wheel_radius_m)
         require_positive('wheel_separation_m', self.wheel_separation_m)
-        if (isinstance(self.ticks_per_rev, bool) or not isinstance(self.ticks_per_rev, Integral)
-                or self.ticks_per_rev <= 0):
-            raise ValueError(
-                f'ticks_per_rev must be a positive integer, got {self.ticks_per_rev!r}')
+        checked_ticks_per_rev(self.ticks_per_rev)
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ import math
 import random
 from typing import Any, Optional, Tuple
 
-from navkf_ros.core.kinematics import angle_diff, Pose2D
+from navkf_ros.core.kinematics import angle_diff, checked_ticks_per_rev, Pose2D
 
 SIDES = ('', 'left', 'right')
 
@@ -53,7 +53,7 @@ class WiringFaults:
     reverse_motor: str = ''
     reverse_encoder: str = ''
     invert_gyro: bool = False
-    true_ticks_per_rev: int = 0
+    true_ticks_per_rev: float = 0
 
     def __post_init__(self) -> None:
         """Validate the sides and the counts."""
@@ -61,9 +61,8 @@ class WiringFaults:
             if getattr(self, name) not in SIDES:
                 raise ValueError(f"{name} must be '', 'left' or 'right', "
                                  f'got {getattr(self, name)!r}')
-        if not (isinstance(self.true_ticks_per_rev, int) and self.true_ticks_per_rev >= 0):
-            raise ValueError('true_ticks_per_rev must be an integer >= 0, '
-                             f'got {self.true_ticks_per_rev!r}')
+        if self.true_ticks_per_rev != 0:
+            checked_ticks_per_rev(self.true_ticks_per_rev, 'true_ticks_per_rev')
 
     @property
     def wrong(self) -> bool:
@@ -80,11 +79,11 @@ class WiredPlant:
     where they were, so the board and the gyro see no jump.
     """
 
-    def __init__(self, plant: Any, faults: WiringFaults, ticks_per_rev: int) -> None:
+    def __init__(self, plant: Any, faults: WiringFaults, ticks_per_rev: float) -> None:
         if not isinstance(faults, WiringFaults):
             raise TypeError(f'faults must be WiringFaults, got {faults!r}')
         self.plant = plant
-        self._configured_ticks = int(ticks_per_rev)
+        self._configured_ticks = checked_ticks_per_rev(ticks_per_rev)
         self._count_offset = (0, 0)
         self._yaw_offset = 0.0
         self.faults = faults

@@ -327,7 +327,7 @@ def _read(reader: Any, path: str, storage: str, joints: Tuple[str, str], gyro_in
     _read_messages(reader, run, role)
     left_joint, right_joint = run.joints
     if not run.wheels:
-        raise BagError(f"{path}: no {run.wheel_topic} message with positions of "
+        raise BagError(f'{path}: no {run.wheel_topic} message with positions of '
                        f"'{left_joint}' and '{right_joint}' (names seen: "
                        f'{run.seen_names}); set left_wheel_joint / right_wheel_joint in '
                        '--params')
@@ -381,7 +381,7 @@ def _find_joints(reader: Any, run: RecordedRun, wheel_conns: List[Any],
         urdf = '' if run.urdf is None else '; /robot_description: ' + (
             '; '.join(run.urdf.problems) or 'its joints are not in the message')
         raise BagTopicError(
-            f"{run.path}: which joints are the wheels? {run.wheel_topic} names {names}, "
+            f'{run.path}: which joints are the wheels? {run.wheel_topic} names {names}, '
             f"not '{joints[0]}' / '{joints[1]}'{urdf}; set left_wheel_joint / "
             'right_wheel_joint in --params')
     left, right, source = chosen

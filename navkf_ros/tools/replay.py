@@ -109,13 +109,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--json-tracks', action='store_true',
                         help="put every estimator's track in the --json file too")
     parser.add_argument('--joint-states', metavar='TOPIC',
-                        help='the wheels\' sensor_msgs/JointState topic (default: '
-                             'joint_states, else the bag\'s only JointState topic)')
+                        help="the wheels' sensor_msgs/JointState topic (default: "
+                             "joint_states, else the bag's only JointState topic)")
     parser.add_argument('--imu', metavar='TOPIC',
                         help='the sensor_msgs/Imu topic (default: imu/data, imu/data_raw, '
-                             'else the bag\'s only Imu topic)')
+                             "else the bag's only Imu topic)")
     parser.add_argument('-r', '--remap', action='append', default=[], metavar='FROM:=TO',
-                        help='ROS remap syntax: the bag\'s topic FROM plays TO, one of '
+                        help="ROS remap syntax: the bag's topic FROM plays TO, one of "
                              + ', '.join(REMAP_ROLES) + ' (e.g. -r /imu:=imu/data)')
     parser.add_argument('--reference', metavar='FILE.csv|TOPIC',
                         help='a position reference: CSV t,x,y[,yaw] or a bag topic '
@@ -294,7 +294,7 @@ def _topics(args: argparse.Namespace) -> Tuple[Optional[str], Optional[str], boo
 
 
 def _geometry_from_urdf(run: RecordedRun, given: Dict[str, Any]) -> Dict[str, Any]:
-    """The wheel radius and separation the URDF gives and the params do not (noted)."""
+    """Return the wheel radius and separation the URDF gives and the params do not."""
     fill: Dict[str, Any] = {}
     urdf = run.urdf
     if urdf is None:
@@ -303,11 +303,11 @@ def _geometry_from_urdf(run: RecordedRun, given: Dict[str, Any]) -> Dict[str, An
                         ('wheel_separation', urdf.separation_m)):
         if name in given:
             if value is not None and abs(value - given[name]) > 1e-4:
-                run.notes.append(f'{name} {given[name]} m from --params (the bag\'s '
+                run.notes.append(f"{name} {given[name]} m from --params (the bag's "
                                  f'/robot_description says {value:.4f} m)')
         elif value is not None:
             fill[name] = value
-            run.notes.append(f'{name} {value:.4f} m taken from the bag\'s /robot_description '
+            run.notes.append(f"{name} {value:.4f} m taken from the bag's /robot_description "
                              '(not in --params)')
     if urdf.problems and not fill:
         run.notes.append('/robot_description: ' + '; '.join(urdf.problems))

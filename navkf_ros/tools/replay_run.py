@@ -98,7 +98,7 @@ class ReplayResult:
     reference_source: str = ''
 
     def unusable(self) -> List[str]:
-        """The streams of which every sample was rejected (warning lines)."""
+        """Return a warning line per stream of which every sample was rejected."""
         return [f'every {kind} sample ({n}) was rejected by the estimators: that stream '
                 'was unusable' for kind, n in self.fed.items()
                 if n and self.rejected.get(kind, 0) >= n]
@@ -422,4 +422,4 @@ def own_odometry(run: RecordedRun, odom_frame: str = 'odom', base_frame: str = '
         return None
     return (f"odom in the bag is not ekf_node's ({frames[0]} -> {frames[1]}, no odom/<mode> "
             f'siblings; ekf_node publishes {odom_frame} -> {base_frame}): a foreign odometry '
-            '(the robot\'s own driver?), left out of the live - replay column')
+            "(the robot's own driver?), left out of the live - replay column")

@@ -118,7 +118,7 @@ class EstimatorConfig:
     wheel_separation_m: float = 0.16
     left_wheel_radius_multiplier: float = 1.0
     right_wheel_radius_multiplier: float = 1.0
-    ticks_per_rev: int = 1320
+    ticks_per_rev: float = 1320.0
     gyro_input: str = 'auto'
     gyro_timeout_s: float = 0.2
     wheel_speed_limit_rad_s: float = 30.0

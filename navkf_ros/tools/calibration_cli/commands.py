@@ -48,7 +48,7 @@ class Robot:
 
     wheel_radius_m: float = 0.033
     wheel_separation_m: float = 0.16
-    ticks_per_rev: int = 1320
+    ticks_per_rev: float = 1320.0
     pid_rate_hz: float = 30.0
     left_joint: str = 'left_wheel_joint'
     right_joint: str = 'right_wheel_joint'
@@ -65,7 +65,7 @@ def load_robot(params_files: List[str], overlay: str) -> Robot:
     d = Robot()
     return Robot(float(bridge.get('wheel_radius', d.wheel_radius_m)),
                  float(bridge.get('wheel_separation', d.wheel_separation_m)),
-                 int(bridge.get('ticks_per_rev', d.ticks_per_rev)),
+                 float(bridge.get('ticks_per_rev', d.ticks_per_rev)),
                  float(bridge.get('pid_rate', d.pid_rate_hz)),
                  str(bridge.get('left_wheel_joint', d.left_joint)),
                  str(bridge.get('right_wheel_joint', d.right_joint)),
@@ -83,7 +83,7 @@ def live_robot(robot: Robot, client, out: Out) -> Robot:
         out('motor_bridge does not answer get_parameters: using the params files')
     live = Robot(float(bridge.get('wheel_radius', robot.wheel_radius_m)),
                  float(bridge.get('wheel_separation', robot.wheel_separation_m)),
-                 int(bridge.get('ticks_per_rev', robot.ticks_per_rev)),
+                 float(bridge.get('ticks_per_rev', robot.ticks_per_rev)),
                  float(bridge.get('pid_rate', robot.pid_rate_hz)),
                  str(bridge.get('left_wheel_joint', robot.left_joint)),
                  str(bridge.get('right_wheel_joint', robot.right_joint)),
