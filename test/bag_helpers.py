@@ -93,15 +93,22 @@ class _Tap:
 
 
 def simulated_drive(seconds: float = 8.0, seed: int = 3,
-                    config: EstimatorConfig = EstimatorConfig()) -> Drive:
-    """Drive an arc for ``seconds`` after 1 s standing; every estimator fed live."""
+                    config: EstimatorConfig = EstimatorConfig(), motion=None) -> Drive:
+    """
+    Drive an arc for ``seconds`` after 1 s standing; every estimator fed live.
+
+    ``motion(t_s)`` returns the ``(v, w)`` to drive at instead (m/s, rad/s).
+    """
     sim = RobotSimulator(seed=seed)
     sensor = GyroSensorModel(seed=seed + 1)
     drive = Drive()
     estimators = {m: make_estimator(m, config) for m in ESTIMATORS}
 
     def on_wheels(t_s: float, left: float, right: float) -> None:
-        v, w = (0.25, 0.3) if 1.0 <= t_s < seconds - 1.0 else (0.0, 0.0)
+        if motion is not None:
+            v, w = motion(t_s)
+        else:
+            v, w = (0.25, 0.3) if 1.0 <= t_s < seconds - 1.0 else (0.0, 0.0)
         sim.set_wheel_targets(*inverse_kinematics(v, w, 0.033, 0.16))
         p = sim.pose
         drive.truth.append((EPOCH_S + t_s, p.x, p.y, p.yaw))

@@ -8,8 +8,9 @@ measurements from its ground truth). Every command prints the limits it moves wi
 first (``--yes`` skips the question), stops the wheels on Ctrl-C, prints its findings and
 the exact parameter values to change, and merges them into ``--overlay``
 (``calibration.yaml``). Exit status: 0 done (selftest: nothing wrong), 1 findings, 2 bad
-usage or a robot that does not answer, 3 declined, 130 Ctrl-C. doc/calibration.md is
-the manual.
+usage or a robot that does not answer, 3 declined, 130 Ctrl-C. ``spin`` and ``umbmark``
+also take recorded runs (``--bag``, :mod:`navkf_ros.tools.calibration_cli.from_bag`):
+no robot is asked then. doc/calibration.md is the manual.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import sys
 from typing import List, Optional
 
 from navkf_ros.core.params_file import ParamsFileError
+from navkf_ros.tools.bag_io import BagError
 from navkf_ros.tools.calibration_cli.client import SetupClient, SetupError
 from navkf_ros.tools.calibration_cli.commands import COMMANDS, EXIT_USAGE, live_robot, load_robot
 from navkf_ros.tools.ros_client import run_client
@@ -71,9 +73,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--yaw-rate', type=_positive, default=0.8, help='[rad/s] (0.8)')
     p.add_argument('--still', type=_positive, default=5.0,
                    help='stand still first for the gyro bias [s] (5)')
+    p.add_argument('--bag', action='append', default=[], metavar='BAG',
+                   help='calibrate from a recorded spin instead of the robot (the mark '
+                        'still typed in, or --past-mark-deg)')
     p.add_argument('--past-mark-deg', type=float, default=None,
                    help='the angle past the floor mark, instead of the prompt [deg]')
     p = sub.add_parser('umbmark', parents=[common], help="Borenstein's UMBmark")
+    p.add_argument('--bag', action='append', default=[], metavar='BAG',
+                   help='a recorded square run (repeat: one bag a run, either direction) '
+                        'instead of driving; the end positions still typed in'),
     p.add_argument('--side', type=_positive, default=4.0, help='square side [m] (4)')
     p.add_argument('--runs', type=int, default=5, help='runs per direction (5)')
     p.add_argument('--speed', type=_positive, default=0.1, help='[m/s] (0.1)')
@@ -122,12 +130,12 @@ def main(argv: Optional[List[str]] = None) -> int:
             print(f'navkf_setup {args.command}: interrupted, wheels stopped', file=sys.stderr)
             raise
 
-    if args.command == 'umbmark' and args.ends:
+    if (args.command == 'umbmark' and args.ends) or getattr(args, 'bag', None):
         # Nothing moves and no node is asked: a robot need not be running (or near).
         try:
             return command(None, robot, args, out, input)
-        except (SetupError, ValueError) as exc:
-            print(f'navkf_setup umbmark: {exc}', file=sys.stderr)
+        except (SetupError, ValueError, BagError) as exc:
+            print(f'navkf_setup {args.command}: {exc}', file=sys.stderr)
             return EXIT_USAGE
 
     # rclpy's own SIGINT handler shuts the context down, and the wheels could then not

@@ -26,6 +26,7 @@ from navkf_ros.core.calibration.wiring_findings import summary
 from navkf_ros.core.kinematics import ticks_to_angle
 from navkf_ros.core.params_file import load, read_parameters
 from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS, ROSArduinoBridgeProtocol
+from navkf_ros.tools.calibration_cli.from_bag import recorded_spin, recorded_square
 from navkf_ros.tools.calibration_cli.report import (
     changes_text, findings_table, params_of, write_allan_plot)
 
@@ -190,6 +191,8 @@ def run_selftest(client, robot: Robot, args, out: Out, ask: Ask) -> int:
 
 def run_spin(client, robot: Robot, args, out: Out, ask: Ask) -> int:
     """``navkf_setup spin``: the wheelbase and the gyro's scale from N turns in place."""
+    if getattr(args, 'bag', None):
+        return _spin_from_bag(robot, args, out, ask)
     limits = MotionLimits(yaw_rate_rad_s=args.yaw_rate)
     wheel = args.yaw_rate * robot.wheel_separation_m / 2.0 / robot.wheel_radius_m
     seconds = abs(args.turns) * 2.0 * math.pi / args.yaw_rate + args.still
@@ -208,8 +211,31 @@ def run_spin(client, robot: Robot, args, out: Out, ask: Ask) -> int:
     gyro_turn = None if yaw0 is None or client.gyro_yaw is None else client.gyro_yaw - yaw0
     past = _measure_turn(client, args, ask, args.turns)
     bias = still.bias_rad_s if still else 0.0
+    return _report_spin(robot, args, out, script.odometry.pose.yaw, past, gyro_turn, bias,
+                        duration)
+
+
+def _spin_from_bag(robot: Robot, args, out: Out, ask: Ask) -> int:
+    """``navkf_setup spin --bag BAG``: the spin a recording holds; the mark typed in."""
+    if len(args.bag) != 1:
+        raise ValueError('spin takes one --bag (one spin test)')
+    turn = recorded_spin(args.bag[0], robot)
+    out(f'{turn.source}: odometry turned {math.degrees(turn.odometry_turn_rad):.1f} deg, gyro '
+        + ('(none)' if turn.gyro_turn_rad is None else
+           f'{math.degrees(turn.gyro_turn_rad):.1f} deg over {turn.duration_s:.1f} s')
+        + ('' if turn.still is None else
+           f'; bias {turn.still.bias_deg_h:+.2f} deg/h from {turn.still.samples} samples '
+           'standing still before the spin'))
+    past = _measure_turn(None, args, ask, turn.odometry_turn_rad)
+    return _report_spin(robot, args, out, turn.odometry_turn_rad, past, turn.gyro_turn_rad,
+                        turn.bias_rad_s, turn.duration_s)
+
+
+def _report_spin(robot: Robot, args, out: Out, odometry_turn: float, past: float,
+                 gyro_turn, bias: float, duration: float) -> int:
+    """Compute, print and write what a spin (live or recorded) gives."""
     try:
-        result = spin_test(robot.wheel_separation_m, script.odometry.pose.yaw,
+        result = spin_test(robot.wheel_separation_m, odometry_turn,
                            math.radians(past), gyro_turn, bias, duration, robot.gyro_scale)
     except ValueError as exc:
         if gyro_turn is None:
@@ -217,8 +243,7 @@ def run_spin(client, robot: Robot, args, out: Out, ask: Ask) -> int:
         # The wheelbase does not need the gyro: keep it, report the gyro.
         out(f'gyro scale not computed: {exc} (run navkf_setup selftest)')
         gyro_turn = None
-        result = spin_test(robot.wheel_separation_m, script.odometry.pose.yaw,
-                           math.radians(past))
+        result = spin_test(robot.wheel_separation_m, odometry_turn, math.radians(past))
     out(f'odometry turn {math.degrees(result.odometry_turn_rad):.2f} deg, true '
         f'{math.degrees(result.true_turn_rad):.2f} deg, gyro '
         + ('(none)' if gyro_turn is None else f'{math.degrees(gyro_turn):.2f} deg'))
@@ -256,6 +281,8 @@ def run_umbmark(client, robot: Robot, args, out: Out, ask: Ask) -> int:
     """``navkf_setup umbmark``: Borenstein's square both ways; E_d and E_b."""
     if args.ends:
         cw, ccw = read_ends(args.ends)
+    elif getattr(args, 'bag', None):
+        cw, ccw = _squares_from_bags(robot, args, out, ask)
     else:
         cw, ccw = _drive_squares(client, robot, args, out, ask)
         if cw is None:
@@ -278,6 +305,21 @@ def run_umbmark(client, robot: Robot, args, out: Out, ask: Ask) -> int:
                      'wheel_diameter_ratio_std': CALIBRATED_DIAMETER_RATIO_STD}}
     finish(update, args, out, 'navkf_setup umbmark')
     return EXIT_OK
+
+
+def _squares_from_bags(robot: Robot, args, out: Out, ask: Ask):
+    """The end errors of recorded squares (one bag a run); the end positions typed in."""
+    errors: Dict[bool, List[Tuple[float, float]]] = {True: [], False: []}
+    for path in args.bag:
+        clockwise, ox, oy = recorded_square(path, robot)
+        name = f"{path} ({'cw' if clockwise else 'ccw'})"
+        out(f'{name}: odometry end x {ox:+.4f} y {oy:+.4f} m')
+        x, y = _ask_float(ask, f"{name}: the robot's end position from the mark, x (forward) "
+                          'y (left) [m]: ', 2)
+        errors[clockwise].append((x - ox, y - oy))
+        out(f"{name}: end error [m]: {'cw' if clockwise else 'ccw'} {x - ox:+.5f} "
+            f'{y - oy:+.5f}')
+    return errors[True], errors[False]
 
 
 def _drive_squares(client, robot: Robot, args, out: Out, ask: Ask):
