@@ -308,7 +308,7 @@ def run_umbmark(client, robot: Robot, args, out: Out, ask: Ask) -> int:
 
 
 def _squares_from_bags(robot: Robot, args, out: Out, ask: Ask):
-    """The end errors of recorded squares (one bag a run); the end positions typed in."""
+    """Return the end errors of recorded squares (one bag a run); the ends typed in."""
     errors: Dict[bool, List[Tuple[float, float]]] = {True: [], False: []}
     for path in args.bag:
         clockwise, ox, oy = recorded_square(path, robot)
