@@ -351,15 +351,21 @@ def replay(streams: Streams, config: EstimatorConfig, truth: Optional[Pose2D] = 
         estimates[name] = EstimateResult(p.x, p.y, p.yaw, path_m, err_m, err_deg, track,
                                          live, replayed, dict(est.stats))
         notes += [f'{name} warned at {e.t_s:.2f} s: {e.kind}: {e.text}' for e in est.events]
-    first = streams.wheels[0]
-    moving = next((w.t_s for w in streams.wheels
-                   if max(abs(w.left_rad - first.left_rad),
-                          abs(w.right_rad - first.right_rad)) > MOTION_START_RAD), None)
     return ReplayResult(estimates, truth, source, truth_track, t_last - t_first,
                         wheel_updates, gyro_updates, wall_s, streams.rates_hz, notes,
                         fed={'wheels': wheel_updates, 'gyro': gyro_updates if gyro_users
                              else 0},
-                        rejected=rejected, motion_start_s=moving)
+                        rejected=rejected, motion_start_s=motion_start(streams.wheels))
+
+
+def motion_start(wheels: Sequence[WheelSample]) -> Optional[float]:
+    """Return the first stamp a wheel has turned :data:`MOTION_START_RAD`, None if never."""
+    if not wheels:
+        return None
+    first = wheels[0]
+    return next((w.t_s for w in wheels
+                 if max(abs(w.left_rad - first.left_rad),
+                        abs(w.right_rad - first.right_rad)) > MOTION_START_RAD), None)
 
 
 def score_reference(result: ReplayResult, reference: Sequence[Tuple[float, float, float]],

@@ -26,7 +26,7 @@ from navkf_ros.core.calibration.gyro import stamps_period_s, still_gyro, StillGy
 from navkf_ros.core.estimators import EstimatorConfig
 from navkf_ros.core.kinematics import angle_diff
 from navkf_ros.tools.bag_io import read_run, RecordedRun
-from navkf_ros.tools.replay_run import MOTION_START_RAD, order_streams, replay, Streams
+from navkf_ros.tools.replay_run import motion_start, order_streams, replay, Streams
 
 #: The still window ends this long before the wheels first turn [s].
 STILL_MARGIN_S = 0.2
@@ -53,12 +53,10 @@ def _streams(path: str, robot: Any) -> Tuple[RecordedRun, Streams]:
 
 
 def _motion_start(streams: Streams) -> float:
-    first = streams.wheels[0]
-    for w in streams.wheels:
-        if max(abs(w.left_rad - first.left_rad),
-               abs(w.right_rad - first.right_rad)) > MOTION_START_RAD:
-            return w.t_s
-    raise ValueError('the wheels never turned in this bag: no run to calibrate from')
+    start = motion_start(streams.wheels)
+    if start is None:
+        raise ValueError('the wheels never turned in this bag: no run to calibrate from')
+    return start
 
 
 def recorded_spin(path: str, robot: Any) -> RecordedTurn:
