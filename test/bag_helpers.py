@@ -93,11 +93,14 @@ class _Tap:
 
 
 def simulated_drive(seconds: float = 8.0, seed: int = 3,
-                    config: EstimatorConfig = EstimatorConfig(), motion=None) -> Drive:
+                    config: EstimatorConfig = EstimatorConfig(), motion=None,
+                    wheels=None) -> Drive:
     """
     Drive an arc for ``seconds`` after 1 s standing; every estimator fed live.
 
-    ``motion(t_s)`` returns the ``(v, w)`` to drive at instead (m/s, rad/s).
+    ``motion(t_s)`` returns the ``(v, w)`` to drive at instead (m/s, rad/s);
+    ``wheels(t_s, left_rad, right_rad)`` the wheel speeds [rad/s] from the encoder angles
+    (a :class:`navkf_ros.core.calibration.motion.MotionScript`'s ``step``; None: stop).
     """
     sim = RobotSimulator(seed=seed)
     sensor = GyroSensorModel(seed=seed + 1)
@@ -105,11 +108,14 @@ def simulated_drive(seconds: float = 8.0, seed: int = 3,
     estimators = {m: make_estimator(m, config) for m in ESTIMATORS}
 
     def on_wheels(t_s: float, left: float, right: float) -> None:
-        if motion is not None:
-            v, w = motion(t_s)
+        if wheels is not None:
+            sim.set_wheel_targets(*(wheels(t_s, left, right) or (0.0, 0.0)))
         else:
-            v, w = (0.25, 0.3) if 1.0 <= t_s < seconds - 1.0 else (0.0, 0.0)
-        sim.set_wheel_targets(*inverse_kinematics(v, w, 0.033, 0.16))
+            if motion is not None:
+                v, w = motion(t_s)
+            else:
+                v, w = (0.25, 0.3) if 1.0 <= t_s < seconds - 1.0 else (0.0, 0.0)
+            sim.set_wheel_targets(*inverse_kinematics(v, w, 0.033, 0.16))
         p = sim.pose
         drive.truth.append((EPOCH_S + t_s, p.x, p.y, p.yaw))
 
