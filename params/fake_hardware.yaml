@@ -12,6 +12,7 @@
     right_wheel_joint: right_wheel_joint
     odom_frame: odom
     base_frame: base_link
+    frame_prefix: '<namespace>/'  # before every frame id: r1/odom in /r1, odom in / ('': none)
     # Encoders and the board's PID rate: read by fake_hardware (the emulated board and
     # its wheels), motor_bridge and ekf_node, so they agree by construction.
     ticks_per_rev: 1320          # [counts/rev]
@@ -118,6 +119,7 @@ quadratic_controller:
     publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
     cmd_vel_stamped: false       # cmd_vel as TwistStamped (Jazzy's diff_drive_controller)
     navigate_to_pose_action: navigate_to_pose  # nav2_msgs NavigateToPose server ('': none)
+    follow_path_action: follow_path  # nav2_msgs FollowPath server, as controller_server's ('': none)
     estop_reaction: abort        # emergency stop: abort the goal ('emergency stop') or pause
                                  # it until ~/resume (never resumes by itself)
     estop_state_topic: motor_bridge/estop_state  # the bridge's latched stop state

@@ -12,6 +12,7 @@
     right_wheel_joint: right_wheel_joint
     odom_frame: odom
     base_frame: base_link
+    frame_prefix: '<namespace>/'  # before every frame id: r1/odom in /r1, odom in / ('': none)
     # Encoders and the motor board's firmware (motor_bridge, ekf_node; fake_hardware too).
     # They MUST match the robot and the firmware: `m` arguments are counts per PID frame,
     # round(w / 2pi * ticks_per_rev * frame), frame = 1000 // PID_RATE integer ms.
@@ -120,6 +121,7 @@ quadratic_controller:
     publish_cmd_vel: false       # also publish the command as cmd_vel (geometry_msgs/Twist)
     cmd_vel_stamped: false       # cmd_vel as TwistStamped (Jazzy's diff_drive_controller)
     navigate_to_pose_action: navigate_to_pose  # nav2_msgs NavigateToPose server ('': none)
+    follow_path_action: follow_path  # nav2_msgs FollowPath server, as controller_server's ('': none)
     estop_reaction: abort        # emergency stop: abort the goal ('emergency stop') or pause
                                  # it until ~/resume (never resumes by itself)
     estop_state_topic: motor_bridge/estop_state  # the bridge's latched stop state

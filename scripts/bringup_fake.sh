@@ -5,6 +5,7 @@
 #
 #   bash scripts/bringup_fake.sh [--params FILE] [--calibration FILE | --no-calibration]
 #                                [--log-dir DIR] [--timeout S] [--no-controller]
+#                                [--namespace NAME] [--network local|lan]
 #
 #   --params FILE    params file for every node (default: params/fake_hardware.yaml)
 #   --calibration FILE  navkf_setup's overlay, given to the robot's nodes (not to
@@ -15,6 +16,11 @@
 #   --log-dir DIR    where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
 #   --timeout S      how long each node may take to come up (default 30)
 #   --no-controller  do not start quadratic_controller
+#   --namespace NAME every node in /NAME, frames NAME/odom, NAME/base_link, NAME/imu_link,
+#                    TF on /tf, port links /tmp/navkf/NAME/*; one bring-up per NAME and
+#                    ROS_DOMAIN_ID (doc/multi_robot.md)
+#   --network local|lan  DDS discovery on this computer only (LOCALHOST) or the LAN (SUBNET)
+#                    (default: ROS_AUTOMATIC_DISCOVERY_RANGE if set, else local)
 #
 # Needs the package built and sourced (source .ws/activate.sh, or install/setup.bash).
 # Then send a goal from another shell: send_goal 2.0 1.0 45 --wait

@@ -6,6 +6,7 @@
 #   bash scripts/bringup_robot.sh [--params FILE] [--calibration FILE | --no-calibration]
 #                                 [--gyro-port DEV] [--motor-port DEV]
 #                                 [--log-dir DIR] [--timeout S] [--no-controller]
+#                                 [--namespace NAME] [--network local|lan]
 #
 #   --params FILE      params file for every node (default: params/robot.yaml)
 #   --calibration FILE navkf_setup's overlay, given to every node after the params file
@@ -17,6 +18,11 @@
 #   --log-dir DIR      where each node's log goes (default: /tmp/navkf_logs/<time>-<pid>)
 #   --timeout S        how long each node may take to come up (default 30)
 #   --no-controller    do not start quadratic_controller
+#   --namespace NAME   every node in /NAME, frames NAME/odom, NAME/base_link, NAME/imu_link,
+#                      TF on /tf; one bring-up per NAME and ROS_DOMAIN_ID (doc/multi_robot.md)
+#   --network local|lan  DDS discovery on this computer only (LOCALHOST) or the LAN
+#                      (SUBNET, so RViz on a laptop sees the robot; default: the
+#                      ROS_AUTOMATIC_DISCOVERY_RANGE if set, else lan)
 #
 # Then click "2D Goal Pose" in RViz (fixed frame odom), or: send_goal 1.0 0.0 0 --wait
 # The work is navkf_ros.tools.bringup's (doc/tools.md#bring-up-scripts).

@@ -101,6 +101,42 @@ def section_applies(section: str, node: str, namespace: Optional[str] = ROOT) ->
     return last in ('**', '*', node)
 
 
+def normalize_namespace(namespace: str) -> str:
+    """Return ``namespace`` as ROS writes it: ``/`` or ``/a/b`` (no trailing slash)."""
+    return '/' + '/'.join(_tokens(namespace))
+
+
+def own_sections(sections: Iterable[str], node: str, namespace: str = ROOT) -> List[str]:
+    """
+    Return the sections that name ``node`` itself and apply to it in ``namespace``.
+
+    A section whose last token is ``node`` (``node``, ``/**/node``, ``/ns/node``), not a
+    wildcard one such as ``/**`` that every node takes.
+    """
+    return [s for s in sections
+            if _tokens(s)[-1:] == [node] and section_applies(s, node, namespace)]
+
+
+def namespaced_sections(sections: Mapping[str, Mapping[str, Any]],
+                        namespace: str) -> Params:
+    """
+    Return ``sections`` with each root-namespace node section moved into ``namespace``.
+
+    ``node`` and ``/node`` become ``/<namespace>/node``; wildcard and namespaced sections
+    (``/**``, ``/**/node``, ``/other/node``) are kept as they are. This is what the
+    bring-up does to a params file for ``--namespace``, so that a file written for one
+    robot in the root namespace still reaches its nodes.
+    """
+    ns = normalize_namespace(namespace)
+    out: Params = {}
+    for section, params in sections.items():
+        tokens = _tokens(section)
+        if ns != ROOT and len(tokens) == 1 and '*' not in tokens[0]:
+            section = fully_qualified_name(tokens[0], ns)
+        out.setdefault(section, {}).update(copy.deepcopy(dict(params)))
+    return out
+
+
 def _flatten(params: Mapping[str, Any], prefix: str = '') -> Dict[str, Any]:
     out: Dict[str, Any] = {}
     for key, value in params.items():

@@ -1,5 +1,5 @@
 """
-The goals quadratic_controller executes, and its Nav2 ``NavigateToPose`` action server.
+The goals quadratic_controller executes, and its Nav2 action servers.
 
 :class:`ControllerGoal` is one goal (from ``goal_pose``, ``plan`` or the action) with its
 UUID; :func:`pose_from_msg` and :func:`planar` turn goal messages into planar poses.
@@ -11,6 +11,13 @@ pose, distance and estimated time remaining, navigation time, re-plans as recove
 goes out at every control step, a cancel request ends it CANCELED, a newer goal
 pre-empts it (ABORTED, as Nav2 does), and the result carries ``error_code``
 (:data:`NAV_ERROR_UNKNOWN`, :data:`NAV_ERROR_TF`) and ``error_msg``.
+
+:class:`FollowPathServer` serves nav2_msgs/action/FollowPath (Jazzy's), as Nav2's
+controller_server does for bt_navigator's FollowPath node, with the same rules: the
+path becomes the current goal (driven as a ``plan``), feedback carries the distance to
+the goal along the path and the robot's speed, cancel ends it CANCELED, a newer goal
+pre-empts it (ABORTED); ``controller_id``, ``goal_checker_id`` and
+``progress_checker_id`` are accepted and not used (the controller has one of each).
 """
 
 from __future__ import annotations
@@ -33,6 +40,10 @@ from unique_identifier_msgs.msg import UUID
 NAV_ERROR_NONE = 0
 NAV_ERROR_UNKNOWN = 9000
 NAV_ERROR_TF = 9002
+#: FollowPath error codes (Jazzy's definition)
+FOLLOW_ERROR_NONE = 0
+FOLLOW_ERROR_UNKNOWN = 100
+FOLLOW_ERROR_INVALID_PATH = 103
 
 
 class GoalRejected(ValueError):
@@ -78,6 +89,8 @@ class ControllerGoal:
         #: the NavigateToPose goal handle, and the future of (status code, reason)
         self.action: Any = None
         self.done: Optional[Future] = None
+        #: the action server that gets the goal's feedback (None: no action)
+        self.server: Any = None
         self.start_ns = 0
 
     @property
@@ -95,6 +108,12 @@ def finish(goal: ControllerGoal, code: int, reason: str) -> None:
 class NavigateToPoseServer:
     """The ``navigate_to_pose`` action of a controller (see the module docstring)."""
 
+    #: the action's name in messages, its type's name in nav2_msgs.action, its error codes
+    LABEL = 'NavigateToPose'
+    ERROR_NONE = NAV_ERROR_NONE
+    ERROR_UNKNOWN = NAV_ERROR_UNKNOWN
+    ERROR_REJECTED = NAV_ERROR_TF
+
     def __init__(self, node: Node, action_type: Any, name: str,
                  start_goal: Callable[[Any], ControllerGoal]) -> None:
         """Serve ``action_type`` as ``name``; ``start_goal(handle)`` makes it current."""
@@ -111,19 +130,24 @@ class NavigateToPoseServer:
                ) -> Optional['NavigateToPoseServer']:
         """Return the server, or None (with a warning) when nav2_msgs is not importable."""
         try:
-            from nav2_msgs.action import NavigateToPose
-        except ImportError:
+            import nav2_msgs.action as actions
+            action_type = getattr(actions, cls.LABEL)
+        except (ImportError, AttributeError):
             node.get_logger().warning(
                 f"nav2_msgs is not importable: no '{name}' action server (Nav2's "
-                'NavigateToPose); goals come only on goal_pose and plan')
+                f'{cls.LABEL}); goals come only on goal_pose and plan')
             return None
-        return cls(node, NavigateToPose, name, start_goal)
+        return cls(node, action_type, name, start_goal)
+
+    def check_request(self, request: Any) -> None:
+        """Raise GoalRejected for a goal that cannot be executed."""
+        pose_from_msg(request.pose.pose)
 
     def _on_request(self, request: Any) -> GoalResponse:
         try:
-            pose_from_msg(request.pose.pose)
+            self.check_request(request)
         except GoalRejected as exc:
-            self._node.get_logger().warning(f'NavigateToPose goal rejected: {exc}')
+            self._node.get_logger().warning(f'{self.LABEL} goal rejected: {exc}')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
@@ -132,25 +156,27 @@ class NavigateToPoseServer:
         try:
             goal = self._start_goal(handle)
         except GoalRejected as exc:
-            self._node.get_logger().warning(f'NavigateToPose goal aborted: {exc}')
+            self._node.get_logger().warning(f'{self.LABEL} goal aborted: {exc}')
             handle.abort()
-            result.error_code, result.error_msg = NAV_ERROR_TF, str(exc)
+            result.error_code, result.error_msg = self.ERROR_REJECTED, str(exc)
             return result
+        goal.server = self
         code, reason = await goal.done
         result.error_msg = reason
         if code == GoalStatus.STATUS_SUCCEEDED:
             handle.succeed()
-            result.error_code = NAV_ERROR_NONE
+            result.error_code = self.ERROR_NONE
         elif code == GoalStatus.STATUS_CANCELED and handle.is_cancel_requested:
             handle.canceled()
-            result.error_code = NAV_ERROR_NONE
+            result.error_code = self.ERROR_NONE
         else:
             handle.abort()
-            result.error_code = NAV_ERROR_UNKNOWN
+            result.error_code = self.ERROR_UNKNOWN
         return result
 
     def feedback(self, goal: ControllerGoal, pose: Pose2D, frame_id: str,
-                 remaining_m: float, remaining_s: float, replans: int) -> None:
+                 remaining_m: float, remaining_s: float, replans: int,
+                 speed_m_s: float) -> None:
         """Publish one feedback message of ``goal`` (the robot at ``pose``)."""
         now_ns = self._node.get_clock().now().nanoseconds
         msg = self._type.Feedback()
@@ -163,4 +189,31 @@ class NavigateToPoseServer:
         msg.navigation_time = Duration(nanoseconds=max(0, now_ns - goal.start_ns)).to_msg()
         msg.estimated_time_remaining = Duration(seconds=max(0.0, remaining_s)).to_msg()
         msg.number_of_recoveries = min(replans, 32767)
+        goal.action.publish_feedback(msg)
+
+
+class FollowPathServer(NavigateToPoseServer):
+    """The ``follow_path`` action of a controller (see the module docstring)."""
+
+    LABEL = 'FollowPath'
+    ERROR_NONE = FOLLOW_ERROR_NONE
+    ERROR_UNKNOWN = FOLLOW_ERROR_UNKNOWN
+    ERROR_REJECTED = FOLLOW_ERROR_INVALID_PATH
+
+    def check_request(self, request: Any) -> None:
+        """Raise GoalRejected for an empty path or one with a waypoint not finite."""
+        if not request.path.poses:
+            raise GoalRejected('the path is empty')
+        for stamped in request.path.poses:
+            p = stamped.pose.position
+            if not all(math.isfinite(v) for v in (p.x, p.y)):
+                raise GoalRejected('a waypoint is not finite')
+
+    def feedback(self, goal: ControllerGoal, pose: Pose2D, frame_id: str,
+                 remaining_m: float, remaining_s: float, replans: int,
+                 speed_m_s: float) -> None:
+        """Publish one feedback message: the distance to the goal and the speed."""
+        msg = self._type.Feedback()
+        msg.distance_to_goal = float(remaining_m)
+        msg.speed = float(speed_m_s)
         goal.action.publish_feedback(msg)

@@ -99,7 +99,7 @@ def tracker_config(params: Dict[str, Any]) -> TrackerConfig:
 
 
 SPECS = geometry_specs() + wheel_radius_multiplier_specs() + [
-    s for s in frame_specs() if s.name in ('odom_frame', 'base_frame')]
+    s for s in frame_specs() if s.name in ('odom_frame', 'base_frame', 'frame_prefix')]
 SPECS += [s for s in encoder_specs() if s.name == 'ticks_per_rev'] + [pid_rate_spec()]
 SPECS += [
     ParamSpec('max_linear_speed', _default('max_linear_speed'), 'Speed limit', 'm/s',
@@ -136,6 +136,10 @@ SPECS += [
     ParamSpec('navigate_to_pose_action', 'navigate_to_pose',
               'Name of the nav2_msgs/action/NavigateToPose server (relative, as '
               "bt_navigator's); empty: no action server"),
+    ParamSpec('follow_path_action', 'follow_path',
+              'Name of the nav2_msgs/action/FollowPath server (relative, as '
+              "controller_server's, so bt_navigator's FollowPath node drives this "
+              'controller); empty: no action server'),
     ParamSpec('estop_reaction', 'abort',
               "What an emergency stop does to the goal: abort it ('emergency stop'), or "
               'pause it until ~/resume (never by itself)', choices=['abort', 'pause']),

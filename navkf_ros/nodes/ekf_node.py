@@ -61,6 +61,7 @@ from navkf_ros.nodes.qos import default_qos, OVERRIDABLE, sensor_qos
 from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.nodes.rclpy_private import take_queued
 from navkf_ros.nodes.runner import run_node
+from navkf_ros.nodes.shared_parameters import prefixed_frames
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Int64MultiArray
 from std_srvs.srv import Trigger
@@ -113,7 +114,7 @@ class EkfNode(WatchedNode):
 
     def __init__(self) -> None:
         super().__init__('ekf_node')
-        p = declare_parameters(self, SPECS)
+        p = prefixed_frames(declare_parameters(self, SPECS), self.get_namespace())
         self._params = p
         try:
             self._config = estimator_config(p)

@@ -57,7 +57,7 @@ from navkf_ros.nodes.parameters import (
 from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.nodes.runner import run_node
 from navkf_ros.nodes.shared_parameters import (
-    encoder_specs, frame_specs, geometry_specs, pid_rate_spec)
+    encoder_specs, frame_specs, geometry_specs, pid_rate_spec, prefixed_frames)
 from navkf_ros.sim.cruizcore_emulator import CruizCoreEmulator
 from navkf_ros.sim.faults import ByteCorrupter
 from navkf_ros.sim.gyro_model import GyroErrorModel
@@ -225,7 +225,7 @@ class FakeHardware(WatchedNode):
 
     def __init__(self) -> None:
         super().__init__('fake_hardware')
-        self._params = declare_parameters(self, SPECS)
+        self._params = prefixed_frames(declare_parameters(self, SPECS), self.get_namespace())
         p = self._params
         self._lock = threading.Lock()
         try:

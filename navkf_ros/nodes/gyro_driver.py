@@ -45,6 +45,7 @@ from navkf_ros.nodes.parameters import declare_parameters, non_empty, ParamSpec
 from navkf_ros.nodes.qos import default_qos, OVERRIDABLE
 from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.nodes.runner import run_node, steady_clock
+from navkf_ros.nodes.shared_parameters import frame_prefix_spec, prefixed_frames
 from rclpy.time import Time
 from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
@@ -83,6 +84,7 @@ PARAMS = [
               'Hz', choices=list(SUPPORTED_RATES_HZ)),
     ParamSpec('frame_id', 'imu_link', 'frame_id of the published Imu messages',
               check=non_empty),
+    frame_prefix_spec(),
     ParamSpec('invert', True,
               "Negate the device's clockwise-positive rate and angle (true gives REP 103 "
               'counter-clockwise-positive yaw)'),
@@ -126,7 +128,8 @@ class GyroDriver(WatchedNode):
 
     def __init__(self) -> None:
         super().__init__('gyro_driver')
-        self._params = declare_parameters(self, PARAMS)
+        self._params = prefixed_frames(declare_parameters(self, PARAMS), self.get_namespace(),
+                                       ('frame_id',))
         p = self._params
         self._check_rate_vs_baud(p['rate_hz'], p['baud'])
         self._port_name: str = p['port']

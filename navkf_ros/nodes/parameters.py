@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import math
 from typing import Any, Callable, Dict, Iterable, Optional, Sequence
 
+from navkf_ros.core.params_file import (
+    fully_qualified_name, load as load_params_file, own_sections, ParamsFileError)
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import (
     InvalidParameterTypeException, InvalidParameterValueException,
@@ -164,3 +166,50 @@ def declare_parameters(node: Node, specs: Iterable[ParamSpec]) -> Dict[str, Any]
 def non_empty(value: Any) -> Optional[str]:
     """Check of a string parameter: a message when it is empty or blank, else None."""
     return 'must not be empty' if not str(value).strip() else None
+
+
+def params_files_of(argv: Sequence[str]) -> list:
+    """Return the ``--params-file`` paths among the ``--ros-args`` of a command line."""
+    files = []
+    in_ros_args = False
+    args = list(argv)
+    for k, arg in enumerate(args):
+        if arg == '--ros-args':
+            in_ros_args = True
+        elif arg == '--':
+            in_ros_args = False
+        elif in_ros_args and arg == '--params-file' and k + 1 < len(args):
+            files.append(args[k + 1])
+    return files
+
+
+def report_own_sections(node: Node, argv: Sequence[str]) -> None:
+    """
+    Log, for each params file the node was given, when none of its sections names the node.
+
+    A section for the node's name in another namespace (``motor_bridge:`` is the root's,
+    a node in ``/r1`` does not take it) is a WARN that says how to write it
+    (``/**/motor_bridge:``); a file with no section for the node's name at all (a
+    calibration overlay for other nodes) is an INFO line.
+    """
+    name, namespace = node.get_name(), node.get_namespace()
+    for path in params_files_of(argv):
+        try:
+            sections = list(load_params_file(path, missing_ok=False))
+        except ParamsFileError:
+            continue   # rcl already refused a file it cannot parse
+        if own_sections(sections, name, namespace):
+            continue
+        named = [s for s in sections if s.rstrip('/').split('/')[-1] == name]
+        if named:
+            node.get_logger().warning(
+                f"params file {path}: its section{'s' if len(named) > 1 else ''} "
+                f"{', '.join(repr(s) for s in named)} "
+                f"{'do' if len(named) > 1 else 'does'} not apply to this node "
+                f"({fully_qualified_name(name, namespace)}): it runs on the file's /** "
+                f"values and its defaults; write the section as '/**/{name}' (any "
+                f"namespace) or '{fully_qualified_name(name, namespace)}'")
+        else:
+            node.get_logger().info(
+                f'params file {path} has no section for {name} (only for '
+                f"{', '.join(sections) or 'nothing'})")

@@ -53,7 +53,7 @@ from navkf_ros.core.controller import PathTracker, TrackerStatus
 from navkf_ros.core.controller.path import PathError
 from navkf_ros.core.kinematics import inverse_kinematics, Pose2D
 from navkf_ros.nodes.controller_goals import (
-    ControllerGoal, finish, GoalRejected, NavigateToPoseServer, planar,
+    ControllerGoal, finish, FollowPathServer, GoalRejected, NavigateToPoseServer, planar,
     pose_from_msg, quaternion_yaw)
 from navkf_ros.nodes.controller_parameters import SPECS, tracker_config
 from navkf_ros.nodes.diagnostics import DiagnosticsPublisher, OK, WARN
@@ -62,6 +62,7 @@ from navkf_ros.nodes.parameters import declare_parameters, ParameterError
 from navkf_ros.nodes.qos import default_qos, OVERRIDABLE, sensor_qos
 from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.nodes.runner import run_node
+from navkf_ros.nodes.shared_parameters import prefixed_frames
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -89,7 +90,7 @@ class QuadraticController(WatchedNode):
 
     def __init__(self) -> None:
         super().__init__('quadratic_controller')
-        self._params = declare_parameters(self, SPECS)
+        self._params = prefixed_frames(declare_parameters(self, SPECS), self.get_namespace())
         p = self._params
         try:
             config = tracker_config(p)
@@ -130,6 +131,9 @@ class QuadraticController(WatchedNode):
         self._nav_server = NavigateToPoseServer.create(
             self, p['navigate_to_pose_action'], self._start_action_goal) \
             if p['navigate_to_pose_action'] else None
+        self._follow_server = FollowPathServer.create(
+            self, p['follow_path_action'], self._start_follow_path_goal) \
+            if p['follow_path_action'] else None
         self.create_timer(1.0 / p['control_rate'], self._control)
         self._diag = DiagnosticsPublisher(self)
         self._diag.add('controller', self._diag_status)
@@ -165,6 +169,17 @@ class QuadraticController(WatchedNode):
             f'{math.degrees(pose.yaw):.1f} deg) in {self._odom_frame}')
         return goal
 
+    def _start_follow_path_goal(self, handle: Any) -> ControllerGoal:
+        """Accept a FollowPath goal as the current goal (raises GoalRejected)."""
+        goal = self._plan_goal(handle.request.path)
+        goal.info.goal_id = handle.goal_id
+        goal.action = handle
+        goal.done = Future()
+        if self._accept(goal):
+            self.get_logger().info(
+                f'FollowPath goal {goal.id_text}: {len(handle.request.path.poses)} poses')
+        return goal
+
     def _to_odom(self, frame_id: str, pose: Pose2D) -> Pose2D:
         if frame_id in ('', self._odom_frame):
             return pose
@@ -194,35 +209,38 @@ class QuadraticController(WatchedNode):
 
     def _on_plan(self, msg: Path) -> None:
         try:
-            if not msg.poses:
-                raise GoalRejected('the path is empty')
-            frame = msg.header.frame_id
-            points = []
-            for stamped in msg.poses:
-                pos = stamped.pose.position
-                if not all(math.isfinite(v) for v in (pos.x, pos.y)):
-                    raise GoalRejected('a waypoint is not finite')
-                p = self._to_odom(frame, Pose2D(pos.x, pos.y, 0.0))
-                points.append((p.x, p.y))
-            o = msg.poses[-1].pose.orientation
-            goal_yaw = None
-            if not all(math.isfinite(v) for v in (o.x, o.y, o.z, o.w)):
-                raise GoalRejected('the last orientation is not finite')
-            if math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) > 1e-6:
-                goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, quaternion_yaw(
-                    o.x, o.y, o.z, o.w))).yaw
+            goal = self._plan_goal(msg)
         except GoalRejected as exc:
             self.get_logger().warning(f'plan rejected: {exc}')
             return
-        if len(points) == 1:
-            goal = ControllerGoal(self.get_clock().now().to_msg(), pose=Pose2D(
-                points[0][0], points[0][1], goal_yaw if goal_yaw is not None else 0.0))
-        else:
-            goal = ControllerGoal(self.get_clock().now().to_msg(), waypoints=points,
-                                  goal_yaw=goal_yaw)
         if not self._accept(goal):
             return
-        self.get_logger().info(f'plan {self._goal.id_text}: {len(points)} waypoints')
+        self.get_logger().info(f'plan {self._goal.id_text}: {len(msg.poses)} waypoints')
+
+    def _plan_goal(self, msg: Path) -> ControllerGoal:
+        """Return the goal of a path (``plan``, FollowPath): raises GoalRejected."""
+        if not msg.poses:
+            raise GoalRejected('the path is empty')
+        frame = msg.header.frame_id
+        points = []
+        for stamped in msg.poses:
+            pos = stamped.pose.position
+            if not all(math.isfinite(v) for v in (pos.x, pos.y)):
+                raise GoalRejected('a waypoint is not finite')
+            p = self._to_odom(frame, Pose2D(pos.x, pos.y, 0.0))
+            points.append((p.x, p.y))
+        o = msg.poses[-1].pose.orientation
+        goal_yaw = None
+        if not all(math.isfinite(v) for v in (o.x, o.y, o.z, o.w)):
+            raise GoalRejected('the last orientation is not finite')
+        if math.sqrt(o.x * o.x + o.y * o.y + o.z * o.z + o.w * o.w) > 1e-6:
+            goal_yaw = self._to_odom(frame, Pose2D(0.0, 0.0, quaternion_yaw(
+                o.x, o.y, o.z, o.w))).yaw
+        if len(points) == 1:
+            return ControllerGoal(self.get_clock().now().to_msg(), pose=Pose2D(
+                points[0][0], points[0][1], goal_yaw if goal_yaw is not None else 0.0))
+        return ControllerGoal(self.get_clock().now().to_msg(), waypoints=points,
+                              goal_yaw=goal_yaw)
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -400,13 +418,13 @@ class QuadraticController(WatchedNode):
         if path is not self._published_path:
             self._publish_path(path)    # re-planned
         self._send(v, w)
-        if goal.action is not None and self._nav_server is not None:
+        if goal.action is not None and goal.server is not None:
             debug = self._tracker.debug
             remaining = debug.remaining_m if debug is not None else math.hypot(
                 goal.pose.x - pose.x, goal.pose.y - pose.y)
-            self._nav_server.feedback(goal, pose, self._odom_frame, remaining,
-                                      remaining / self._params['max_linear_speed'],
-                                      self._tracker.replans)
+            goal.server.feedback(goal, pose, self._odom_frame, remaining,
+                                 remaining / self._params['max_linear_speed'],
+                                 self._tracker.replans, abs(self._odom[1][0]))
 
     # --- outputs -----------------------------------------------------------------------
 

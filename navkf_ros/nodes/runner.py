@@ -15,7 +15,7 @@ import sys
 from typing import Any, Callable, List, Optional
 
 from navkf_ros.nodes.dds import apply_transport_environment, describe as describe_dds
-from navkf_ros.nodes.parameters import ParameterError
+from navkf_ros.nodes.parameters import ParameterError, report_own_sections
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -70,6 +70,7 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None,
     code = EXIT_OK
     try:
         node = node_factory()
+        report_own_sections(node, sys.argv if args is None else args)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         # The wait returns at least every SPIN_PERIOD_S, so a signal is seen that soon.

@@ -8,7 +8,7 @@ board's PID rate and minimum counts, and the stamped command switch: each a
 
 from __future__ import annotations
 
-from typing import List
+from typing import Any, Dict, List, Mapping, Sequence
 
 from navkf_ros.core.estimators import EstimatorConfig
 from navkf_ros.devices.motor_board import FIRMWARE_MIN_COUNTS
@@ -93,4 +93,36 @@ def frame_specs() -> List[ParamSpec]:
                   'Name of the right wheel joint', check=non_empty),
         ParamSpec('odom_frame', 'odom', 'Odometry frame id', check=non_empty),
         ParamSpec('base_frame', 'base_link', 'Robot base frame id', check=non_empty),
+        frame_prefix_spec(),
     ]
+
+
+#: ``frame_prefix``'s default: the node's namespace and a slash (nothing in the root)
+NAMESPACE_PREFIX = '<namespace>/'
+
+
+def frame_prefix_spec() -> ParamSpec:
+    """``frame_prefix``: put before every frame id a node publishes (set it under ``/**``)."""
+    return ParamSpec('frame_prefix', NAMESPACE_PREFIX,
+                     'Put before the frame ids the node publishes and expects (odom_frame, '
+                     "base_frame, gyro_driver's frame_id); '<namespace>' stands for the "
+                     "node's namespace without slashes, so the default gives r1/odom in "
+                     "/r1 and odom in the root namespace; '' for none")
+
+
+def frame_prefix(value: str, namespace: str) -> str:
+    """Return the prefix ``frame_prefix`` = ``value`` gives in ``namespace``."""
+    ns = namespace.strip('/')
+    if not ns:
+        return value.replace(NAMESPACE_PREFIX, '').replace('<namespace>', '')
+    return value.replace('<namespace>', ns)
+
+
+def prefixed_frames(values: Mapping[str, Any], namespace: str,
+                    names: Sequence[str] = ('odom_frame', 'base_frame')) -> Dict[str, Any]:
+    """Return ``values`` with the frames ``names`` behind the ``frame_prefix`` of ``namespace``."""
+    out = dict(values)
+    prefix = frame_prefix(str(values.get('frame_prefix', NAMESPACE_PREFIX)), namespace)
+    for name in names:
+        out[name] = prefix + str(values[name])
+    return out

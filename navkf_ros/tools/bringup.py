@@ -9,9 +9,16 @@ Starts the nodes one after another with the params file (``fake``: fake_hardware
 the robot's nodes; ``robot``: the robot's nodes), waits until each one's topic has a
 publisher, writes each node's output to ``<log dir>/<node>.log``, and then watches
 them: SIGINT / SIGTERM stops everything (exit 0); a node that dies stops the rest and
-the program exits 1 naming it. A second copy on the same ROS_DOMAIN_ID is refused (a
-lock file in ``${TMPDIR:-/tmp}`` held with flock, so the kernel drops it when the holder
-dies). Before the nodes start, a serial port that another process holds is named with
+the program exits 1 naming it. A second copy on the same ROS_DOMAIN_ID and namespace is
+refused (a lock file in ``${TMPDIR:-/tmp}`` held with flock, so the kernel drops it when
+the holder dies). ``--namespace NAME`` runs every node in ``/NAME`` (frames ``NAME/odom``
+... by the nodes' ``frame_prefix``): the params file's and the overlay's root-namespace
+node sections (``motor_bridge:``) are moved into the namespace in a copy in the log
+folder, and fake_hardware's port links get a folder of the namespace
+(``/tmp/navkf/NAME/gyro``). ``--network local|lan`` is the DDS discovery range
+(LOCALHOST or SUBNET; default: the environment's ``ROS_AUTOMATIC_DISCOVERY_RANGE``, else
+``lan`` for the robot and ``local`` for the fake hardware). Before the nodes start, a
+serial port that another process holds is named with
 that process's PID and command line, and the program exits 1. The processes are
 started, tied to this one's life and stopped by :class:`navkf_ros.tools.supervisor.
 Supervisor`. Exit codes: 0 stopped by a signal, 1 a node died or did not come up, the
@@ -26,10 +33,12 @@ import os
 import signal
 import sys
 import time
-from typing import Any, List, Optional, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from navkf_ros.core.params_file import load, ParamsFileError, write_with_overrides
-from navkf_ros.installation import READY_TOPIC, ROBOT_NODES, SYSTEM_NODES
+from navkf_ros.core.params_file import (
+    dumps, load, namespaced_sections, node_parameters, normalize_namespace, ParamsFileError,
+    with_overrides)
+from navkf_ros.installation import ROBOT_NODES, SYSTEM_NODES
 from navkf_ros.tools.ports import check_ports
 from navkf_ros.tools.supervisor import (
     LaunchError, shell_exit_code, Supervisor, tail_lines, TopicWatcher)
@@ -79,7 +88,65 @@ def build_parser(prog: str = 'bringup') -> argparse.ArgumentParser:
     parser.add_argument('--log-dir', default=os.environ.get('NAVKF_LOG_DIR'))
     parser.add_argument('--timeout', type=float, default=30.0)
     parser.add_argument('--no-controller', action='store_true')
+    parser.add_argument('--namespace', default='')
+    parser.add_argument('--network', choices=NETWORKS)
     return parser
+
+
+#: --network -> ROS_AUTOMATIC_DISCOVERY_RANGE
+NETWORKS = {'local': 'LOCALHOST', 'lan': 'SUBNET'}
+
+
+def valid_namespace(text: str) -> Optional[str]:
+    """Return ``/a/b`` for ``a/b`` or ``/a/b``; None when it is not a valid ROS namespace."""
+    ns = normalize_namespace(text)
+    for token in [t for t in ns.split('/') if t]:
+        if not token.replace('_', 'a').isalnum() or not token.isascii() \
+                or token[0].isdigit():
+            return None
+    return ns
+
+
+def discovery_range(network: Optional[str], system: str,
+                    environ: Mapping[str, str]) -> Tuple[str, str]:
+    """
+    Return (ROS_AUTOMATIC_DISCOVERY_RANGE, where it came from) for the bring-up.
+
+    ``--network`` wins; else the environment's range (``ROS_LOCALHOST_ONLY=1`` counts as
+    LOCALHOST); else SUBNET on the robot (a laptop's RViz must see it) and LOCALHOST on
+    the fake hardware (a simulation keeps to this computer).
+    """
+    if network:
+        return NETWORKS[network], f'--network {network}'
+    if environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        return environ['ROS_AUTOMATIC_DISCOVERY_RANGE'], 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+    if environ.get('ROS_LOCALHOST_ONLY') == '1':
+        return 'LOCALHOST', 'ROS_LOCALHOST_ONLY=1'
+    network = 'lan' if system == 'robot' else 'local'
+    return NETWORKS[network], f'the default for {system} (--network {network})'
+
+
+def network_hint(discovery: str, domain_id: str) -> str:
+    """Return the line on how to see the robot from another computer."""
+    if discovery == 'LOCALHOST':
+        return ('only this computer sees the nodes; for RViz on another computer start '
+                'with --network lan (doc/multi_robot.md)')
+    low, high = fastdds_ports(int(domain_id) if domain_id.isdigit() else 0)
+    return (f'another computer on this network sees the nodes with ROS_DOMAIN_ID={domain_id} '
+            f'(rviz2 there; both firewalls must let UDP {low}-{high} through: '
+            'doc/multi_robot.md)')
+
+
+def fastdds_ports(domain_id: int) -> Tuple[int, int]:
+    """
+    Return the UDP port range Fast DDS uses for a domain (RTPS's well-known ports).
+
+    7400 + 250 * domain: discovery multicast (d0 = 0), user multicast (d1 = 1), and per
+    participant p the discovery unicast 7410 + 2 p and user unicast 7411 + 2 p; the 250
+    ports of the domain hold them all.
+    """
+    base = 7400 + 250 * domain_id
+    return base, base + 249
 
 
 def calibration_overlay(prog: str, path: Optional[str], explicit: bool) -> Optional[str]:
@@ -104,7 +171,10 @@ def calibration_overlay(prog: str, path: Optional[str], explicit: bool) -> Optio
 
 class DomainLock:
     """
-    The lock of one ROS_DOMAIN_ID: flock on ``${TMPDIR:-/tmp}/navkf_bringup_domain<id>.lock``.
+    The lock of one ROS_DOMAIN_ID and namespace.
+
+    flock on ``${TMPDIR:-/tmp}/navkf_bringup_domain<id>.lock`` (``..._ns_<name>.lock`` in
+    a namespace).
 
     The file stays open for the life of the holder, so the kernel releases the lock
     however the holder ends; it holds the holder's PID. A file whose PID is not running
@@ -113,10 +183,13 @@ class DomainLock:
     it; a lock on the removed file would not count).
     """
 
-    def __init__(self, domain_id: str) -> None:
+    def __init__(self, domain_id: str, namespace: str = '/') -> None:
         folder = os.environ.get('TMPDIR') or '/tmp'
         self.domain_id = domain_id
-        self.path = os.path.join(folder, f'navkf_bringup_domain{domain_id}.lock')
+        self.namespace = normalize_namespace(namespace)
+        ns = self.namespace.strip('/').replace('/', '__')
+        self.path = os.path.join(folder, f'navkf_bringup_domain{domain_id}'
+                                 f'{"_ns_" + ns if ns else ""}.lock')
         self.fd: Optional[int] = None
 
     def take(self) -> None:
@@ -168,8 +241,10 @@ class DomainLock:
                 cmdline = f.read().replace(b'\0', b' ').decode('utf-8', 'replace').strip()
         except OSError:
             cmdline = 'starting'
+        where = '' if self.namespace == '/' else f' in namespace {self.namespace}'
         return (f'another bring-up (pid {other or "?"}: {cmdline}) runs on '
-                f'ROS_DOMAIN_ID={self.domain_id}; stop it first (lock {self.path})')
+                f'ROS_DOMAIN_ID={self.domain_id}{where}; stop it first or give another '
+                f'--namespace (lock {self.path})')
 
     def release(self) -> None:
         """Remove the lock file (if it is still ours) and close it."""
@@ -193,7 +268,8 @@ class BringUp:
         self.params = params
         self.overlay = overlay
         self.log_dir = log_dir
-        self.supervisor = Supervisor(params, log_dir, say=say)
+        self.supervisor = Supervisor(params, log_dir, say=say,
+                                     namespace=args.namespace or '/')
         self.stop_signal: Optional[int] = None
 
     def on_signal(self, signum: int, frame: Any) -> None:
@@ -245,7 +321,7 @@ class BringUp:
                         from None
                 if not up:
                     raise Stop()
-                say(f'{name} is up ({READY_TOPIC[name].lstrip("/")})')
+                say(f'{name} is up ({self.supervisor.ready_topic(name).lstrip("/")})')
         finally:
             watcher.close()
 
@@ -264,21 +340,61 @@ class BringUp:
                 time.sleep(0.05)
 
 
-def merged_ports(args: argparse.Namespace, params: str, log_dir: str) -> str:
-    """Return the params file with ``--gyro-port``/``--motor-port`` written into a copy."""
-    overrides = {}
+def namespaced_port(path: str, namespace: str) -> str:
+    """Return a port link in the namespace's folder (``/tmp/navkf/gyro``: ``.../r1/gyro``)."""
+    if namespace == '/' or not path:
+        return path
+    return os.path.join(os.path.dirname(path), *namespace.strip('/').split('/'),
+                        os.path.basename(path))
+
+
+def effective_params(args: argparse.Namespace, params: str, log_dir: str) -> str:
+    """
+    Return the params file the nodes get: ``params`` itself, or a copy in ``log_dir``.
+
+    The copy has ``--gyro-port``/``--motor-port`` (a node's own section in the file
+    outranks a ``-p`` override) and, with ``--namespace``, fake_hardware's links in the
+    namespace's folder and the root-namespace node sections moved into the namespace.
+    """
+    namespace = args.namespace or '/'
+    overrides: Dict[str, Dict[str, Any]] = {}
     if args.gyro_port:
         overrides['gyro_driver'] = {'port': args.gyro_port}
     if args.motor_port:
         overrides['motor_bridge'] = {'port': args.motor_port}
-    if not overrides:
-        return params
-    # A node's own section in the params file outranks a -p override: write a copy.
-    merged = os.path.join(log_dir, 'params.yaml')
     try:
-        return write_with_overrides(params, merged, overrides)
+        sections = load(params, missing_ok=False)
+        if namespace != '/' and args.system == 'fake':
+            world = node_parameters(sections, 'fake_hardware')
+            gyro = namespaced_port(str(world.get('gyro_port', '/tmp/navkf/gyro')), namespace)
+            motor = namespaced_port(str(world.get('motor_port', '/tmp/navkf/motor')),
+                                    namespace)
+            overrides.update({'fake_hardware': {'gyro_port': gyro, 'motor_port': motor},
+                              'gyro_driver': {'port': gyro}, 'motor_bridge': {'port': motor}})
+        if not overrides and namespace == '/':
+            return params
+        merged = namespaced_sections(with_overrides(sections, overrides), namespace)
+        path = os.path.join(log_dir, 'params.yaml')
+        with open(path, 'w', encoding='utf-8') as f:
+            f.write(dumps(merged, f'# {params} for the bring-up in {namespace}\n'))
+        return path
     except (OSError, ParamsFileError) as exc:
-        raise Failed(f'cannot write the merged params file {merged}: {exc}') from None
+        raise Failed(f'cannot write the merged params file in {log_dir}: {exc}') from None
+
+
+def namespaced_overlay(overlay: Optional[str], namespace: str, log_dir: str) -> Optional[str]:
+    """Return the calibration overlay with its node sections in the namespace (a copy)."""
+    if not overlay or namespace == '/':
+        return overlay
+    path = os.path.join(log_dir, 'calibration.yaml')
+    try:
+        text = dumps(namespaced_sections(load(overlay, missing_ok=False), namespace),
+                     f'# {overlay} for the bring-up in {namespace}\n')
+        with open(path, 'w', encoding='utf-8') as f:
+            f.write(text)
+    except (OSError, ParamsFileError) as exc:
+        raise Failed(f'cannot write the overlay copy {path}: {exc}') from None
+    return path
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -299,6 +415,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"{prog}: params file '{params}' not found", file=sys.stderr)
         return EXIT_USAGE
     params = os.path.abspath(params)
+    namespace = valid_namespace(args.namespace)
+    if namespace is None:
+        print(f"{prog}: bad --namespace '{args.namespace}' (ROS names: letters, digits, "
+              'underscores, not starting with a digit)', file=sys.stderr)
+        return EXIT_USAGE
+    args.namespace = namespace
     # --calibration FILE and --no-calibration: the later one on the command line wins
     last = {flag: max((k for k, a in enumerate(argv) if a == flag), default=-1)
             for flag in ('--calibration', '--no-calibration')}
@@ -315,8 +437,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         os.environ.get('TMPDIR') or '/tmp', 'navkf_logs',
         f'{time.strftime("%Y%m%d-%H%M%S")}-{os.getpid()}')
     os.makedirs(log_dir, exist_ok=True)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    lock = DomainLock(os.environ.get('ROS_DOMAIN_ID') or '0')
+    discovery, source = discovery_range(args.network, args.system, os.environ)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery
+    if discovery != 'LOCALHOST':
+        os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    domain_id = os.environ.get('ROS_DOMAIN_ID') or '0'
+    lock = DomainLock(domain_id, namespace)
     try:
         lock.take()
     except Failed as exc:
@@ -327,11 +453,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     code = EXIT_STOPPED
     try:
-        if args.system == 'robot':
-            bringup.params = params = merged_ports(args, params, log_dir)
-            bringup.supervisor.params_file = params
+        bringup.params = params = effective_params(args, params, log_dir)
+        bringup.supervisor.params_file = params
+        bringup.overlay = namespaced_overlay(overlay, namespace, log_dir)
         say(f'params: {params}')
-        if check_ports(params, PORT_KEYS[args.system]):
+        if namespace != '/':
+            say(f'namespace {namespace}: topics {namespace}/odom ..., frames by frame_prefix '
+                f'({namespace.strip("/")}/odom, {namespace.strip("/")}/base_link unless '
+                'the params file sets frame_prefix), TF on /tf')
+        say(f'discovery range {discovery} (from {source}), ROS_DOMAIN_ID={domain_id}: '
+            + network_hint(discovery, domain_id))
+        if check_ports(params, PORT_KEYS[args.system], namespace):
             raise Failed('a port is in use (see above)')
         bringup.start_all()
         bringup.watch()

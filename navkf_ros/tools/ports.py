@@ -19,13 +19,14 @@ from navkf_ros.core.params_file import load, node_parameters
 PREFIX = 'navkf bring-up'
 
 
-def port_values(params_file: str, keys: Iterable[str]) -> List[Tuple[str, str]]:
+def port_values(params_file: str, keys: Iterable[str],
+                namespace: str = '/') -> List[Tuple[str, str]]:
     """Return ``(NODE.PARAM, value)`` for each key the params file sets to a path."""
     sections = load(params_file, missing_ok=False)
     out = []
     for key in keys:
         node, _, param = key.partition('.')
-        value = node_parameters(sections, node).get(param)
+        value = node_parameters(sections, node, namespace).get(param)
         if isinstance(value, str) and value:
             out.append((key, value))
     return out
@@ -91,11 +92,11 @@ def port_holders(path: str, proc: str = '/proc') -> List[Tuple[int, str]]:
     return sorted(holders.items())
 
 
-def check_ports(params_file: str, keys: Sequence[str]) -> int:
+def check_ports(params_file: str, keys: Sequence[str], namespace: str = '/') -> int:
     """Print every holder of a port the params file names; return 1 if any, else 0."""
     held = 0
     seen = set()
-    for key, path in port_values(params_file, keys):
+    for key, path in port_values(params_file, keys, namespace):
         target = os.path.realpath(path)
         if not os.path.exists(path) or target in seen:
             continue

@@ -29,6 +29,7 @@ import time
 from typing import Any, Dict, List, Optional
 
 from navkf_ros.tools.bag_io import flush_writer
+from navkf_ros.tools.ros_client import with_namespace
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -172,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog='navkf_record', description='Record a run into a rosbag2 (MCAP or sqlite3) '
                                          'without the ros2 CLI.')
     parser.add_argument('out', help='bag directory to create (must not exist)')
+    parser.add_argument('--namespace', default='',
+                        help="the robot's namespace: relative --topics resolve in it (the "
+                             'same as --ros-args -r __ns:=/NAME)')
     parser.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                         help="storage plugin (default 'mcap', as ros2 bag record)")
     parser.add_argument('--duration', type=float, metavar='S',
@@ -187,6 +191,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     """Run ``navkf_record`` (console script); return the exit code."""
     argv = sys.argv if argv is None else ['navkf_record'] + list(argv)
     args = build_parser().parse_args(remove_ros_args(argv)[1:])
+    argv = with_namespace(list(argv), args.namespace)
     if args.duration is not None and args.duration <= 0:
         print('navkf_record: --duration must be > 0', file=sys.stderr)
         return EXIT_BAD_ARGUMENT

@@ -47,3 +47,20 @@ def run_client(ros_args: List[str], make_node: Callable[[], NodeT],
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def with_namespace(ros_args: List[str], namespace: str) -> List[str]:
+    """
+    Return ``ros_args`` (``rclpy.init``'s) with the node moved into ``namespace``.
+
+    What a tool's ``--namespace NAME`` does: ``--ros-args -r __ns:=/NAME`` (the ROS remap
+    syntax, which the tools take too); relative topic, service and action names then
+    resolve in ``/NAME``. An empty ``namespace`` changes nothing.
+    """
+    tokens = [t for t in namespace.split('/') if t]
+    if not tokens:
+        return list(ros_args)
+    out = list(ros_args)
+    if '--ros-args' not in out:
+        out.append('--ros-args')
+    return out + ['-r', '__ns:=/' + '/'.join(tokens)]

@@ -1,13 +1,15 @@
 """
 send_goal: publish one goal pose on ``goal_pose`` and optionally wait for the outcome.
 
-    send_goal X Y YAW_DEG [--frame odom] [--wait] [--timeout S]
+    send_goal X Y YAW_DEG [--frame odom] [--wait] [--timeout S] [--namespace NAME]
 
 Publishes a geometry_msgs/PoseStamped (as RViz's "2D Goal Pose" does). With ``--wait``
 it follows the controller's ``goal_status`` (action_msgs/GoalStatus) and exits 0 on
 SUCCEEDED, 3 on ABORTED, 4 on CANCELED, 5 on timeout. On a robot with the ros2 CLI,
 ``ros2 topic pub --once /goal_pose geometry_msgs/msg/PoseStamped ...`` does the same
-without the waiting.
+without the waiting. ``--namespace NAME`` (or ``--ros-args -r __ns:=/NAME``) talks to
+the robot brought up with ``--namespace NAME``: ``/NAME/goal_pose``, the default frame
+``NAME/odom``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import List, Optional
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from navkf_ros.nodes.messages import yaw_quaternion
-from navkf_ros.tools.ros_client import run_client
+from navkf_ros.tools.ros_client import run_client, with_namespace
 import rclpy
 from rclpy.node import Node
 
@@ -46,7 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('x', type=float, help='goal x [m]')
     parser.add_argument('y', type=float, help='goal y [m]')
     parser.add_argument('yaw_deg', type=float, help='goal heading [deg], CCW positive')
-    parser.add_argument('--frame', default='odom', help='frame of the goal (default odom)')
+    parser.add_argument('--frame', default=None,
+                        help='frame of the goal (default odom, NAME/odom with --namespace)')
+    parser.add_argument('--namespace', default='',
+                        help="the robot's namespace (its bring-up's --namespace)")
     parser.add_argument('--topic', default='goal_pose', help='goal topic (default goal_pose)')
     parser.add_argument('--status-topic', default='quadratic_controller/goal_status',
                         help='controller status topic (default quadratic_controller/'
@@ -121,6 +126,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     else:
         ros_part = []
     args = build_parser().parse_args(argv)
+    if args.frame is None:
+        ns = args.namespace.strip('/')
+        args.frame = f'{ns}/odom' if ns else 'odom'
     try:
         msg = goal_message(args.x, args.y, args.yaw_deg, args.frame)
     except ValueError as exc:
@@ -153,5 +161,6 @@ def main(argv: Optional[List[str]] = None) -> int:
         return {GoalStatus.STATUS_SUCCEEDED: EXIT_SUCCEEDED,
                 GoalStatus.STATUS_ABORTED: EXIT_ABORTED}.get(status, EXIT_CANCELED)
 
-    return run_client(['send_goal'] + ros_part, lambda: _GoalSender(args), send,
+    return run_client(with_namespace(['send_goal'] + ros_part, args.namespace),
+                      lambda: _GoalSender(args), send,
                       interrupted=EXIT_CANCELED)

@@ -19,6 +19,8 @@ benchmarks and the system tests. Its rules, in one place:
   (named: ``<node> did not stop in 6 s: killing its process group <pgid>``).
 - **Ready**: a node is up when its topic of :data:`navkf_ros.installation.READY_TOPIC`
   has a publisher; :class:`TopicWatcher` asks the ROS graph (a private context).
+- **Namespace**: with ``namespace`` every node runs in it (``-r __ns:=/NAME``, before the
+  caller's extra arguments) and its ready topic is looked for there.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import subprocess
 import time
 from typing import Any, Callable, Dict, IO, List, Mapping, Optional, Sequence
 
+from navkf_ros.core.params_file import normalize_namespace
 from navkf_ros.installation import executable_command, READY_TOPIC, SYSTEM_NODES
 
 PR_SET_PDEATHSIG = 1
@@ -87,6 +90,11 @@ def signal_group(pgid: int, sig: int) -> None:
         pass
 
 
+def namespaced(topic: str, namespace: str) -> str:
+    """Return the absolute name of ``topic`` (relative to the root) in ``namespace``."""
+    return normalize_namespace(normalize_namespace(namespace) + '/' + topic.lstrip('/'))
+
+
 def shell_exit_code(returncode: Optional[int]) -> Optional[int]:
     """Return a child's exit code as a shell reports it (128 + signal when killed)."""
     if returncode is not None and returncode < 0:
@@ -108,13 +116,17 @@ class Supervisor:
         Environment of the children (default: this process's).
     say
         Where the stop policy reports a group it had to kill (default: nowhere).
+    namespace
+        The nodes' namespace (``/`` or ``''``: the root).
 
     """
 
     def __init__(self, params_file: str, log_dir: str,
                  env: Optional[Mapping[str, str]] = None,
-                 say: Optional[Callable[[str], None]] = None) -> None:
+                 say: Optional[Callable[[str], None]] = None,
+                 namespace: str = '/') -> None:
         self.params_file = params_file
+        self.namespace = normalize_namespace(namespace)
         self.log_dir = log_dir
         os.makedirs(log_dir, exist_ok=True)
         self.env = dict(os.environ if env is None else env)
@@ -133,6 +145,8 @@ class Supervisor:
         if name in self.procs and self.procs[name].poll() is None:
             raise LaunchError(f'{name} is already running')
         cmd = executable_command(name) + ['--ros-args', '--params-file', self.params_file]
+        if self.namespace != '/':
+            cmd += ['-r', f'__ns:={self.namespace}']
         cmd += list(extra_args)
         log = open(self.log_path(name), 'ab')
         self._logs[name] = log
@@ -160,11 +174,15 @@ class Supervisor:
             if proc.poll() is not None:
                 raise LaunchError(f'{name} died at start (exit code '
                                   f'{shell_exit_code(proc.returncode)})')
-            if has_publisher(READY_TOPIC[name]):
+            if has_publisher(self.ready_topic(name)):
                 return True
             time.sleep(0.05)
         raise LaunchError(f'{name} did not come up within {timeout_s:g}s '
-                          f'(no publisher on {READY_TOPIC[name]})')
+                          f'(no publisher on {self.ready_topic(name)})')
+
+    def ready_topic(self, name: str) -> str:
+        """Return the node's ready topic in the supervisor's namespace."""
+        return namespaced(READY_TOPIC[name], self.namespace)
 
     def start_all(self, has_publisher: Callable[[str], bool],
                   nodes: Sequence[str] = SYSTEM_NODES, timeout_s: float = 30.0,

@@ -22,7 +22,7 @@ from typing import List, Optional
 from navkf_ros.core.params_file import ParamsFileError
 from navkf_ros.tools.calibration_cli.client import SetupClient, SetupError
 from navkf_ros.tools.calibration_cli.commands import COMMANDS, EXIT_USAGE, live_robot, load_robot
-from navkf_ros.tools.ros_client import run_client
+from navkf_ros.tools.ros_client import run_client, with_namespace
 from rclpy.signals import SignalHandlerOptions
 
 
@@ -51,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'floor_mark/floor_measure services (fake_hardware)')
     common.add_argument('--control-rate', type=_positive, default=30.0,
                         help='wheel command rate [Hz] (default 30)')
+    common.add_argument('--namespace', default='',
+                        help="the robot's namespace (its bring-up's --namespace; the same as "
+                             '--ros-args -r __ns:=/NAME)')
     common.add_argument('--connect-timeout', type=_positive, default=15.0,
                         help='wait this long for the nodes [s] (default 15)')
     parser = argparse.ArgumentParser(
@@ -132,7 +135,7 @@ def main(argv: Optional[List[str]] = None) -> int:
 
     # rclpy's own SIGINT handler shuts the context down, and the wheels could then not
     # be told to stop: Ctrl-C is a plain KeyboardInterrupt here (body stops the wheels).
-    return run_client(['navkf_setup'] + ros_part,
+    return run_client(with_namespace(['navkf_setup'] + ros_part, args.namespace),
                       lambda: SetupClient(robot.left_joint, robot.right_joint,
                                           args.oracle or 'fake_hardware'), body,
                       signal_handler_options=SignalHandlerOptions.NO)

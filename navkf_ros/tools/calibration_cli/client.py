@@ -51,8 +51,8 @@ class SetupClient(Node):
         self._pub = self.create_publisher(Float64MultiArray, 'wheel_commands', default_qos())
         self.create_subscription(JointState, 'joint_states', self._on_joints, sensor_qos())
         self.create_subscription(Imu, 'imu/data', self._on_imu, sensor_qos(200))
-        self._mark = self.create_client(Trigger, f'/{oracle_node}/floor_mark')
-        self._measure = self.create_client(Trigger, f'/{oracle_node}/floor_measure')
+        self._mark = self.create_client(Trigger, f'{oracle_node}/floor_mark')
+        self._measure = self.create_client(Trigger, f'{oracle_node}/floor_measure')
 
     # -- input --------------------------------------------------------------------
     def _on_joints(self, msg: JointState) -> None:
@@ -164,7 +164,8 @@ class SetupClient(Node):
     def node_parameters(self, node: str, names: List[str],
                         timeout_s: float = 3.0) -> Dict[str, object]:
         """Return the values ``node`` runs with (its get_parameters service); {} if none."""
-        client = self.create_client(GetParameters, f'/{node}/get_parameters')
+        # relative: in this client's namespace (navkf_setup --namespace)
+        client = self.create_client(GetParameters, f'{node}/get_parameters')
         try:
             if not client.wait_for_service(timeout_sec=timeout_s):
                 return {}

@@ -1,0 +1,99 @@
+"""
+Two robots on one computer and one ROS_DOMAIN_ID, each reaching its own goal.
+
+``bringup_fake.sh --namespace r1`` and ``--namespace r2``, as real processes.
+
+Each robot reaches its own goal (``send_goal --namespace``) by its own ground truth, both
+goals running at the same time; the robot not given a goal does not move while the
+other drives; ``/tf`` carries both frame trees (``r1/odom -> r1/base_link``, the same for
+r2) and the gyro's frame is ``rN/imu_link``. The figures (arrival errors) are printed
+(``pytest -s``).
+"""
+
+import math
+import os
+import time
+
+from harness import NodeProcess, wait_until
+from nav_msgs.msg import Odometry
+from navkf_ros.nodes.qos import sensor_qos
+from navkf_ros.tools.demo import sample_of
+import pytest
+from sensor_msgs.msg import Imu
+from test_bringup import _fake_params, BringUp, env, FAKE  # noqa: F401 (env: a fixture)
+from test_system import final_error
+
+pytestmark = [pytest.mark.slow(seconds=60), pytest.mark.system, pytest.mark.process]
+
+#: short goals, so that two fake systems on a 2-core machine are done soon
+GOALS = {'r1': (0.4, 0.1, 0.0), 'r2': (0.3, -0.15, 20.0)}
+#: the robot stands this long after its bring-up (the ekf learns the gyro bias)
+STAND_S = 2.0
+
+
+def _moved(collector, start):
+    last = collector.last()
+    if last is None or start is None:
+        return 0.0
+    x, y, _ = sample_of(last)
+    return math.hypot(x - start[0], y - start[1])
+
+
+def _goal_args(name, timeout=90):
+    x, y, yaw = GOALS[name]
+    return [str(x), str(y), str(yaw), '--namespace', name, '--wait', '--timeout', str(timeout)]
+
+
+@pytest.mark.timeout(300)
+def test_two_namespaced_robots_reach_their_own_goals(env, scratch, ros, domain_id):  # noqa: F811
+    """r1 and r2 drive at the same time, each to its goal; TF has both trees."""
+    from tf2_msgs.msg import TFMessage
+    truth = {n: ros.subscribe(Odometry, f'/{n}/ground_truth/odom') for n in GOALS}
+    imu = {n: ros.subscribe(Imu, f'/{n}/imu/data', sensor_qos()) for n in GOALS}
+    tf = ros.subscribe(TFMessage, '/tf')
+    params = _fake_params(scratch)
+    bringups = {n: BringUp(FAKE, ['--params', params, '--namespace', n, '--log-dir',
+                                  os.path.join(scratch, f'logs_{n}')], env) for n in GOALS}
+    senders = {}
+    try:
+        for name, bringup in bringups.items():
+            assert bringup.wait_for_text('all nodes up', 150), bringup.text()
+            assert f'namespace /{name}' in bringup.text()
+            assert 'discovery range LOCALHOST' in bringup.text()
+        # each robot's links in a folder of its namespace
+        assert all(os.path.islink(os.path.join(scratch, n, 'gyro')) for n in GOALS)
+        assert all(truth[n].wait_for_count(5, 20.0) for n in GOALS)
+        time.sleep(STAND_S)
+        start = {n: sample_of(truth[n].last()) for n in GOALS}
+
+        senders['r1'] = NodeProcess('send_goal', _goal_args('r1'), domain_id)
+        # r1 drives; r2, with no goal yet, stands where it was
+        assert wait_until(lambda: _moved(truth['r1'], start['r1']) > 0.05, 30.0), \
+            senders['r1'].output()
+        r2_moved_meanwhile = _moved(truth['r2'], start['r2'])
+        assert r2_moved_meanwhile < 0.002, r2_moved_meanwhile
+        senders['r2'] = NodeProcess('send_goal', _goal_args('r2'), domain_id)
+        # both run at once: r1's goal is still open when r2's starts
+        assert senders['r1'].poll() is None, senders['r1'].output()
+        for name, sender in senders.items():
+            assert sender.wait(120) == 0, sender.output()
+            assert 'SUCCEEDED' in sender.output()
+        time.sleep(0.5)
+        errors = {n: final_error(truth[n].last(), GOALS[n]) for n in GOALS}
+        print('\nMULTI_ROBOT arrival errors by ground truth: ' + ', '.join(
+            f'{n}: {e[0] * 1000:.1f} mm, {e[1]:.2f} deg' for n, e in errors.items()))
+        for name, (pos_err, yaw_err) in errors.items():
+            assert pos_err < 0.05 and yaw_err < 2.0, (name, pos_err, yaw_err)
+
+        pairs = {(t.header.frame_id, t.child_frame_id)
+                 for msg in tf.messages for t in msg.transforms}
+        assert {('r1/odom', 'r1/base_link'), ('r2/odom', 'r2/base_link')} <= pairs, pairs
+        assert not any(parent == 'odom' for parent, _ in pairs), pairs
+        for name in GOALS:
+            assert truth[name].last().header.frame_id == f'{name}/odom'
+            assert imu[name].last().header.frame_id == f'{name}/imu_link'
+    finally:
+        for sender in senders.values():
+            sender.stop()
+        for bringup in bringups.values():
+            bringup.kill_everything()
