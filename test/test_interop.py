@@ -19,8 +19,8 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from harness import NodeProcess, ros_args, wait_until
-from nav2_msgs.action import NavigateToPose
-from nav_msgs.msg import Odometry
+from nav2_msgs.action import FollowPath, NavigateToPose
+from nav_msgs.msg import Odometry, Path
 from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
 from navkf_ros.nodes.messages import planar_odometry
@@ -349,6 +349,75 @@ def test_navigate_to_pose_action(ros, domain_id):
         status, result = nav.result(nav.send(1.0, 0.0, frame='map'), 10.0)
         assert status == GoalStatus.STATUS_ABORTED
         assert result.error_code == 9002 and "'map'" in result.error_msg
+    finally:
+        node.stop()
+
+
+def odom_path(points, frame='odom'):
+    """Build a nav_msgs/Path through ``points`` [(x, y)] (the last pose facing +x)."""
+    path = Path()
+    path.header.frame_id = frame
+    for x, y in points:
+        pose = odom_goal(x, y)
+        pose.header.frame_id = frame
+        path.poses.append(pose)
+    return path
+
+
+class PathFollower(Navigator):
+    """An rclpy ActionClient for FollowPath, as bt_navigator's FollowPath node uses it."""
+
+    def __init__(self, ros, name='follow_path'):
+        self.ros = ros
+        self.client = ActionClient(ros.node, FollowPath, name)
+        self.feedback = []
+
+    def send_path(self, points, frame='odom', timeout=10.0, accepted=True):
+        """Send a path; return its goal handle (asserting whether it was accepted)."""
+        goal = FollowPath.Goal(path=odom_path(points, frame), controller_id='FollowPath',
+                               goal_checker_id='general_goal_checker')
+        future = self.client.send_goal_async(goal, feedback_callback=self.feedback.append)
+        assert wait_until(future.done, timeout), 'no answer to the goal request'
+        handle = future.result()
+        assert handle.accepted == accepted
+        return handle
+
+
+@pytest.mark.timeout(120)
+def test_follow_path_action(ros, domain_id):
+    """FollowPath: succeed with feedback; pre-emption; cancel; rejected and bad-frame paths."""
+    from action_msgs.msg import GoalStatus
+    robot = KinematicRobot(ros)
+    follower = PathFollower(ros)
+    node = NodeProcess('quadratic_controller', ros_args(CONTROLLER), domain_id)
+    try:
+        assert follower.client.wait_for_server(timeout_sec=20.0), node.output()
+        handle = follower.send_path([(0.2, 0.0), (0.4, 0.1), (0.5, 0.1)])
+        status, result = follower.result(handle, 40.0)
+        assert status == GoalStatus.STATUS_SUCCEEDED, (result, node.output())
+        assert result.error_code == 0
+        assert math.hypot(robot.pose.x - 0.5, robot.pose.y - 0.1) < 0.05
+        mine = [f.feedback for f in follower.feedback if f.goal_id == handle.goal_id]
+        assert len(mine) >= 3
+        assert mine[0].distance_to_goal > mine[-1].distance_to_goal
+        assert max(f.speed for f in mine) > 0.05
+
+        first = follower.send_path([(5.0, 0.0)])
+        assert wait_until(
+            lambda: any(f.goal_id == first.goal_id for f in follower.feedback), 10.0)
+        second = follower.send_path([(-5.0, 0.0)])
+        status, result = follower.result(first, 10.0)
+        assert status == GoalStatus.STATUS_ABORTED and 'preempted' in result.error_msg
+        assert result.error_code == 100
+        cancel = second.cancel_goal_async()
+        assert wait_until(cancel.done, 10.0)
+        status, result = follower.result(second, 10.0)
+        assert status == GoalStatus.STATUS_CANCELED, (result, node.output())
+
+        follower.send_path([], accepted=False)
+        status, result = follower.result(follower.send_path([(1.0, 0.0)], frame='map'), 10.0)
+        assert status == GoalStatus.STATUS_ABORTED
+        assert result.error_code == 103 and "'map'" in result.error_msg
     finally:
         node.stop()
 

@@ -6,8 +6,9 @@ Two robots on one computer and one ROS_DOMAIN_ID, each reaching its own goal.
 Each robot reaches its own goal (``send_goal --namespace``) by its own ground truth, both
 goals running at the same time; the robot not given a goal does not move while the
 other drives; ``/tf`` carries both frame trees (``r1/odom -> r1/base_link``, the same for
-r2) and the gyro's frame is ``rN/imu_link``. The figures (arrival errors) are printed
-(``pytest -s``).
+r2) and the gyro's frame is ``rN/imu_link``. Then a FollowPath goal (Nav2's path
+follower interface) on ``/r1/follow_path`` in ``r1/odom`` succeeds on r1's fake hardware.
+The figures (arrival errors) are printed (``pytest -s``).
 """
 
 import math
@@ -21,6 +22,7 @@ from navkf_ros.tools.demo import sample_of
 import pytest
 from sensor_msgs.msg import Imu
 from test_bringup import _fake_params, BringUp, env, FAKE  # noqa: F401 (env: a fixture)
+from test_interop import PathFollower
 from test_system import final_error
 
 pytestmark = [pytest.mark.slow(seconds=60), pytest.mark.system, pytest.mark.process]
@@ -92,8 +94,49 @@ def test_two_namespaced_robots_reach_their_own_goals(env, scratch, ros, domain_i
         for name in GOALS:
             assert truth[name].last().header.frame_id == f'{name}/odom'
             assert imu[name].last().header.frame_id == f'{name}/imu_link'
+
+        from action_msgs.msg import GoalStatus
+        follower = PathFollower(ros, '/r1/follow_path')
+        assert follower.client.wait_for_server(timeout_sec=20.0)
+        x0, y0, _ = sample_of(truth['r1'].last())
+        target = (x0 + 0.2, y0)
+        handle = follower.send_path([(x0 + 0.1, y0), target], frame='r1/odom')
+        status, result = follower.result(handle, 60.0)
+        assert status == GoalStatus.STATUS_SUCCEEDED, result
+        time.sleep(0.5)
+        x, y, _ = sample_of(truth['r1'].last())
+        follow_err = math.hypot(x - target[0], y - target[1])
+        print(f'MULTI_ROBOT FollowPath on r1: {follow_err * 1000:.1f} mm from the path end '
+              'by ground truth')
+        assert follow_err < 0.05
+        assert any(f.feedback.speed > 0.02 for f in follower.feedback)
     finally:
         for sender in senders.values():
             sender.stop()
         for bringup in bringups.values():
             bringup.kill_everything()
+
+
+@pytest.mark.timeout(60)
+def test_a_node_says_when_no_section_of_a_params_file_is_its_own(domain_id, scratch):
+    """ekf_node in /r1 with the shipped file (sections for the root): a WARN naming the fix."""
+    from navkf_ros.installation import params_file
+    shipped = params_file()
+    overlay = os.path.join(scratch, 'overlay.yaml')
+    with open(overlay, 'w', encoding='utf-8') as f:
+        f.write('/**/gyro_driver:\n  ros__parameters:\n    scale: 1.0\n')
+    args = ['--ros-args', '-r', '__ns:=/r1', '--params-file', shipped,
+            '--params-file', overlay]
+    with NodeProcess('ekf_node', args, domain_id) as node:
+        assert wait_until(lambda: 'has no section for ekf_node' in node.output(), 30.0), \
+            node.output()
+        text = node.output()
+    assert f"params file {shipped}: its section 'ekf_node' does not apply" in text
+    assert "write the section as '/**/ekf_node'" in text
+    assert 'frames r1/odom -> r1/base_link' in text
+    # in the root namespace the same file's section is its own: nothing said
+    with NodeProcess('ekf_node', ['--ros-args', '--params-file', shipped], domain_id) as node:
+        assert wait_until(lambda: 'frames odom -> base_link' in node.output(), 30.0), \
+            node.output()
+        time.sleep(1.0)
+        assert 'section' not in node.output(), node.output()
