@@ -31,9 +31,11 @@ STARTED = re.compile(r'started (\w+) \(pid (\d+)')
 class BringUp:
     """A bring-up script run in a session of its own, its output collected by a thread."""
 
-    def __init__(self, script, args, env):
+    def __init__(self, script, args, env, prefix=()):
         # In the scratch folder (TMPDIR): the default overlay is ./calibration.yaml.
-        self.proc = subprocess.Popen(['bash', script] + list(args), stdout=subprocess.PIPE,
+        # prefix: a command the script runs under (ip netns exec NS).
+        self.proc = subprocess.Popen(list(prefix) + ['bash', script] + list(args),
+                                     stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True, env=env,
                                      start_new_session=True, cwd=env['TMPDIR'])
         self._lines = []
