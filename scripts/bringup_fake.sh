@@ -5,7 +5,7 @@
 #
 #   bash scripts/bringup_fake.sh [--params FILE] [--calibration FILE | --no-calibration]
 #                                [--log-dir DIR] [--timeout S] [--no-controller]
-#                                [--single-process]
+#                                [--single-process] [--namespace NAME] [--network local|lan]
 #
 #   --params FILE    params file for every node (default: params/fake_hardware.yaml)
 #   --calibration FILE  navkf_setup's overlay, given to the robot's nodes (not to
@@ -20,6 +20,11 @@
 #                    and memory, but one crash stops them all
 #                    (the board's command timeout then stops the motors); default:
 #                    separate processes, each node isolated (doc/tools.md)
+#   --namespace NAME every node in /NAME, frames NAME/odom, NAME/base_link, NAME/imu_link,
+#                    TF on /tf, port links /tmp/navkf/NAME/*; one bring-up per NAME and
+#                    ROS_DOMAIN_ID (doc/multi_robot.md)
+#   --network local|lan  DDS discovery on this computer only (LOCALHOST) or the LAN (SUBNET)
+#                    (default: ROS_AUTOMATIC_DISCOVERY_RANGE if set, else local)
 #
 # Needs the package built and sourced (source .ws/activate.sh, or install/setup.bash).
 # Then send a goal from another shell: send_goal 2.0 1.0 45 --wait

@@ -19,7 +19,7 @@ import sys
 from typing import Any, Callable, List, Optional, Sequence
 
 from navkf_ros.nodes.dds import apply_transport_environment, describe as describe_dds
-from navkf_ros.nodes.parameters import ParameterError
+from navkf_ros.nodes.parameters import ParameterError, report_own_sections
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -89,6 +89,7 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]],
         executor = SingleThreadedExecutor()
         for factory in node_factories:
             nodes.append(factory())
+            report_own_sections(nodes[-1], sys.argv if args is None else args)
             executor.add_node(nodes[-1])
         # The wait returns at least every SPIN_PERIOD_S, so a signal is seen that soon.
         while stop['signal'] is None and rclpy.ok():

@@ -21,6 +21,8 @@ benchmarks and the system tests. Its rules, in one place:
   has a publisher; :class:`TopicWatcher` asks the ROS graph (a private context).
 - **One process** (``single_process``): the robot's nodes run in one ``navkf_robot``
   process (:func:`process_plan`), up when every one of its nodes' topics has a publisher.
+- **Namespace**: with ``namespace`` every node runs in it (``-r __ns:=/NAME``, before the
+  caller's extra arguments) and its ready topic is looked for there.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import subprocess
 import time
 from typing import Any, Callable, Dict, IO, List, Mapping, Optional, Sequence
 
+from navkf_ros.core.params_file import normalize_namespace
 from navkf_ros.installation import (
     executable_command, ONE_PROCESS, READY_TOPIC, ROBOT_NODES, SYSTEM_NODES)
 
@@ -88,6 +91,11 @@ def signal_group(pgid: int, sig: int) -> None:
         os.killpg(pgid, sig)
     except (ProcessLookupError, PermissionError):
         pass
+
+
+def namespaced(topic: str, namespace: str) -> str:
+    """Return the absolute name of ``topic`` (relative to the root) in ``namespace``."""
+    return normalize_namespace(normalize_namespace(namespace) + '/' + topic.lstrip('/'))
 
 
 def shell_exit_code(returncode: Optional[int]) -> Optional[int]:
@@ -152,13 +160,17 @@ class Supervisor:
         Environment of the children (default: this process's).
     say
         Where the stop policy reports a group it had to kill (default: nowhere).
+    namespace
+        The nodes' namespace (``/`` or ``''``: the root).
 
     """
 
     def __init__(self, params_file: str, log_dir: str,
                  env: Optional[Mapping[str, str]] = None,
-                 say: Optional[Callable[[str], None]] = None) -> None:
+                 say: Optional[Callable[[str], None]] = None,
+                 namespace: str = '/') -> None:
         self.params_file = params_file
+        self.namespace = normalize_namespace(namespace)
         self.log_dir = log_dir
         os.makedirs(log_dir, exist_ok=True)
         self.env = dict(os.environ if env is None else env)
@@ -183,6 +195,8 @@ class Supervisor:
             raise LaunchError(f'{name} is already running')
         cmd = executable_command(name) + list(options) + \
             ['--ros-args', '--params-file', self.params_file]
+        if self.namespace != '/':
+            cmd += ['-r', f'__ns:={self.namespace}']
         cmd += list(extra_args)
         log = open(self.log_path(name), 'ab')
         self._logs[name] = log
@@ -206,7 +220,7 @@ class Supervisor:
         ``stop_requested()`` turns true meanwhile.
         """
         proc = self.procs[name]
-        topics = list(topics or [READY_TOPIC[name]])
+        topics = self.ready_topics(topics or [READY_TOPIC[name]])
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if stop_requested():
@@ -220,6 +234,10 @@ class Supervisor:
             time.sleep(0.05)
         raise LaunchError(f'{name} did not come up within {timeout_s:g}s '
                           f'(no publisher on {", ".join(topics)})')
+
+    def ready_topics(self, topics: Sequence[str]) -> List[str]:
+        """Return ready topics (relative to the root) in the supervisor's namespace."""
+        return [namespaced(t, self.namespace) for t in topics]
 
     def start_all(self, has_publisher: Callable[[str], bool],
                   nodes: Sequence[str] = SYSTEM_NODES, timeout_s: float = 30.0,
