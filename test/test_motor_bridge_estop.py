@@ -16,7 +16,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
-from test_motor_bridge_node import BoardOnPty, bridge_params
+from test_motor_bridge_node import BoardOnPty, bridge_params, close_rig
 
 pytestmark = [pytest.mark.slow(seconds=30), pytest.mark.process]
 
@@ -94,15 +94,7 @@ class EStopRig:
 
     def close(self):
         """Stop everything, whatever state it is in."""
-        try:
-            if self.node is not None:
-                self.node.stop()
-        finally:
-            try:
-                if self.ros is not None:
-                    self.ros.close()
-            finally:
-                self.dev.close()
+        close_rig(self)
 
 
 @pytest.fixture

@@ -107,6 +107,19 @@ def bridge_params(port, **extra):
     return params
 
 
+def close_rig(rig):
+    """Stop a rig's bridge, probe and board (each attribute may be None), whatever fails."""
+    try:
+        if rig.node is not None:
+            rig.node.stop()
+    finally:
+        try:
+            if rig.ros is not None:
+                rig.ros.close()
+        finally:
+            rig.dev.close()
+
+
 class Rig:
     """A board on a pty, the bridge process, and a probe context with topics."""
 
@@ -168,15 +181,7 @@ class Rig:
 
     def close(self):
         """Stop everything, whatever state it is in."""
-        try:
-            if self.node is not None:
-                self.node.stop()
-        finally:
-            try:
-                if self.ros is not None:
-                    self.ros.close()
-            finally:
-                self.dev.close()
+        close_rig(self)
 
 
 @pytest.fixture(scope='module')
