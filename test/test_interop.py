@@ -37,6 +37,11 @@ pytestmark = [pytest.mark.slow(seconds=25), pytest.mark.process]
 
 TF_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
 NAV_HASH = 'RIHS01_a56dba8a3234a1215e610180dc703ae25bbf406dded8b54887891c9732857eab'
+#: FollowPath as test/interfaces/nav2_msgs builds it: its fields (names, types, order) are
+#: those of nav2_msgs 1.3 (Jazzy) as Nav2's own Jazzy interface pages list them; the hash
+#: (RIHS01 hashes fields, not constants) is Jazzy's rosidl's of those fields. Pinned so
+#: that an edit of the definition cannot pass unnoticed.
+FOLLOW_HASH = 'RIHS01_9d95513552fb578cfb933d7e0160273911269cbdf4b348f1acb87d8a903b13cf'
 EKF = {'wheel_radius': 0.05, 'wheel_separation': 0.3, 'left_wheel_joint': 'wl',
        'right_wheel_joint': 'wr', 'odom_frame': 'odom_t', 'base_frame': 'base_t',
        'diagnostics_period': 0.2}
@@ -77,6 +82,7 @@ def test_interface_definitions_are_jazzys():
     """tf2_msgs and nav2_msgs, built or installed, have the Jazzy packages' type hashes."""
     assert type_hash('tf2_msgs', 'msg/TFMessage.json') == TF_HASH
     assert type_hash('nav2_msgs', 'action/NavigateToPose.json') == NAV_HASH
+    assert type_hash('nav2_msgs', 'action/FollowPath.json') == FOLLOW_HASH
 
 
 @pytest.mark.timeout(90)

@@ -8,11 +8,13 @@ goals running at the same time; the robot not given a goal does not move while t
 other drives; ``/tf`` carries both frame trees (``r1/odom -> r1/base_link``, the same for
 r2) and the gyro's frame is ``rN/imu_link``. Then a FollowPath goal (Nav2's path
 follower interface) on ``/r1/follow_path`` in ``r1/odom`` succeeds on r1's fake hardware.
+``navkf_record --namespace r2`` records r2's topics (and the global ``/tf``), none of r1's.
 The figures (arrival errors) are printed (``pytest -s``).
 """
 
 import math
 import os
+import signal
 import time
 
 from harness import NodeProcess, wait_until
@@ -57,11 +59,18 @@ def test_two_namespaced_robots_reach_their_own_goals(env, scratch, ros, domain_i
     bringups = {n: BringUp(FAKE, ['--params', params, '--namespace', n, '--log-dir',
                                   os.path.join(scratch, f'logs_{n}')], env) for n in GOALS}
     senders = {}
+    recorder = None
+    bag = os.path.join(scratch, 'bag_r2')
     try:
         for name, bringup in bringups.items():
             assert bringup.wait_for_text('all nodes up', 150), bringup.text()
             assert f'namespace /{name}' in bringup.text()
             assert 'discovery range LOCALHOST' in bringup.text()
+        # navkf_record --namespace r2: the relative topics are r2's, /tf stays global
+        recorder = NodeProcess('navkf_record', [bag, '--namespace', 'r2', '--topics', 'odom',
+                                                'joint_states', '/tf'], domain_id)
+        assert wait_until(lambda: 'recording /r2/odom' in recorder.output(), 20.0), \
+            recorder.output()
         # each robot's links in a folder of its namespace
         assert all(os.path.islink(os.path.join(scratch, n, 'gyro')) for n in GOALS)
         assert all(truth[n].wait_for_count(5, 20.0) for n in GOALS)
@@ -81,6 +90,12 @@ def test_two_namespaced_robots_reach_their_own_goals(env, scratch, ros, domain_i
             assert sender.wait(120) == 0, sender.output()
             assert 'SUCCEEDED' in sender.output()
         time.sleep(0.5)
+        assert recorder.stop(signal.SIGINT, timeout=20.0) == 0, recorder.output()
+        counts, odom_frames = _bag_contents(bag)
+        assert {'/r2/odom', '/r2/joint_states', '/tf'} <= set(counts), counts
+        assert not any(topic.startswith('/r1/') for topic in counts), counts
+        assert odom_frames == {'r2/odom'}, odom_frames
+        assert counts['/r2/odom'] > 50, counts
         errors = {n: final_error(truth[n].last(), GOALS[n]) for n in GOALS}
         print('\nMULTI_ROBOT arrival errors by ground truth: ' + ', '.join(
             f'{n}: {e[0] * 1000:.1f} mm, {e[1]:.2f} deg' for n, e in errors.items()))
@@ -113,8 +128,23 @@ def test_two_namespaced_robots_reach_their_own_goals(env, scratch, ros, domain_i
     finally:
         for sender in senders.values():
             sender.stop()
+        if recorder is not None:
+            recorder.stop()
         for bringup in bringups.values():
             bringup.kill_everything()
+
+
+def _bag_contents(path):
+    """Return a bag's message count per topic and the frames of its /r2/odom messages."""
+    from rosbags.highlevel import AnyReader
+    from pathlib import Path
+    counts, frames = {}, set()
+    with AnyReader([Path(path)]) as reader:
+        for connection, _, raw in reader.messages():
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+            if connection.topic == '/r2/odom':
+                frames.add(reader.deserialize(raw, connection.msgtype).header.frame_id)
+    return counts, frames
 
 
 @pytest.mark.timeout(60)

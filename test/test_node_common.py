@@ -117,15 +117,16 @@ sys.exit(run_node(Stuck, [], shutdown_deadline_s=1.0))
 """
 
 
-def _run_and_terminate(tmp_path, domain_id, mode):
+def _run_and_terminate(tmp_path, domain_id, mode, executor='auto', sig=signal.SIGTERM):
     script = tmp_path / 'stuck.py'
     script.write_text(STUCK_NODE)
+    env = dict(ros_env(domain_id), NAVKF_EXECUTOR=executor)
     proc = subprocess.Popen([sys.executable, str(script), mode], stdout=subprocess.PIPE,
-                            text=True, env=ros_env(domain_id))
+                            text=True, env=env)
     try:
         assert proc.stdout.readline().strip() == 'up'
         started = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         assert proc.stdout.readline().strip() == 'closing'
         code = proc.wait(timeout=30)
         return code, time.monotonic() - started
@@ -144,7 +145,42 @@ def test_a_way_out_that_hangs_is_ended_by_the_shutdown_deadline(tmp_path, domain
 
 
 @pytest.mark.timeout(60)
-def test_a_clean_way_out_exits_0_before_the_deadline_fires(tmp_path, domain_id):
-    """The deadline is only a backstop: a normal SIGTERM stop exits 0."""
-    code, _ = _run_and_terminate(tmp_path, domain_id, 'ok')
+@pytest.mark.parametrize('executor', ['events', 'single_threaded'])
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT], ids=['TERM', 'INT'])
+def test_a_clean_way_out_exits_0_before_the_deadline_fires(tmp_path, domain_id, executor, sig):
+    """The deadline is only a backstop: a normal stop runs close() and exits 0."""
+    code, _ = _run_and_terminate(tmp_path, domain_id, 'ok', executor, sig)
     assert code == 0
+
+
+def test_the_executor_is_chosen_by_navkf_executor(monkeypatch):
+    """Auto (or unset) is the events executor where rclpy has it; a bad value says why."""
+    from navkf_ros.nodes import runner
+    assert runner.executor_kind({}) == 'events'    # the Jazzy wheels' rclpy has it
+    assert runner.executor_kind({'NAVKF_EXECUTOR': 'auto'}) == 'events'
+    assert runner.executor_kind({'NAVKF_EXECUTOR': ' Single-Threaded '}) == 'single_threaded'
+    assert runner.executor_kind({'NAVKF_EXECUTOR': 'events'}) == 'events'
+    with pytest.raises(ValueError, match='use one of auto, events, single_threaded'):
+        runner.executor_kind({'NAVKF_EXECUTOR': 'multi'})
+    assert runner.message_info_supported({'NAVKF_EXECUTOR': 'single_threaded'})
+    assert not runner.message_info_supported({})
+    assert not runner.message_info_supported({'NAVKF_EXECUTOR': 'multi'})
+    # an rclpy without the events executor: auto falls back, asking for it is an error
+    monkeypatch.setattr(runner, 'events_executor_class', lambda: None)
+    assert runner.executor_kind({}) == 'single_threaded'
+    assert runner.message_info_supported({})
+    with pytest.raises(ValueError, match='no rclpy.experimental.EventsExecutor'):
+        runner.executor_kind({'NAVKF_EXECUTOR': 'events'})
+
+
+@pytest.mark.timeout(60)
+def test_a_bad_navkf_executor_is_exit_2_with_the_reason(tmp_path, domain_id):
+    """An executable started with NAVKF_EXECUTOR=bogus exits 2 and names the values."""
+    script = tmp_path / 'stuck.py'
+    script.write_text(STUCK_NODE)
+    result = subprocess.run([sys.executable, str(script), 'ok'], capture_output=True,
+                            text=True, timeout=30,
+                            env=dict(ros_env(domain_id), NAVKF_EXECUTOR='bogus'))
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "NAVKF_EXECUTOR='bogus': use one of auto, events, single_threaded" in result.stderr
+    assert 'up' not in result.stdout

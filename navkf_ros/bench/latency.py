@@ -138,6 +138,7 @@ STAGES = (
     ('driver read -> imu published (decode, imu/data publish)', 1, 2),
     ('imu published -> received by ekf_node (DDS)', 2, 3),
     ('imu received -> ekf_node callback entered (executor)', 3, 4),
+    ('(driver read -> ekf_node callback entered: the three above)', 1, 4),
     ('callback entered -> odom published (fusion, message)', 4, 5),
     ('odom published -> received by the probe (DDS)', 5, 6),
     ('**total: packet written -> odom received**', 0, 6),
@@ -171,8 +172,7 @@ def stage_times(packet_ns: List[int], timings: Dict[int, Timing],
         first.setdefault(stamp, (received, callback))
     out = []
     for imu, t in sorted(timings.items()):
-        if imu not in writes or imu not in first or not (
-                t.odom_published and t.imu_published and t.imu_received):
+        if imu not in writes or imu not in first or not t.odom_published:
             continue
         out.append((writes[imu], imu, t.imu_published, t.imu_received, t.entered,
                     t.odom_published) + first[imu])
@@ -190,11 +190,22 @@ def print_breakdown(times: List[Tuple[int, ...]]) -> None:
           f'{len(worst)} slowest):\n')
     print('| stage | p50 [ms] | p99 [ms] | max [ms] | slowest 1 % [ms] |')
     print('|---|---|---|---|---|')
+    missing = False
     for label, a, b in STAGES:
-        values = sorted((t[b] - t[a]) / 1e6 for t in times)
-        slow = sum((times[k][b] - times[k][a]) / 1e6 for k in worst) / len(worst)
+        known = [k for k, t in enumerate(times) if t[a] and t[b]]
+        if not known:   # DDS times (0): ekf_node's executor gave no message info
+            missing = True
+            print(f'| {label} | n/a | n/a | n/a | n/a |')
+            continue
+        values = sorted((times[k][b] - times[k][a]) / 1e6 for k in known)
+        slow_known = [k for k in worst if times[k][a] and times[k][b]] or known[-1:]
+        slow = sum((times[k][b] - times[k][a]) / 1e6 for k in slow_known) / len(slow_known)
         print(f'| {label} | {percentile(values, 0.5):.2f} | {percentile(values, 0.99):.2f} '
               f'| {values[-1]:.2f} | {slow:.2f} |')
+    if missing:
+        print('\n(n/a: no DDS source and reception times of the imu messages: ekf_node '
+              "runs on rclpy's EventsExecutor, whose subscriptions give no message info; "
+              'NAVKF_EXECUTOR=single_threaded has them)')
     start = min(t[0] for t in times)
     slowest = ', '.join(f'{(times[k][6] - times[k][0]) / 1e6:.1f} ms at '
                         f'{(times[k][0] - start) / 1e9:.1f} s' for k in reversed(by_total[-3:]))

@@ -62,7 +62,7 @@ from navkf_ros.nodes.parameters import declare_parameters, ParameterError
 from navkf_ros.nodes.qos import default_qos, OVERRIDABLE, sensor_qos
 from navkf_ros.nodes.qos_watch import WatchedNode
 from navkf_ros.nodes.rclpy_private import take_queued
-from navkf_ros.nodes.runner import run_node
+from navkf_ros.nodes.runner import message_info_supported, run_node
 from navkf_ros.nodes.shared_parameters import prefixed_frames
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Int64MultiArray
@@ -157,8 +157,11 @@ class EkfNode(WatchedNode):
         self.create_subscription(JointState, 'joint_states', self._on_joints, sensor_qos(),
                                  qos_overriding_options=OVERRIDABLE)
         self._gyro_choice = GyroInputChooser(p['gyro_input'])
+        # publish_timing wants each message's DDS times (message_info), where the
+        # executor gives them (runner.message_info_supported)
+        with_info = p['publish_timing'] and message_info_supported()
         self._imu_subs = {topic: self.create_subscription(
-            Imu, topic, (lambda m, i, t=topic: self._on_imu(m, t, i)) if p['publish_timing']
+            Imu, topic, (lambda m, i, t=topic: self._on_imu(m, t, i)) if with_info
             else (lambda m, t=topic: self._on_imu(m, t)), sensor_qos(),
             qos_overriding_options=OVERRIDABLE) for topic in topics_for(p['gyro_input'])}
         self._logged_event = 0

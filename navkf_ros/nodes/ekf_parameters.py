@@ -159,9 +159,9 @@ SPECS: List[ParamSpec] = frame_specs() + [
               'has odometry at most 20 ms old', 'Hz', min_value=0.0, max_value=1000.0),
     ParamSpec('publish_timing', False,
               'Debug: publish ~/timing (std_msgs/Int64MultiArray) for every imu message '
-              'fused: its stamp, published by the driver and received (DDS times), callback '
-              'entered, odom published (0: none), ns of the system clock; for navkf_bench '
-              'latency'),
+              'fused: its stamp, published by the driver and received (DDS times; 0 on the '
+              'events executor, which gives no message info), callback entered, odom '
+              'published (0: none), ns of the system clock; for navkf_bench latency'),
     ParamSpec('time_jump_threshold', 1.0,
               'A stamp this much older than the previous one resets the estimators', 's',
               min_value=0.0, max_value=3600.0, exclusive_min=True),

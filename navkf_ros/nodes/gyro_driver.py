@@ -3,9 +3,9 @@
 
 Reads the device's 8-byte packet stream with pyserial in executor callbacks that never
 block (the port has ``timeout=0`` and a callback reads only what is waiting). The
-callback runs when bytes arrive (a helper thread only ``select``s on the port and
-triggers a guard condition, ``wake_on_data``) and from a ``read_rate`` timer that also
-reopens a lost port. It publishes
+callback runs when bytes arrive (a helper thread only ``select``s on the port and hands
+the read to the executor with ``executor.create_task``, ``wake_on_data``) and from a
+``read_rate`` timer that also reopens a lost port. It publishes
 
 * ``imu/data_raw`` (sensor_msgs/Imu): ``angular_velocity.z`` with its variance;
   orientation and linear acceleration marked unknown (covariance[0] = -1);
@@ -169,7 +169,6 @@ class GyroDriver(WatchedNode):
         self._wake_served.set()
         self._wake_thread: Optional[threading.Thread] = None
         if p['wake_on_data']:
-            self._wake_gc = self.create_guard_condition(self._on_wake)
             self._wake_thread = threading.Thread(
                 target=self._wake_loop, name='gyro_driver_wake', daemon=True)
             self._wake_thread.start()
@@ -291,10 +290,13 @@ class GyroDriver(WatchedNode):
 
     def _wake_loop(self) -> None:
         """
-        Wait for bytes on the port and trigger the guard condition (helper thread).
+        Wait for bytes on the port and hand the read to the executor (helper thread).
 
         Only ``select`` runs here: reading, parsing and publishing stay in executor
-        callbacks, so the node's state has one thread. A wake is not re-armed until the
+        callbacks, so the node's state has one thread. ``executor.create_task`` (which
+        both of rclpy's executors take from any thread) rather than a guard condition,
+        which rclpy's EventsExecutor does not support; before the node is added to an
+        executor there is none, and the ``read_rate`` timer reads. A wake is not re-armed until the
         callback has run, so unread bytes cannot make this loop spin.
         """
         while not self._wake_stop.is_set():
@@ -309,9 +311,10 @@ class GyroDriver(WatchedNode):
             except (OSError, ValueError):  # the port was closed under us
                 self._wake_stop.wait(0.01)
                 continue
-            if ready and not self._wake_stop.is_set():
+            executor = self.executor
+            if ready and executor is not None and not self._wake_stop.is_set():
                 self._wake_served.clear()
-                self._wake_gc.trigger()
+                executor.create_task(self._on_wake)
 
     def _on_wake(self) -> None:
         try:

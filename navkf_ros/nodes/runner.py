@@ -9,14 +9,27 @@ Shutdown: :func:`run_node` handles SIGINT and SIGTERM itself, so that a node's
 ``close()`` (stop the motors, publish a last zero command) runs while the context is
 still up and its messages still go out; past :data:`SHUTDOWN_DEADLINE_S` the kernel ends
 the process. Also the steady clock the drivers' device timers run on.
+
+Executor (``NAVKF_EXECUTOR``, :func:`executor_kind`): by default rclpy's
+``rclpy.experimental.EventsExecutor`` where rclpy has it (the Jazzy wheels' rclpy 7.1.6
+does), else its ``SingleThreadedExecutor``. The events executor handles
+each ready entity from a queue in C++ where the single-threaded one rebuilds and scans a
+wait set in Python at every wake-up: on the fake bring-up the robot's four nodes use
+about 40-55 % of the CPU they use on the single-threaded one (``navkf_bench cpu``,
+doc/benchmarks.md#cpu-and-memory). What it does not have, the nodes do without: guard
+conditions (gyro_driver's wake thread hands its wake-up over with
+``executor.create_task``, which both executors take from any thread) and subscription
+callbacks with a message_info argument (:func:`message_info_supported`).
+``NAVKF_EXECUTOR=single_threaded`` goes back to the single-threaded one.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import signal
 import sys
-from typing import Any, Callable, List, Optional, Sequence
+from typing import Any, Callable, List, Mapping, Optional, Sequence
 
 from navkf_ros.nodes.dds import apply_transport_environment, describe as describe_dds
 from navkf_ros.nodes.parameters import ParameterError, report_own_sections
@@ -38,6 +51,11 @@ SPIN_PERIOD_S = 0.1
 #: nodes leave at the same moment (seen when a bring-up killed by SIGKILL takes all its
 #: nodes down at once). The supervisor escalates to SIGKILL after 6 s itself.
 SHUTDOWN_DEADLINE_S = 5.0
+#: the environment variable that chooses the executor (:func:`executor_kind`)
+EXECUTOR_ENV = 'NAVKF_EXECUTOR'
+#: the executors there are: rclpy's EventsExecutor (C++, event queue) and its
+#: SingleThreadedExecutor (Python, rebuilds a wait set at every wake-up)
+EXECUTORS = ('events', 'single_threaded')
 
 
 def steady_clock() -> Clock:
@@ -73,10 +91,17 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]],
     order: the controller's stop goes out before the motor bridge stops the motors and
     closes its port. A :class:`ParameterError` in any constructor ends them all (exit 2).
     """
+    try:
+        kind = executor_kind()
+    except ValueError as exc:
+        print(f'navkf_ros: {exc}', file=sys.stderr, flush=True)
+        return EXIT_BAD_PARAMETER
     dds_changes = apply_transport_environment()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    logger = rclpy.logging.get_logger('navkf_ros')
     if dds_changes:
-        rclpy.logging.get_logger('navkf_ros').info(describe_dds(dds_changes))
+        logger.info(describe_dds(dds_changes))
+    logger.info(f'executor: {kind} (NAVKF_EXECUTOR=single_threaded or events chooses)')
     stop = {'signal': None}
 
     def _on_signal(signum: int, frame: Any) -> None:
@@ -86,7 +111,7 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]],
     nodes: List[Node] = []
     code = EXIT_OK
     try:
-        executor = SingleThreadedExecutor()
+        executor = make_executor(kind)
         for factory in node_factories:
             nodes.append(factory())
             report_own_sections(nodes[-1], sys.argv if args is None else args)
@@ -116,6 +141,61 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]],
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return code
+
+
+def events_executor_class() -> Optional[Callable[..., Any]]:
+    """Return rclpy's EventsExecutor, or None in an rclpy without it (older Jazzy builds)."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return None
+    return EventsExecutor
+
+
+def executor_kind(environ: Optional[Mapping[str, str]] = None) -> str:
+    """
+    Return the executor the nodes run on: ``events`` or ``single_threaded``.
+
+    From ``NAVKF_EXECUTOR`` (:data:`EXECUTOR_ENV`): ``auto`` or unset is ``events`` where
+    rclpy has it, else ``single_threaded``; ``events`` asked for in an rclpy without it,
+    or any other value, is a :class:`ValueError` that says which values there are.
+    """
+    environ = os.environ if environ is None else environ
+    value = environ.get(EXECUTOR_ENV, '').strip().lower().replace('-', '_') or 'auto'
+    have_events = events_executor_class() is not None
+    if value == 'auto':
+        return 'events' if have_events else 'single_threaded'
+    if value not in EXECUTORS:
+        choices = ', '.join(('auto',) + EXECUTORS)
+        raise ValueError(f'{EXECUTOR_ENV}={environ.get(EXECUTOR_ENV)!r}: use one of {choices}')
+    if value == 'events' and not have_events:
+        raise ValueError(f'{EXECUTOR_ENV}=events: this rclpy has no '
+                         'rclpy.experimental.EventsExecutor (update ROS 2 Jazzy, or use '
+                         'single_threaded)')
+    return value
+
+
+def message_info_supported(environ: Optional[Mapping[str, str]] = None) -> bool:
+    """
+    Whether subscription callbacks may take a message_info argument in this process.
+
+    rclpy 7.1.6's EventsExecutor fails on them (``SystemError: null argument to internal
+    routine`` in ``spin_once``), so a node asks before it subscribes with one. A value of
+    ``NAVKF_EXECUTOR`` that :func:`executor_kind` refuses counts as no.
+    """
+    try:
+        return executor_kind(environ) == 'single_threaded'
+    except ValueError:
+        return False
+
+
+def make_executor(kind: str) -> Any:
+    """Return a new executor of ``kind`` (see :func:`executor_kind`)."""
+    if kind == 'events':
+        events = events_executor_class()
+        assert events is not None, 'executor_kind() returns events only where rclpy has it'
+        return events()
+    return SingleThreadedExecutor()
 
 
 def _arm_shutdown_deadline(deadline_s: float) -> None:
