@@ -7,6 +7,7 @@ import sys
 import tempfile
 import time
 
+from process_modes import PROCESS_MODES
 import pytest
 
 # Every test process and every child it starts discovers peers on this machine only.
@@ -50,6 +51,12 @@ def ros(domain_id):
 def scratch(tmp_path):
     """Give a short temporary folder for symlinks and logs (removed by pytest)."""
     return str(tmp_path)
+
+
+@pytest.fixture(params=PROCESS_MODES)
+def process_mode(request):
+    """Give each process mode in turn (process_modes.py; the test runs once per mode)."""
+    return request.param
 
 
 # The scheduling reads the test files' markers (registered in setup.cfg), not lists of

@@ -4,6 +4,7 @@ import re
 
 from harness import run_to_exit
 from navkf_ros.bench.latency import match_latencies, packet_writes
+from process_modes import mode_flags
 import pytest
 
 pytestmark = [pytest.mark.slow(seconds=177), pytest.mark.system, pytest.mark.process]
@@ -39,15 +40,20 @@ def test_soak_command_runs_and_reports(domain_id):
 
 
 @pytest.mark.timeout(120)
-def test_latency_command_runs_and_reports(domain_id):
+def test_latency_command_runs_and_reports(domain_id, process_mode):
     """A short latency run matches odometry to gyro packets and prints p50/p99/max."""
     result = run_to_exit('navkf_bench', ['latency', '--packets', '200', '--warmup', '1',
-                                         '--domain-id', str(domain_id)],
+                                         '--domain-id', str(domain_id)]
+                         + mode_flags(process_mode),
                          domain_id=domain_id, timeout=110)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text
     assert '| p50 [ms] | p99 [ms] | max [ms] |' in text, text
     assert '| callback entered -> odom published (fusion, message) |' in text, text
+    # the driver-to-callback stage has figures with either executor (with message info
+    # or without: rclpy's EventsExecutor gives none, and its three parts are n/a)
+    assert re.search(r'\| \(driver read -> ekf_node callback entered: the three above\) '
+                     r'\| [\d.]+ \|', text), text
     assert re.search(r'Slowest packets \(time into the recording\): [\d.]+ ms at [\d.]+ s',
                      text), text
     # How many match depends on the machine's load (see test_bunched_gyro_messages_...).

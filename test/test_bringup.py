@@ -17,6 +17,7 @@ import threading
 from harness import process_alive, ros_env, wait_until
 from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
+from process_modes import mode_flags
 import pytest
 import yaml
 
@@ -112,7 +113,8 @@ def _parameters(ros, node, names):
 
 
 @pytest.mark.timeout(240)
-def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, scratch, ros):
+def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(
+        env, scratch, ros, process_mode):
     """
     SIGKILL the bring-up script mid-run: its nodes stop by themselves; a second starts.
 
@@ -123,13 +125,14 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
     first has no calibration overlay; the second finds ./calibration.yaml (the default)
     and gives it to the robot's nodes after the params file, not to fake_hardware.
     """
-    first = BringUp(FAKE, _fake_args(scratch, 'logs1'), env)
+    first = BringUp(FAKE, _fake_args(scratch, 'logs1') + mode_flags(process_mode), env)
     second = None
     try:
         assert first.wait_for_text('all nodes up', 120), first.text()
         assert 'no calibration overlay' in first.text()
         pids = first.node_pids()
-        assert set(pids) == {'fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node'}
+        assert set(pids) == ({'fake_hardware', 'navkf_robot'} if process_mode == 'single'
+                             else {'fake_hardware', 'gyro_driver', 'motor_bridge', 'ekf_node'})
         assert all(os.getpgid(pid) == pid for pid in pids.values())  # own groups
         os.kill(first.proc.pid, signal.SIGKILL)
         first.wait_exit(10)
@@ -141,7 +144,7 @@ def test_sigkill_of_the_bringup_leaves_no_node_and_the_next_one_takes_over(env, 
             yaml.safe_dump({'/**': {'ros__parameters': {
                 'wheel_separation': 0.162, 'right_wheel_radius_multiplier': 1.0015}},
                 'ekf_node': {'ros__parameters': {'wheelbase_scale_std': 0.0005}}}, f)
-        second = BringUp(FAKE, _fake_args(scratch, 'logs2'), env)
+        second = BringUp(FAKE, _fake_args(scratch, 'logs2') + mode_flags(process_mode), env)
         assert second.wait_for_text('all nodes up', 120), second.text()
         assert 'taking over the stale lock' in second.text()
         assert f'bring-up pid {first.proc.pid} (not running' in second.text()

@@ -12,6 +12,7 @@ import signal
 
 from harness import claim_domain_id, NodeProcess, ros_args, RosTestContext, wait_until
 from navkf_ros.core.params_file import load
+from process_modes import PROCESS_MODES
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -51,7 +52,7 @@ def _value(value):
 class Robot:
     """The module's simulated robot: its processes, domain, probe context and wiring."""
 
-    def __init__(self, scratch):
+    def __init__(self, scratch, mode='separate'):
         self.domain_id, self._lock = claim_domain_id()
         self.procs = []
         self.ros = None
@@ -62,9 +63,14 @@ class Robot:
                                           domain_id=self.domain_id))
             assert wait_until(lambda: os.path.exists(gyro) and os.path.exists(motor),
                               30.0), self.procs[0].output()
-            for name in ('motor_bridge', 'gyro_driver'):
-                self.procs.append(NodeProcess(name, ros_args(params_file=path),
-                                              domain_id=self.domain_id))
+            if mode == 'single':   # both in one process, as --single-process has them
+                self.procs.append(NodeProcess(
+                    'navkf_robot', ['--nodes', 'motor_bridge,gyro_driver']
+                    + ros_args(params_file=path), domain_id=self.domain_id))
+            else:
+                for name in ('motor_bridge', 'gyro_driver'):
+                    self.procs.append(NodeProcess(name, ros_args(params_file=path),
+                                                  domain_id=self.domain_id))
         except BaseException:
             self.close()
             raise
@@ -94,10 +100,10 @@ class Robot:
             self._lock.close()
 
 
-@pytest.fixture(scope='module')
-def robot(tmp_path_factory):
-    """Give the module's robot, wired correctly at the start of every test."""
-    shared = Robot(str(tmp_path_factory.mktemp('robot')))
+@pytest.fixture(scope='module', params=PROCESS_MODES)
+def robot(tmp_path_factory, request):
+    """Give the module's robot, once per process mode, wired correctly at each test."""
+    shared = Robot(str(tmp_path_factory.mktemp('robot')), request.param)
     try:
         yield shared
     finally:

@@ -1,7 +1,8 @@
 """
 Two robots on one computer and one ROS_DOMAIN_ID, each reaching its own goal.
 
-``bringup_fake.sh --namespace r1`` and ``--namespace r2``, as real processes.
+``bringup_fake.sh --namespace r1`` and ``--namespace r2 --single-process``, as real
+processes (r1's nodes one process each, r2's in one navkf_robot: both modes side by side).
 
 Each robot reaches its own goal (``send_goal --namespace``) by its own ground truth, both
 goals running at the same time; the robot not given a goal does not move while the
@@ -31,6 +32,8 @@ pytestmark = [pytest.mark.slow(seconds=40), pytest.mark.system, pytest.mark.proc
 
 #: short goals, so that two fake systems on a 2-core machine are done soon
 GOALS = {'r1': (0.4, 0.1, 0.0), 'r2': (0.3, -0.15, 20.0)}
+#: each robot's process mode: r1 one process per node, r2 all in one navkf_robot
+MODE_FLAGS = {'r1': [], 'r2': ['--single-process']}
 #: the robot stands this long after its bring-up (the ekf learns the gyro bias)
 STAND_S = 2.0
 
@@ -56,8 +59,10 @@ def test_two_namespaced_robots_reach_their_own_goals(env, scratch, ros, domain_i
     imu = {n: ros.subscribe(Imu, f'/{n}/imu/data', sensor_qos()) for n in GOALS}
     tf = ros.subscribe(TFMessage, '/tf')
     params = _fake_params(scratch)
+    # r1 in separate processes, r2 in one navkf_robot process: both modes, one test
     bringups = {n: BringUp(FAKE, ['--params', params, '--namespace', n, '--log-dir',
-                                  os.path.join(scratch, f'logs_{n}')], env) for n in GOALS}
+                                  os.path.join(scratch, f'logs_{n}')] + MODE_FLAGS[n], env)
+                for n in GOALS}
     senders = {}
     recorder = None
     bag = os.path.join(scratch, 'bag_r2')
@@ -66,6 +71,8 @@ def test_two_namespaced_robots_reach_their_own_goals(env, scratch, ros, domain_i
             assert bringup.wait_for_text('all nodes up', 150), bringup.text()
             assert f'namespace /{name}' in bringup.text()
             assert 'discovery range LOCALHOST' in bringup.text()
+        assert 'navkf_robot is up' in bringups['r2'].text()
+        assert 'gyro_driver is up' in bringups['r1'].text()
         # navkf_record --namespace r2: the relative topics are r2's, /tf stays global
         recorder = NodeProcess('navkf_record', [bag, '--namespace', 'r2', '--topics', 'odom',
                                                 'joint_states', '/tf'], domain_id)

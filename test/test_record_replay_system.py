@@ -19,6 +19,7 @@ from harness import NodeProcess, ros_env, run_to_exit, wait_until
 from navkf_ros.core.params_file import write_with_overrides
 from navkf_ros.installation import params_file
 from navkf_ros.tools.supervisor import Supervisor
+from process_modes import PROCESS_MODES
 import pytest
 
 pytestmark = [pytest.mark.slow(seconds=38), pytest.mark.system, pytest.mark.process]
@@ -63,7 +64,7 @@ def _params(scratch):
 BAGS = ('mcap', 'sqlite3', 'mcap_killed')
 
 
-def _drive_and_record(ros, domain_id, scratch):
+def _drive_and_record(ros, domain_id, scratch, single_process):
     """Drive one goal with three recorders running; return their bags and the params."""
     params = _params(scratch)
     bags = {name: os.path.join(scratch, f'run_{name}') for name in BAGS}
@@ -77,7 +78,8 @@ def _drive_and_record(ros, domain_id, scratch):
             recorders[name] = NodeProcess(
                 'navkf_record', [bag, '--storage', storage, '--topics'] + TOPICS,
                 domain_id=domain_id)
-        launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0, timeout_s=40.0)
+        launcher.start_all(lambda topic: ros.node.count_publishers(topic) > 0, timeout_s=40.0,
+                           single_process=single_process)
         for recorder in recorders.values():
             assert wait_until(lambda: 'recording /odom/encoder' in recorder.output(), 20.0), \
                 recorder.output()
@@ -102,19 +104,20 @@ def _drive_and_record(ros, domain_id, scratch):
     return bags, params
 
 
-@pytest.fixture(scope='module')
-def recorded_run(tmp_path_factory):
+@pytest.fixture(scope='module', params=PROCESS_MODES)
+def recorded_run(tmp_path_factory, request):
     """
     One live run recorded into every bag of :data:`BAGS` (shared by the tests below).
 
-    A failure here fails each test that uses it, with the same message.
+    Once per process mode (the robot's nodes separate, then in one navkf_robot). A
+    failure here fails each test that uses it, with the same message.
     """
     from harness import RosTestContext, unique_domain_id
     scratch = str(tmp_path_factory.mktemp('recorded'))
     domain_id = unique_domain_id()
     ros = RosTestContext(domain_id)
     try:
-        bags, params = _drive_and_record(ros, domain_id, scratch)
+        bags, params = _drive_and_record(ros, domain_id, scratch, request.param == 'single')
     finally:
         ros.close()
     return bags, params

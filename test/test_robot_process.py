@@ -32,7 +32,9 @@ def test_bad_parameter_in_one_node_ends_the_process_with_exit_2(domain_id):
                                          '--ros-args', '-p', 'control_rate:=-1.0'],
                          domain_id=domain_id, timeout=50)
     assert result.returncode == 2, result.stdout + result.stderr
-    assert 'control_rate' in result.stdout + result.stderr
+    # named: in one process the log line's logger is not the node's
+    assert "quadratic_controller: bad parameter: parameter 'control_rate'" in result.stderr, \
+        result.stderr
 
 
 @pytest.mark.timeout(30)

@@ -5,11 +5,14 @@ Each test brings up the fake-hardware system on its own ROS domain with its own 
 links, sends a goal on ``goal_pose`` and checks the robot against ``ground_truth/odom``.
 Every process and link is removed at the end, pass or fail.
 
-Both modes, one per test so that the suite does not run twice as long: the robot's nodes
-as separate processes (the bring-up script's goal, the kills of one node, the failures
-at start) or in one ``navkf_robot`` process (``--single-process``: the goal under
-corrupted bytes, the robot bring-up script, and the crash of the one process, which
-must stop the wheels as a dead motor_bridge does).
+Both process modes (the ``process_mode`` fixture, test ids ``[separate]`` and
+``[single]``): the robot's nodes as separate processes and in one ``navkf_robot``
+process (``--single-process``): the bring-up script's goal, the goal under corrupted
+bytes, the start failure, the robot bring-up script and the crash of the process that
+talks to the motors (motor_bridge, or navkf_robot with all of them), which must stop
+the wheels by the board's auto-stop. One mode only where the other has no such case:
+the kill of gyro_driver alone (in one process it is the crash of all, tested above) and
+the lock against a second copy (taken before any node starts).
 """
 
 import math
@@ -27,6 +30,7 @@ from navkf_ros.installation import params_file
 from navkf_ros.nodes.qos import sensor_qos
 from navkf_ros.tools.demo import sample_of
 from navkf_ros.tools.supervisor import Supervisor
+from process_modes import mode_flags
 import pytest
 
 pytestmark = [pytest.mark.slow(seconds=107), pytest.mark.system, pytest.mark.process]
@@ -104,13 +108,14 @@ def system(ros, domain_id, scratch):
 
 
 @pytest.mark.timeout(180)
-def test_bringup_script_goal_reached_by_ground_truth(ros, domain_id, scratch):
+def test_bringup_script_goal_reached_by_ground_truth(ros, domain_id, scratch, process_mode):
     """The bring-up script starts everything; send_goal --wait returns on SUCCEEDED."""
     truth = ros.subscribe(Odometry, 'ground_truth/odom')
     statuses = ros.subscribe(GoalStatus, 'quadratic_controller/goal_status')
     params = system_params(scratch)
     bringup = subprocess.Popen(
-        ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')],
+        ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')]
+        + mode_flags(process_mode),
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=ros_env(domain_id), start_new_session=True)
     try:
@@ -141,11 +146,12 @@ def _kill_group_leftovers(pgid):
 
 
 @pytest.mark.timeout(180)
-def test_goal_reached_with_one_percent_corrupted_bytes(ros, domain_id, system):
+def test_goal_reached_with_one_percent_corrupted_bytes(ros, domain_id, system, process_mode):
     """1 % of the bytes on both ports corrupted: still SUCCEEDED, within 5 cm and 2 deg."""
     truth = ros.subscribe(Odometry, 'ground_truth/odom')
     statuses = ros.subscribe(GoalStatus, 'quadratic_controller/goal_status')
-    launcher = system(single_process=True, gyro_corrupt_rate=0.01, motor_corrupt_rate=0.01)
+    launcher = system(single_process=process_mode == 'single', gyro_corrupt_rate=0.01,
+                      motor_corrupt_rate=0.01)
     result = send_goal(domain_id)
     assert result.returncode == 0, result.stdout + result.stderr + launcher.tail('ekf_node')
     assert wait_until(lambda: succeeded(statuses), 5.0)
@@ -206,18 +212,15 @@ def test_gyro_driver_killed_ekf_falls_back_and_robot_arrives(ros, domain_id, sys
 
 
 @pytest.mark.timeout(180)
-@pytest.mark.parametrize('single_process, process', [(False, 'motor_bridge'),
-                                                     (True, 'navkf_robot')],
-                         ids=['separate', 'single-process'])
-def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system,
-                                                      single_process, process):
+def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system, process_mode):
     """
     A dead bridge sends nothing; the firmware's 2 s auto-stop halts the wheels.
 
     In one process a crash takes every robot node with it: the same auto-stop halts them.
     """
     truth = ros.subscribe(Odometry, 'ground_truth/odom')
-    launcher = system(single_process=single_process)
+    launcher = system(single_process=process_mode == 'single')
+    process = 'navkf_robot' if process_mode == 'single' else 'motor_bridge'
     result = send_goal(domain_id, goal=(5.0, 0.0, 0.0), wait=False, timeout=10)
     assert result.returncode == 0, result.stdout + result.stderr
     assert truth.wait_for(lambda m: m.twist.twist.linear.x > 0.1, 30.0) is not None
@@ -237,16 +240,22 @@ def test_motor_bridge_killed_wheels_stop_by_auto_stop(ros, domain_id, system,
 
 
 @pytest.mark.timeout(120)
-def test_bringup_script_exits_non_zero_naming_the_node_that_died(domain_id, scratch):
+def test_bringup_script_exits_non_zero_naming_the_node_that_died(domain_id, scratch,
+                                                                 process_mode):
     """A node that dies at start (an empty gyro port) stops the bring-up, named."""
     params = write_with_overrides(system_params(scratch), os.path.join(scratch, 'bad.yaml'),
                                   {'gyro_driver': {'port': ''}})
     result = subprocess.run(
-        ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')],
+        ['bash', BRINGUP, '--params', params, '--log-dir', os.path.join(scratch, 'logs')]
+        + mode_flags(process_mode),
         capture_output=True, text=True, env=ros_env(domain_id), timeout=100,
         start_new_session=True)
     assert result.returncode != 0
-    assert 'gyro_driver died at start' in result.stderr, result.stdout + result.stderr
+    # in one process the process is named, and the log tail it prints names the node
+    died = 'gyro_driver' if process_mode == 'separate' else 'navkf_robot'
+    assert f'{died} died at start' in result.stderr, result.stdout + result.stderr
+    if process_mode == 'single':
+        assert "gyro_driver: bad parameter: parameter 'port'" in result.stderr, result.stderr
     # The fake hardware it had started is stopped again and its links are gone.
     assert wait_until(lambda: not os.path.lexists(os.path.join(scratch, 'gyro')), 10.0)
 
@@ -276,8 +285,8 @@ def test_bringup_script_refuses_a_second_copy(domain_id, scratch):
 
 
 @pytest.mark.timeout(120)
-def test_robot_bringup_script_with_port_overrides(domain_id, scratch):
-    """bringup_robot.sh --single-process with --gyro-port/--motor-port runs on the fake."""
+def test_robot_bringup_script_with_port_overrides(domain_id, scratch, process_mode):
+    """bringup_robot.sh with --gyro-port/--motor-port runs on the fake, in either mode."""
     hw = NodeProcess('fake_hardware', ['--ros-args', '-p', 'gyro_port:=' + os.path.join(
         scratch, 'g'), '-p', 'motor_port:=' + os.path.join(scratch, 'm')],
         domain_id=domain_id)
@@ -289,13 +298,17 @@ def test_robot_bringup_script_with_port_overrides(domain_id, scratch):
             ['bash', script, '--params', os.path.join(REPO, 'params', 'robot.yaml'),
              '--gyro-port', os.path.join(scratch, 'g'),
              '--motor-port', os.path.join(scratch, 'm'), '--no-controller',
-             '--single-process', '--log-dir', os.path.join(scratch, 'logs')],
+             '--log-dir', os.path.join(scratch, 'logs')] + mode_flags(process_mode),
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env=ros_env(domain_id), start_new_session=True)
         lines = read_until_line(bringup, 'all nodes up', 80)
-        # one process of the three robot nodes (no controller), up when each one is
-        up = [line for line in lines if 'navkf_robot is up' in line]
-        assert up and all(t in up[0] for t in ('imu/data', 'joint_states', 'odom')), lines
+        if process_mode == 'single':
+            # one process of the three robot nodes (no controller), up when each one is
+            up = [line for line in lines if 'navkf_robot is up' in line]
+            assert up and all(t in up[0] for t in ('imu/data', 'joint_states', 'odom')), lines
+        else:
+            for node in ('gyro_driver', 'motor_bridge', 'ekf_node'):
+                assert any(f'{node} is up' in line for line in lines), lines
         assert not any('quadratic_controller' in line for line in lines), lines
         bringup.send_signal(signal.SIGINT)
         assert bringup.wait(timeout=30) == 0

@@ -18,6 +18,7 @@ import subprocess
 import sys
 
 from harness import wait_until
+from process_modes import mode_flags
 import pytest
 from test_bringup import _fake_params, BringUp, FAKE
 
@@ -88,7 +89,8 @@ def _result(proc, timeout):
 
 
 @pytest.mark.timeout(300)
-def test_a_laptop_in_another_network_namespace_drives_the_robot(domain_id, scratch):
+def test_a_laptop_in_another_network_namespace_drives_the_robot(
+        domain_id, scratch, process_mode):
     """The laptop sees odom at the robot's rate, TF and diagnostics; its goal succeeds."""
     if os.geteuid() != 0 or not shutil.which('ip') or not shutil.which('unshare'):
         pytest.skip('needs root, ip (iproute2) and unshare for two network namespaces')
@@ -103,7 +105,8 @@ def test_a_laptop_in_another_network_namespace_drives_the_robot(domain_id, scrat
                         f'{getattr(exc, "stderr", "") or exc}'.strip())
         robot_env = dict(_laptop_env(domain_id), TMPDIR=scratch)
         bringup = BringUp(FAKE, ['--params', _fake_params(scratch), '--network', 'lan',
-                                 '--log-dir', os.path.join(scratch, 'logs')], robot_env,
+                                 '--log-dir', os.path.join(scratch, 'logs')]
+                          + mode_flags(process_mode), robot_env,
                           prefix=['ip', 'netns', 'exec', hosts.robot])
         assert bringup.wait_for_text('all nodes up', 150), bringup.text()
         assert 'discovery range SUBNET (from --network lan)' in bringup.text()
@@ -114,7 +117,8 @@ def test_a_laptop_in_another_network_namespace_drives_the_robot(domain_id, scrat
                                    str(MEASURE_S), str(GOAL[0]), str(GOAL[1])))
         code_r, on_robot, out_r = _result(clients[0], 120)
         code_l, laptop, out_l = _result(clients[1], 200)
-        print(f'\nTWO_HOSTS odom rate on the robot {on_robot.get("odom_rate_hz", 0):.1f} Hz, '
+        print(f'\nTWO_HOSTS [{process_mode}] odom rate on the robot '
+              f'{on_robot.get("odom_rate_hz", 0):.1f} Hz, '
               f'on the laptop {laptop.get("odom_rate_hz", 0):.1f} Hz; arrival error by '
               f'ground truth {laptop.get("arrival_error_m", float("nan")) * 1000:.1f} mm')
         assert code_r == 0, out_r

@@ -63,4 +63,4 @@ def main(args: Optional[List[str]] = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     classes = node_classes()
-    return run_nodes([classes[name] for name in names], argv)
+    return run_nodes([classes[name] for name in names], argv, names=names)

@@ -83,13 +83,16 @@ def run_node(node_factory: Callable[[], Node], args: Optional[List[str]] = None,
 
 def run_nodes(node_factories: Sequence[Callable[[], Node]],
               args: Optional[List[str]] = None,
-              shutdown_deadline_s: float = SHUTDOWN_DEADLINE_S) -> int:
+              shutdown_deadline_s: float = SHUTDOWN_DEADLINE_S,
+              names: Optional[Sequence[str]] = None) -> int:
     """
     Run nodes in one process, one context and one executor, as :func:`run_node` runs one.
 
     The nodes are made in order and closed (``close()``) and destroyed in the reverse
     order: the controller's stop goes out before the motor bridge stops the motors and
-    closes its port. A :class:`ParameterError` in any constructor ends them all (exit 2).
+    closes its port. A :class:`ParameterError` in any constructor ends them all (exit 2),
+    its message headed by that node's name from ``names`` (one per factory), since in one
+    process the logger of a node not made yet cannot say whose parameter it was.
     """
     try:
         kind = executor_kind()
@@ -121,7 +124,8 @@ def run_nodes(node_factories: Sequence[Callable[[], Node]],
             executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except ParameterError as exc:
         code = EXIT_BAD_PARAMETER
-        _report_fatal(nodes[-1] if nodes else None, f'bad parameter: {exc}')
+        whose = f'{names[len(nodes)]}: ' if names and len(nodes) < len(names) else ''
+        _report_fatal(nodes[-1] if nodes else None, f'{whose}bad parameter: {exc}')
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:
