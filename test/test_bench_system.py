@@ -7,7 +7,7 @@ from navkf_ros.bench.latency import match_latencies, packet_writes
 from process_modes import mode_flags
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=177), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=171), pytest.mark.system, pytest.mark.process]
 
 
 @pytest.mark.timeout(150)
@@ -72,6 +72,7 @@ def test_cpu_command_measures_both_modes_and_prints_the_tables(domain_id):
                          domain_id=domain_id, timeout=190)
     text = result.stdout + result.stderr
     assert result.returncode == 0, text
+    assert "rclpy's events executor:" in text, text
     assert '| | gyro_driver | motor_bridge | ekf_node | quadratic_controller | the four |' \
         in text, text
     assert '| | navkf_robot (gyro_driver, motor_bridge, ekf_node, quadratic_controller) | ' \
@@ -135,3 +136,13 @@ def test_calibration_command_runs_and_prints_the_figures(domain_id):
     assert 'right_wheel_radius_multiplier:' in text, text
     assert re.search(r'\| encoder \| [0-9.]+ \([0-9.]+\) \| [0-9.]+ \([0-9.]+\) \| '
                      r'([0-9.]+x|inf) \|', text), text
+
+
+@pytest.mark.timeout(60)
+def test_cpu_command_refuses_an_unknown_executor(domain_id):
+    """--executor with a value NAVKF_EXECUTOR does not have: exit 2 before any bring-up."""
+    result = run_to_exit('navkf_bench', ['cpu', '--executor', 'multi', '--domain-id',
+                                         str(domain_id)], domain_id=domain_id, timeout=50)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "NAVKF_EXECUTOR='multi': use one of auto, events, single_threaded" in result.stderr
+    assert 'bringing up' not in result.stderr

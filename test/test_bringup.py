@@ -21,7 +21,7 @@ from process_modes import mode_flags
 import pytest
 import yaml
 
-pytestmark = [pytest.mark.slow(seconds=26), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=35), pytest.mark.system, pytest.mark.process]
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FAKE = os.path.join(REPO, 'scripts', 'bringup_fake.sh')

@@ -5,20 +5,22 @@ One simulated robot (fake_hardware, motor_bridge, gyro_driver) serves the whole 
 on a ROS domain of its own: each test rewires it at run time (fake_hardware's
 ``wiring_*`` parameters, set by a parameter service call: the counts and the heading
 carry on, see ``navkf_ros.sim.wiring_faults.WiredPlant.rewire``) and wires it back after.
+The module runs twice: the robot's nodes as separate processes in the root namespace,
+then in one ``navkf_robot`` process in the namespace ``/r1`` (``navkf_setup --namespace``).
 """
 
 import os
 import signal
 
 from harness import claim_domain_id, NodeProcess, ros_args, RosTestContext, wait_until
-from navkf_ros.core.params_file import load
+from navkf_ros.core.params_file import load, namespaced_sections
 from process_modes import PROCESS_MODES
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import yaml
 
-pytestmark = [pytest.mark.slow(seconds=110), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=212), pytest.mark.system, pytest.mark.process]
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(REPO, 'params', 'fake_hardware.yaml')
@@ -27,14 +29,16 @@ CORRECT = {'wiring_swap_motors': False, 'wiring_swap_encoders': False,
            'wiring_invert_gyro': False, 'wiring_ticks_per_rev': 0}
 
 
-def params_file(scratch):
-    """Write params/fake_hardware.yaml with the links in ``scratch``."""
+def params_file(scratch, namespace=''):
+    """Write params/fake_hardware.yaml with the links in ``scratch``, sections in ``namespace``."""
     with open(PARAMS) as f:
         data = yaml.safe_load(f)
     gyro, motor = os.path.join(scratch, 'gyro'), os.path.join(scratch, 'motor')
     data['fake_hardware']['ros__parameters'].update(gyro_port=gyro, motor_port=motor)
     data['motor_bridge']['ros__parameters']['port'] = motor
     data['gyro_driver']['ros__parameters']['port'] = gyro
+    if namespace:   # as the bring-up's --namespace writes them
+        data = namespaced_sections(data, namespace)
     path = os.path.join(scratch, 'params.yaml')
     with open(path, 'w') as f:
         yaml.safe_dump(data, f)
@@ -50,23 +54,33 @@ def _value(value):
 
 
 class Robot:
-    """The module's simulated robot: its processes, domain, probe context and wiring."""
+    """
+    The module's simulated robot: its processes, domain, probe context and wiring.
+
+    In the ``single`` process mode the robot is also in a namespace (``/r1``: its nodes,
+    topics and params sections), and navkf_setup gets ``--namespace r1``.
+    """
 
     def __init__(self, scratch, mode='separate'):
         self.domain_id, self._lock = claim_domain_id()
         self.procs = []
         self.ros = None
+        self.namespace = '/r1' if mode == 'single' else ''
+        #: what navkf_setup needs to find this robot
+        self.setup_args = ['--namespace', 'r1'] if self.namespace else []
+        remap = ['-r', f'__ns:={self.namespace}'] if self.namespace else []
         try:
-            path, gyro, motor = params_file(scratch)
+            path, gyro, motor = params_file(scratch, self.namespace)
             self.ros = RosTestContext(self.domain_id)
-            self.procs.append(NodeProcess('fake_hardware', ros_args(params_file=path),
+            self.procs.append(NodeProcess('fake_hardware',
+                                          ros_args(params_file=path) + remap,
                                           domain_id=self.domain_id))
             assert wait_until(lambda: os.path.exists(gyro) and os.path.exists(motor),
                               30.0), self.procs[0].output()
             if mode == 'single':   # both in one process, as --single-process has them
                 self.procs.append(NodeProcess(
                     'navkf_robot', ['--nodes', 'motor_bridge,gyro_driver']
-                    + ros_args(params_file=path), domain_id=self.domain_id))
+                    + ros_args(params_file=path) + remap, domain_id=self.domain_id))
             else:
                 for name in ('motor_bridge', 'gyro_driver'):
                     self.procs.append(NodeProcess(name, ros_args(params_file=path),
@@ -79,7 +93,9 @@ class Robot:
         """Set fake_hardware's wiring parameters (one call: all at once)."""
         request = SetParameters.Request(parameters=[
             Parameter(name=k, value=_value(v)) for k, v in wiring.items()])
-        response = self.ros.call(SetParameters, '/fake_hardware/set_parameters', request, 10.0)
+        response = self.ros.call(SetParameters,
+                                 f'{self.namespace}/fake_hardware/set_parameters', request,
+                                 10.0)
         assert all(r.successful for r in response.results), response.results
 
     def alive(self):
@@ -138,13 +154,13 @@ def test_a_correct_robot_passes_the_selftest_and_the_spin_test_finds_its_wheelba
     overlay = os.path.join(scratch, 'calibration.yaml')
     code, out = run_setup(wired.domain_id, ['selftest', '--yes', '--overlay', overlay,
                                             '--params', PARAMS, '--rest', '2',
-                                            '--ladder-max', '4'], 150)
+                                            '--ladder-max', '4'] + wired.setup_args, 150)
     assert code == 0, out
     assert 'selftest: nothing wrong' in out and 'gyro sign' in out, out
     code, out = run_setup(wired.domain_id, ['spin', '--yes', '--oracle', '--turns', '1',
                                             '--yaw-rate', '1.2', '--still', '1',
                                             '--overlay', overlay,
-                                            '--params', PARAMS], 150)
+                                            '--params', PARAMS] + wired.setup_args, 150)
     assert code == 0, out
     values = load(overlay)
     # fake_hardware's e_b 1.01 over its radius_scale 0.998 (params/fake_hardware.yaml).
@@ -166,7 +182,7 @@ def test_each_wiring_fault_fails_the_selftest_and_is_named(wired, wiring, fragme
     """fake_hardware rewired wrong at run time: exit 1, and the findings name the fault."""
     wired.rewire(wiring)
     code, out = run_setup(wired.domain_id, ['selftest', '--yes', '--no-write', '--rest', '1',
-                                            '--ladder-max', '0'], 150)
+                                            '--ladder-max', '0'] + wired.setup_args, 150)
     assert code == 1, out
     assert fragment in out, out
 
@@ -176,9 +192,11 @@ def test_ctrl_c_stops_the_wheels_and_exits_130(wired):
     """SIGINT in the middle of a spin test: the wheels are stopped, the exit code is 130."""
     from nav_msgs.msg import Odometry
     from navkf_ros.nodes.qos import sensor_qos
-    truth = wired.ros.subscribe(Odometry, 'ground_truth/odom', sensor_qos())
+    truth = wired.ros.subscribe(Odometry, f'{wired.namespace}/ground_truth/odom',
+                                sensor_qos())
     tool = NodeProcess('navkf_setup', ['spin', '--yes', '--oracle', '--still', '1',
-                                       '--no-write'], domain_id=wired.domain_id)
+                                       '--no-write'] + wired.setup_args,
+                       domain_id=wired.domain_id)
     try:
         # Turning: the truth's yaw rate is well above zero.
         assert truth.wait_for(lambda m: abs(m.twist.twist.angular.z) > 0.3, 60.0), \

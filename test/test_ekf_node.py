@@ -19,7 +19,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 import yaml
 
-pytestmark = [pytest.mark.slow(seconds=36), pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=48), pytest.mark.process]
 
 # Deliberately not the defaults, so that a node ignoring its parameters is caught.
 RADIUS = 0.05

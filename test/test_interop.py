@@ -33,7 +33,7 @@ from std_msgs.msg import Float64MultiArray
 from test_quadratic_controller_node import KinematicRobot
 from tf2_msgs.msg import TFMessage
 
-pytestmark = [pytest.mark.slow(seconds=25), pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=31), pytest.mark.process]
 
 TF_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
 NAV_HASH = 'RIHS01_a56dba8a3234a1215e610180dc703ae25bbf406dded8b54887891c9732857eab'

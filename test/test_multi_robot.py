@@ -28,7 +28,7 @@ from test_bringup import _fake_params, BringUp, env, FAKE  # noqa: F401 (env: a 
 from test_interop import PathFollower
 from test_system import final_error
 
-pytestmark = [pytest.mark.slow(seconds=40), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=34), pytest.mark.system, pytest.mark.process]
 
 #: short goals, so that two fake systems on a 2-core machine are done soon
 GOALS = {'r1': (0.4, 0.1, 0.0), 'r2': (0.3, -0.15, 20.0)}

@@ -22,7 +22,7 @@ from navkf_ros.tools.supervisor import Supervisor
 from process_modes import PROCESS_MODES
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=38), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=49), pytest.mark.system, pytest.mark.process]
 
 GOAL = ('0.8', '0.3', '20')
 TOPICS = ['joint_states', 'imu/data', 'imu/data_raw', 'odom', 'odom/*', 'ground_truth/odom']

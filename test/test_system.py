@@ -33,7 +33,7 @@ from navkf_ros.tools.supervisor import Supervisor
 from process_modes import mode_flags
 import pytest
 
-pytestmark = [pytest.mark.slow(seconds=107), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=155), pytest.mark.system, pytest.mark.process]
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BRINGUP = os.path.join(REPO, 'scripts', 'bringup_fake.sh')

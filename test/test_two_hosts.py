@@ -22,7 +22,7 @@ from process_modes import mode_flags
 import pytest
 from test_bringup import _fake_params, BringUp, FAKE
 
-pytestmark = [pytest.mark.slow(seconds=47), pytest.mark.system, pytest.mark.process]
+pytestmark = [pytest.mark.slow(seconds=39), pytest.mark.system, pytest.mark.process]
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CLIENT = os.path.join(HERE, 'two_host_client.py')

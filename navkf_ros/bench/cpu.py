@@ -12,6 +12,8 @@ four". Then, unless ``--latency-packets 0``, ``navkf_bench latency``'s p99 in th
 mode. Targets (doc/benchmarks.md#cpu-and-memory): the four <= 20 % of one core driving
 and <= 150 MB in one process, <= 30 % in separate processes; latency p99 <= 5 ms.
 The machine's load average is printed with every figure: other work distorts them.
+``--executor`` sets the nodes' ``NAVKF_EXECUTOR`` (rclpy's events or single-threaded
+executor, navkf_ros/nodes/runner.py); the title says which one ran.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from action_msgs.msg import GoalStatus
 from navkf_ros.bench.fake_system import add_domain_argument, FakeSystem
 from navkf_ros.bench.latency import measure, percentile
 from navkf_ros.installation import ONE_PROCESS, ROBOT_NODES, SYSTEM_NODES
+from navkf_ros.nodes.runner import EXECUTOR_ENV, executor_kind
 from navkf_ros.tools.send_goal import goal_message, goal_outcome
 from navkf_ros.tools.supervisor import process_plan, resident_memory_kib
 
@@ -197,6 +200,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--latency-packets', type=int, default=1000,
                         help='gyro packets of the latency run in each mode (0: none; '
                              'default 1000)')
+    parser.add_argument('--executor', default=None,
+                        help="the nodes' executor (NAVKF_EXECUTOR for them: auto, events, "
+                             "single_threaded; default: this environment's, else auto)")
     add_domain_argument(parser)
 
 
@@ -208,6 +214,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"cpu: unknown mode {bad[0] if bad else ''!r} (separate, single)",
               file=sys.stderr)
         return 2
+    if args.executor is not None:
+        os.environ[EXECUTOR_ENV] = args.executor   # the nodes' environment
+    try:
+        executor = executor_kind()
+    except ValueError as exc:
+        print(f'cpu: {exc}', file=sys.stderr)
+        return 2
     results = []
     for mode in modes:
         figures = measure_mode(mode, args.seconds, args.warmup, args.domain_id)
@@ -218,7 +231,8 @@ def run(args: argparse.Namespace) -> int:
             figures.latency_p99 = percentile(exact, 0.99) if exact else None
         results.append(figures)
     print(f'\nCPU (/proc/<pid>/stat over {args.seconds:g} s, % of one core) and memory '
-          f"(VmRSS) of the robot's nodes on the fake hardware, {os.cpu_count()} cores:")
+          f"(VmRSS) of the robot's nodes on the fake hardware, {os.cpu_count()} cores, "
+          f"rclpy's {executor} executor:")
     for figures in results:
         print_table(figures, args.latency_packets)
     return 0
