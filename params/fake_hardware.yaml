@@ -63,7 +63,7 @@ gyro_driver:
     configure_device: true       # exercise $MIA at start (the emulator answers it)
     reset_on_start: false
     command_terminator: cr
-    read_rate: 50.0              # [Hz]
+    read_rate: 10.0              # [Hz] safety net (reads come with wake_on_data)
     wake_on_data: true
     reopen_timeout: 1.0          # [s]
 

@@ -65,7 +65,7 @@ gyro_driver:
     configure_device: false      # true: send $MIA,I,B,<baud>,R,<rate_hz>,D,Y,N on open
     reset_on_start: false        # true: send $MIB,RESET on first open (robot must be still)
     command_terminator: cr       # what follows a command's *hh: cr, crlf or none
-    read_rate: 50.0              # [Hz] port polling (reopen, safety-net reads)
+    read_rate: 10.0              # [Hz] port polling (reopen, safety-net reads)
     wake_on_data: true           # read as bytes arrive (false: poll at read_rate)
     reopen_timeout: 1.0          # [s] reopen the port after this long without a byte
 

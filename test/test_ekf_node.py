@@ -374,6 +374,29 @@ def test_gyro_input_auto_takes_the_rate_of_imu_data_raw_and_says_so(ros):
         node.stop()
 
 
+@pytest.mark.timeout(90)
+def test_gyro_input_auto_subscribes_only_to_the_topic_it_takes(ros):
+    """Publishers on both IMU topics: imu/data_raw's subscription goes, then comes back."""
+    odom = ros.subscribe(Odometry, 'odom', 200)
+    node = start(ros, mode='ekf')
+    try:
+        robot = Robot(ros, gyro_topic='imu/data_raw')
+        data = ros.publisher(Imu, 'imu/data', 50)
+        # auto takes imu/data: after a graph check the node no longer receives data_raw
+        assert wait_until(lambda: data.get_subscription_count() == 1
+                          and robot.imu.get_subscription_count() == 0, 20.0), node.output()
+        ros.node.destroy_publisher(data)      # the orientation's source goes
+        assert wait_until(lambda: robot.imu.get_subscription_count() == 1, 20.0), \
+            node.output()
+        robot.wait_connected()
+        robot.drive(0.0, 0.0, 1.5)
+        robot.drive(0.0, 0.5, 1.0, gyro_rate_extra=0.3)   # a turn the wheels do not see
+        # the rate of imu/data_raw is fused again: the heading followed the gyro
+        assert yaw_of(odom_at(odom, robot.t)) == pytest.approx(0.8, abs=0.05)
+    finally:
+        node.stop()
+
+
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize('params, fragment', [
     ({'mode': 'particle'}, "'mode' must be one of"),

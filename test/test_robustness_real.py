@@ -132,6 +132,17 @@ def test_gyro_input_auto_takes_the_orientation_when_there_is_one():
     c.set_publishers(0, 1)
     assert c.take('imu/data_raw', False) == 'rate'
     assert GyroInputChooser('angle').take('imu/data', False) is None
+    # the topics a node subscribes to: all of the setting's until one has a publisher,
+    # then only the one taken (a driver publishing both is received once)
+    listen = GyroInputChooser('auto')
+    assert listen.listened() == ('imu/data', 'imu/data_raw')
+    listen.set_publishers(1, 1)
+    assert listen.listened() == ('imu/data',)
+    listen.set_publishers(0, 1)
+    assert listen.listened() == ('imu/data_raw',)
+    listen.set_publishers(0, 0)
+    assert listen.listened() == ('imu/data', 'imu/data_raw')
+    assert GyroInputChooser('rate').listened() == ('imu/data_raw',)
     assert GyroInputChooser('rate').take('imu/data_raw', True) == 'rate'
     with pytest.raises(ValueError):
         GyroInputChooser('both')

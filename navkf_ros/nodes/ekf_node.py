@@ -159,14 +159,12 @@ class EkfNode(WatchedNode):
         self._gyro_choice = GyroInputChooser(p['gyro_input'])
         # publish_timing wants each message's DDS times (message_info), where the
         # executor gives them (runner.message_info_supported)
-        with_info = p['publish_timing'] and message_info_supported()
-        self._imu_subs = {topic: self.create_subscription(
-            Imu, topic, (lambda m, i, t=topic: self._on_imu(m, t, i)) if with_info
-            else (lambda m, t=topic: self._on_imu(m, t)), sensor_qos(),
-            qos_overriding_options=OVERRIDABLE) for topic in topics_for(p['gyro_input'])}
+        self._imu_with_info = p['publish_timing'] and message_info_supported()
+        self._imu_subs: Dict[str, Any] = {}
+        self._imu_topics_all = topics_for(p['gyro_input'])
+        self._sync_imu_subscriptions()
         self._logged_event = 0
-        self.create_timer(1.0, lambda: self._gyro_choice.set_publishers(
-            *(self.count_publishers(t) for t in IMU_TOPICS)))   # which has a publisher
+        self.create_timer(1.0, self._check_imu_publishers)   # which has a publisher
         self.create_subscription(PoseWithCovarianceStamped, 'set_pose', self._on_set_pose,
                                  default_qos(), qos_overriding_options=OVERRIDABLE)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -181,7 +179,7 @@ class EkfNode(WatchedNode):
             f"mode '{self._mode}' on odom"
             + (f", comparison on odom/<{', '.join(m for m in modes if m != self._mode)}>"
                if len(modes) > 1 else '')
-            + f"; gyro_input {p['gyro_input']} on {', '.join(self._imu_subs)}; frames "
+            + f"; gyro_input {p['gyro_input']} on {', '.join(self._imu_topics_all)}; frames "
             f"{p['odom_frame']} -> {p['base_frame']}")
 
     # ------------------------------------------------------------------ setup
@@ -229,6 +227,29 @@ class EkfNode(WatchedNode):
             guard.accept(t_s)
             return True
         return False
+
+    def _check_imu_publishers(self) -> None:
+        self._gyro_choice.set_publishers(*(self.count_publishers(t) for t in IMU_TOPICS))
+        self._sync_imu_subscriptions()
+
+    def _sync_imu_subscriptions(self) -> None:
+        """
+        Subscribe to the IMU topics whose messages are used now, and to no other.
+
+        ``gyro_input`` auto with a driver that publishes both ``imu/data`` and
+        ``imu/data_raw`` (gyro_driver does) uses one of them: the other's subscription
+        goes (it cost a second message per gyro sample, received and dropped) and comes
+        back when the publishers change so that it is needed (GyroInputChooser.listened).
+        """
+        wanted = self._gyro_choice.listened()
+        for topic in wanted:
+            if topic not in self._imu_subs:
+                self._imu_subs[topic] = self.create_subscription(
+                    Imu, topic, (lambda m, i, t=topic: self._on_imu(m, t, i))
+                    if self._imu_with_info else (lambda m, t=topic: self._on_imu(m, t)),
+                    sensor_qos(), qos_overriding_options=OVERRIDABLE)
+        for topic in [t for t in self._imu_subs if t not in wanted]:
+            self.destroy_subscription(self._imu_subs.pop(topic))
 
     def _take_queued_gyro(self) -> None:
         """Fuse the gyro messages already queued before a wheel reading (see the doc)."""

@@ -1,11 +1,11 @@
 """
 ``gyro_driver``: the CruizCore R1001E serial driver.
 
-Reads the device's 8-byte packet stream with pyserial in executor callbacks that never
-block (the port has ``timeout=0`` and a callback reads only what is waiting). The
-callback runs when bytes arrive (a helper thread only ``select``s on the port and hands
-the read to the executor with ``executor.create_task``, ``wake_on_data``) and from a
-``read_rate`` timer that also reopens a lost port. It publishes
+Reads the device's 8-byte packet stream with pyserial in reads that never block (the
+port has ``timeout=0`` and a read takes only what is waiting). The read runs when bytes
+arrive (``wake_on_data``: a helper thread ``select``s on the port, then reads, parses
+and publishes) and from a ``read_rate`` timer that also reopens a lost port; the two,
+and the ``~/reset`` service, take one lock around the port and the parser. It publishes
 
 * ``imu/data_raw`` (sensor_msgs/Imu): ``angular_velocity.z`` with its variance;
   orientation and linear acceleration marked unknown (covariance[0] = -1);
@@ -109,14 +109,16 @@ PARAMS = [
               'Send $MIB,RESET when the port is first opened (the unit must be still)'),
     ParamSpec('command_terminator', 'cr', "Bytes after a command's *hh checksum",
               choices=sorted(TERMINATORS)),
-    ParamSpec('read_rate', 50.0,
-              'How often the port is polled (reads, reopening); with wake_on_data the reads '
-              'happen as bytes arrive and this is only the safety net', 'Hz',
+    ParamSpec('read_rate', 10.0,
+              'How often the port is polled (reopening a lost port, the silence check, what '
+              'is waiting); with wake_on_data the reads happen as bytes arrive and this is '
+              'only the safety net (each poll is a wake-up: 10 Hz); without it, the read '
+              'rate: set 2 x the device rate or more', 'Hz',
               min_value=10.0, max_value=1000.0),
     ParamSpec('wake_on_data', True,
-              'Wake the executor when bytes arrive (a helper thread waits on the port with '
-              'select; the read itself stays a non-blocking callback). False: poll only, '
-              'at read_rate'),
+              'Read when bytes arrive: a helper thread waits on the port with select and '
+              'reads, parses and publishes them (one lock with the timer and ~/reset). '
+              'False: poll only, at read_rate'),
     ParamSpec('reopen_timeout', 1.0,
               'Reopen the port when no byte arrived for this long (catches a device that '
               'was replaced behind the same path)', 's', min_value=0.1, max_value=60.0),
@@ -163,10 +165,11 @@ class GyroDriver(WatchedNode):
         self._diag = DiagnosticsPublisher(self, hardware_id=f'CruizCore R1001E on {p["port"]}')
         self._diag.add('gyro', self._diagnostics)
         # Serial reads on a steady clock: with use_sim_time and no /clock they must not stall.
-        self._timer = self.create_timer(1.0 / p['read_rate'], self._tick, clock=steady_clock())
+        self._io_lock = threading.Lock()   # the port, the parser, their counters
+        self._timer = self.create_timer(1.0 / p['read_rate'], self._tick_locked,
+                                        clock=steady_clock())
         self._wake_stop = threading.Event()
-        self._wake_served = threading.Event()
-        self._wake_served.set()
+        self._wake_errors = 0
         self._wake_thread: Optional[threading.Thread] = None
         if p['wake_on_data']:
             self._wake_thread = threading.Thread(
@@ -175,7 +178,7 @@ class GyroDriver(WatchedNode):
         self.get_logger().info(
             f"gyro_driver: {p['port']} at {p['baud']} baud, {p['rate_hz']} Hz, "
             f"invert={p['invert']}, frame '{p['frame_id']}'")
-        self._tick()
+        self._tick_locked()
 
     # -- parameters and messages -----------------------------------------------------
     def _check_rate_vs_baud(self, rate_hz: int, baud: int) -> None:
@@ -290,37 +293,39 @@ class GyroDriver(WatchedNode):
 
     def _wake_loop(self) -> None:
         """
-        Wait for bytes on the port and hand the read to the executor (helper thread).
+        Wait for bytes on the port and read them (helper thread, ``wake_on_data``).
 
-        Only ``select`` runs here: reading, parsing and publishing stay in executor
-        callbacks, so the node's state has one thread. ``executor.create_task`` (which
-        both of rclpy's executors take from any thread) rather than a guard condition,
-        which rclpy's EventsExecutor does not support; before the node is added to an
-        executor there is none, and the ``read_rate`` timer reads. A wake is not re-armed until the
-        callback has run, so unread bytes cannot make this loop spin.
+        The read, the parsing and the publishing run here, under the lock the timer and
+        ``~/reset`` take (rclpy's publish may be called from any thread). Handing the
+        read to the executor instead (a guard condition, which rclpy's EventsExecutor
+        does not support, or ``executor.create_task``) cost two more thread switches per
+        packet and a handshake, so that unread bytes could not make this loop spin:
+        measured, 40 % of the driver's CPU (doc/benchmarks.md#cpu). Reading here
+        consumes the bytes, so the next ``select`` waits for new ones.
         """
         while not self._wake_stop.is_set():
             fd = self._port.fileno()
             if fd is None:
                 self._wake_stop.wait(0.05)
                 continue
-            if not self._wake_served.wait(0.1):
-                continue
             try:
                 ready, _, _ = select.select([fd], [], [], 0.1)
             except (OSError, ValueError):  # the port was closed under us
                 self._wake_stop.wait(0.01)
                 continue
-            executor = self.executor
-            if ready and executor is not None and not self._wake_stop.is_set():
-                self._wake_served.clear()
-                executor.create_task(self._on_wake)
+            if ready and not self._wake_stop.is_set():
+                try:
+                    self._tick_locked()
+                except Exception as exc:  # noqa: B902 - a bug must not end the reads
+                    self._wake_errors += 1
+                    self.get_logger().error(
+                        f'reading in the wake thread failed ({self._wake_errors}): '
+                        f'{type(exc).__name__}: {exc}', throttle_duration_sec=5.0)
+                    self._wake_stop.wait(0.01)
 
-    def _on_wake(self) -> None:
-        try:
+    def _tick_locked(self) -> None:
+        with self._io_lock:
             self._tick()
-        finally:
-            self._wake_served.set()
 
     def _tick(self) -> None:
         now_s = time.monotonic()
@@ -373,6 +378,10 @@ class GyroDriver(WatchedNode):
     # -- service and diagnostics ---------------------------------------------------------
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
+        with self._io_lock:   # not between the wake thread's read and its parse
+            return self._reset_response(response)
+
+    def _reset_response(self, response: Trigger.Response) -> Trigger.Response:
         if not self._port.is_open:
             response.success = False
             response.message = f'{self._port_name} is not open'
@@ -385,6 +394,10 @@ class GyroDriver(WatchedNode):
         return response
 
     def _diagnostics(self) -> Tuple[int, str, Dict[str, Any]]:
+        with self._io_lock:   # the counters as one read left them
+            return self._diagnostics_now()
+
+    def _diagnostics_now(self) -> Tuple[int, str, Dict[str, Any]]:
         now = time.monotonic()
         counters = self._host.parser.counters()
         t_prev, packets_prev = self._diag_last
@@ -436,7 +449,8 @@ class GyroDriver(WatchedNode):
         self._wake_stop.set()
         if self._wake_thread is not None:
             self._wake_thread.join(timeout=1.0)
-        self._close()
+        with self._io_lock:
+            self._close()
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -94,6 +94,21 @@ class GyroInputChooser:
                     return t
         return self._first_heard
 
+    def listened(self) -> Tuple[str, ...]:
+        """
+        Return the topics whose messages can be used now (a node subscribes to these only).
+
+        While a topic of the setting is known to have a publisher, :meth:`topic` is the
+        only one whose messages are taken: the others' are ignored, so a node need not
+        receive them (a driver that publishes both topics, as gyro_driver does, would
+        otherwise cost the node a second message per sample, unread). Before that (no
+        graph check yet, or no publisher on any), every topic of the setting.
+        """
+        if len(self._topics) > 1 and self._known and any(
+                self._publishers[t] > 0 for t in self._topics):
+            return (self.topic(),)
+        return self._topics
+
     def take(self, topic: str, orientation: bool) -> Optional[str]:
         """
         Return how to use one message of ``topic`` (``orientation``: it carries one).
