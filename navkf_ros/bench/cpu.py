@@ -9,7 +9,7 @@ time, in % of one core) and its resident memory (``VmRSS`` at the end): first st
 still, then driving (goals sent one after another, the next as soon as one ends, for
 the whole window). fake_hardware is the simulated world: shown, not counted in "the
 four". Then, unless ``--latency-packets 0``, ``navkf_bench latency``'s p99 in the same
-mode. Targets (doc/benchmarks.md#cpu-and-memory): the four <= 20 % of one core driving
+mode. Targets (doc/benchmarks.md#cpu): the four <= 20 % of one core driving
 and <= 150 MB in one process, <= 30 % in separate processes; latency p99 <= 5 ms.
 The machine's load average is printed with every figure: other work distorts them.
 ``--executor`` sets the nodes' ``NAVKF_EXECUTOR`` (rclpy's events or single-threaded

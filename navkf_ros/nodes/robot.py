@@ -10,7 +10,7 @@ Each node is still its own class with its own name, parameters (its section of t
 params file), topics, services and diagnostics, as when it runs alone; only the process
 is shared (ROS 2's composition, done by hand: rclpy has no component container). It
 saves the three other interpreters, DDS participants and executors
-(doc/benchmarks.md#cpu-and-memory): for a robot whose computer is small.
+(doc/benchmarks.md#cpu): for a robot whose computer is small.
 
 What it costs: the nodes are not isolated. One crash (an uncaught exception, a bad
 parameter, the kernel's OOM killer) ends all four; then nothing sends wheel commands

@@ -16,7 +16,7 @@ does), else its ``SingleThreadedExecutor``. The events executor handles
 each ready entity from a queue in C++ where the single-threaded one rebuilds and scans a
 wait set in Python at every wake-up: on the fake bring-up the robot's four nodes use
 about 40-55 % of the CPU they use on the single-threaded one (``navkf_bench cpu``,
-doc/benchmarks.md#cpu-and-memory). What it does not have, the nodes do without: guard
+doc/benchmarks.md#cpu). What it does not have, the nodes do without: guard
 conditions (gyro_driver reads in its wake thread, under a lock) and subscription
 callbacks with a message_info argument (:func:`message_info_supported`).
 ``NAVKF_EXECUTOR=single_threaded`` goes back to the single-threaded one.
